@@ -1,0 +1,122 @@
+"""The one interface every signal-belief model implements (factor graph, GP, GP limited).
+
+Positions are 2-D world coordinates [m]; values are in model units (see ``SnrScale``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+
+class BeliefInputError(ValueError):
+    """A non-finite or malformed input; the model is left unchanged."""
+
+
+@dataclass(frozen=True)
+class SnrScale:
+    """Affine map from SNR [dB] to model units: ``(snr_db - min_db) / (max_db - min_db)``.
+
+    The default spans a receiver's dynamic range, so values lie roughly in [0, 1].
+    """
+
+    min_db: float = -10.0
+    max_db: float = 40.0
+
+    def __post_init__(self):
+        if not (np.isfinite(self.min_db) and np.isfinite(self.max_db) and self.max_db > self.min_db):
+            raise ValueError(f"SnrScale needs finite min_db < max_db, got {self.min_db}, {self.max_db}")
+
+    def to_model(self, snr_db):
+        return (np.asarray(snr_db, dtype=float) - self.min_db) / (self.max_db - self.min_db)
+
+    def to_db(self, value):
+        return np.asarray(value, dtype=float) * (self.max_db - self.min_db) + self.min_db
+
+    def var_to_db2(self, var):
+        return np.asarray(var, dtype=float) * (self.max_db - self.min_db) ** 2
+
+
+@dataclass(frozen=True)
+class LocalRoadmap:
+    """The local information roadmap handed to the belief: a lattice around the robot.
+
+    ``positions_m`` [n, 2] node positions, ``p_occ`` [n] occupancy probabilities in [0, 1],
+    ``edges`` [e, 2] int node-index pairs (undirected, each once), ``shape`` (rows, cols)
+    when the nodes are a row-major grid, ``center_m`` [2] the robot position it was built at.
+    """
+
+    positions_m: np.ndarray
+    p_occ: np.ndarray
+    edges: np.ndarray
+    center_m: np.ndarray
+    shape: tuple[int, int] | None = None
+
+    def __post_init__(self):
+        n = len(self.positions_m)
+        if self.positions_m.shape != (n, 2) or self.p_occ.shape != (n,):
+            raise BeliefInputError(
+                f"LocalRoadmap: positions_m {self.positions_m.shape} and p_occ {self.p_occ.shape} disagree"
+            )
+        if self.edges.size and (self.edges.ndim != 2 or self.edges.shape[1] != 2 or self.edges.min() < 0 or self.edges.max() >= n):
+            raise BeliefInputError(f"LocalRoadmap: edges must be [e, 2] indices into {n} nodes")
+        if not (np.all(np.isfinite(self.positions_m)) and np.all(np.isfinite(self.p_occ))):
+            raise BeliefInputError("LocalRoadmap: non-finite positions or occupancy probabilities")
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """Posterior marginals at query points: ``mean`` [Q], ``var`` [Q] in model units."""
+
+    mean: np.ndarray
+    var: np.ndarray
+
+
+@dataclass
+class ModelStats:
+    """Counters and timings for the scaling study; times are wall seconds, summed."""
+
+    n_measurements: int = 0  # measurements received (accepted)
+    n_nodes: int = 0  # global nodes / GP training points
+    solves: int = 0  # full or incremental solves
+    cache_hits: int = 0
+    cache_misses: int = 0
+    predict_calls: int = 0
+    predict_time_s: float = 0.0
+    update_time_s: float = 0.0
+    roadmap_time_s: float = 0.0
+    rejected_inputs: int = 0
+    extra: dict = field(default_factory=dict)
+
+
+@runtime_checkable
+class SignalModel(Protocol):
+    """A signal belief. Implementations: ``seeker.belief.make_model(name, **params)``."""
+
+    name: str
+
+    def add_measurement(self, position_m: np.ndarray, value: float, time_s: float) -> None:
+        """Add a real measurement (``position_m`` [2], ``value`` in model units).
+        Raises ``BeliefInputError`` on non-finite input, leaving the model unchanged."""
+
+    def set_local_roadmap(self, roadmap: LocalRoadmap | None) -> None:
+        """Install a new local roadmap (``None`` removes it); empties hypothetical caches."""
+
+    def predict(
+        self,
+        query_m: np.ndarray,
+        hypothetical_m: np.ndarray | None = None,
+        hypothetical_values: np.ndarray | None = None,
+    ) -> Prediction:
+        """Posterior mean and variance at ``query_m`` [Q, 2], conditioned on hypothetical
+        measurements at ``hypothetical_m`` [H, 2] with ``hypothetical_values`` [H]."""
+
+    def predict_local(
+        self, hypothetical_m: np.ndarray | None = None, hypothetical_values: np.ndarray | None = None
+    ) -> Prediction:
+        """Posterior at every node of the current local roadmap (fast path for the planner)."""
+
+    @property
+    def stats(self) -> ModelStats: ...
