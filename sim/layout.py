@@ -305,11 +305,15 @@ def _expand(layout: Layout) -> list[Solid]:
     for i, r in enumerate(layout.ramps):
         slope = r.slope_rad
         half_len = math.hypot(r.length_m, r.rise_m) / 2
-        # Top surface passes through z = 0 at the low end and z = rise at the high end.
+        # The top surface passes through z = 0 at the low end and z = rise at the high end, so the
+        # box centre sits half a thickness below it along the tilted normal.
+        yaw = math.radians(r.yaw_deg)
+        back = (r.thickness_m / 2) * math.sin(slope)
+        cx, cy = r.center_m[0] + back * math.cos(yaw), r.center_m[1] + back * math.sin(yaw)
         cz = r.rise_m / 2 - (r.thickness_m / 2) * math.cos(slope)
         out.append(
             Solid(
-                f"ramp_{i}", "ramp", (r.center_m[0], r.center_m[1], cz), (half_len, r.width_m / 2, r.thickness_m / 2),
+                f"ramp_{i}", "ramp", (cx, cy, cz), (half_len, r.width_m / 2, r.thickness_m / 2),
                 r.material, r.thickness_m, math.radians(r.yaw_deg), -slope,
             )
         )
