@@ -1,0 +1,274 @@
+"""The scenario schema: one frozen pydantic tree composing every part's configuration.
+
+A scenario is ``layout`` (an inline ``sim.layout.Layout`` or ``{random: {seed, size_m}}``; the
+loader inlines ``layout_file:`` references), ``radio`` (``sim.radio.RadioConfig``), ``robot``
+(``sim.robot.RobotConfig`` plus the start pose), ``env`` (``sim.env.EnvConfig``), ``mission``
+(time budget, goal radius, stop rules), ``seeker`` (``seeker.agent.SeekerConfig``) and a seed.
+Validation checks the parts against each other: the start pose must be free and the transmitter
+inside the footprint; errors name the field and the value.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import Annotated, Any
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    model_validator,
+)
+
+from sim.layout import Layout
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def _pending(name: str) -> type[BaseModel]:
+    """A permissive stand-in while a part's config class has not landed (keeps the CLI importable)."""
+
+    class _Pending(BaseModel):
+        model_config = ConfigDict(extra="allow", frozen=True)
+
+    _Pending.__name__ = _Pending.__qualname__ = name
+    return _Pending
+
+
+try:  # (A) robot
+    from sim.robot import RobotConfig
+except ImportError:  # pragma: no cover - only while the part is missing
+    RobotConfig = _pending("RobotConfig")  # type: ignore[misc,assignment]
+try:  # (B) environment
+    from sim.env import EnvConfig
+except ImportError:  # pragma: no cover
+    EnvConfig = _pending("EnvConfig")  # type: ignore[misc,assignment]
+try:  # (C) radio
+    from sim.radio.config import RadioConfig
+except ImportError:  # pragma: no cover
+    RadioConfig = _pending("RadioConfig")  # type: ignore[misc,assignment]
+try:  # (E) agent
+    from seeker.agent import SeekerConfig
+except ImportError:  # pragma: no cover
+    SeekerConfig = _pending("SeekerConfig")  # type: ignore[misc,assignment]
+
+
+# ---- layout ---------------------------------------------------------------------------------
+
+
+class RandomLayoutParams(_Model):
+    """Parameters of the seeded garage generator ``sim.random_garage.random_layout``."""
+
+    seed: int = Field(0, ge=0, description="generator seed (same seed, same garage)")
+    size_m: tuple[float, float] = Field((40.0, 30.0), description="footprint size x, y [m]")
+
+    @model_validator(mode="after")
+    def _positive(self) -> RandomLayoutParams:
+        if not (self.size_m[0] > 0 and self.size_m[1] > 0):
+            raise ValueError(f"size_m must be positive, got {self.size_m}")
+        return self
+
+
+class RandomLayout(_Model):
+    """``layout: {random: {seed, size_m}}``: a layout drawn by the seeded generator."""
+
+    random: RandomLayoutParams = Field(default_factory=RandomLayoutParams, description="generator parameters")
+
+
+def _layout_kind(v: Any) -> str:
+    if isinstance(v, RandomLayout) or (isinstance(v, dict) and "random" in v):
+        return "random"
+    return "inline"
+
+
+LayoutSpec = Annotated[
+    Annotated[Layout, Tag("inline")] | Annotated[RandomLayout, Tag("random")],
+    Discriminator(_layout_kind),
+]
+# Tags appear in validation error locations; the loader drops them from dotted field paths.
+LAYOUT_TAGS = ("inline", "random")
+
+
+@functools.lru_cache(maxsize=16)
+def _random_layout_cached(seed: int, size_m: tuple[float, float]) -> Layout:
+    from sim.random_garage import random_layout
+
+    return random_layout(seed=seed, size_m=size_m)
+
+
+def resolve_layout(spec: Layout | RandomLayout) -> Layout:
+    """The concrete ``Layout`` of a layout section (draws the random one, cached per seed/size)."""
+    if isinstance(spec, Layout):
+        return spec
+    return _random_layout_cached(spec.random.seed, tuple(spec.random.size_m))
+
+
+# ---- robot ----------------------------------------------------------------------------------
+
+
+class StartPose(_Model):
+    """Where the robot starts: world position [m] and heading [rad] (0 = east, counter-clockwise)."""
+
+    x_m: float = Field(description="start x [m], world frame")
+    y_m: float = Field(description="start y [m], world frame")
+    yaw_rad: float = Field(0.0, description="start heading [rad], 0 along +x")
+
+    @model_validator(mode="after")
+    def _finite(self) -> StartPose:
+        for k in ("x_m", "y_m", "yaw_rad"):
+            if not math.isfinite(getattr(self, k)):
+                raise ValueError(f"{k} must be finite, got {getattr(self, k)}")
+        return self
+
+    def as_tuple(self) -> tuple[float, float, float]:
+        return (self.x_m, self.y_m, self.yaw_rad)
+
+
+class RobotSection(RobotConfig):  # type: ignore[misc,valid-type]
+    """``sim.robot.RobotConfig`` plus ``start``; ``robot_config()`` gives the plain config."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    start: StartPose | None = Field(
+        None,
+        description="start pose; required for fixed layouts, None = first free spot near the "
+        "south-west corner for random ones",
+    )
+
+    def robot_config(self) -> RobotConfig:
+        return RobotConfig(**{k: v for k, v in self if k != "start"})
+
+
+# ---- mission --------------------------------------------------------------------------------
+
+
+class MissionConfig(_Model):
+    """When a run ends and what counts as reaching the source."""
+
+    time_budget_s: float = Field(600.0, gt=0, description="simulated mission time budget [s]")
+    goal_radius_m: float = Field(2.0, gt=0, description="the source counts as reached within this 2-D distance [m]")
+    stop_at_source: bool = Field(
+        False,
+        description="end the run once the source is reached; off by default because the paper's "
+        "metrics (max and cumulative SNR until t) run over the whole budget",
+    )
+    stop_on_fall: bool = Field(True, description="end the run when the robot falls (legged base)")
+
+
+# ---- scenario -------------------------------------------------------------------------------
+
+
+class Scenario(_Model):
+    """A complete, runnable experiment. Build it with ``scenarios.loader.load_scenario``."""
+
+    name: str = Field("scenario", description="scenario name (run folders and reports use it)")
+    description: str = Field("", description="one or two lines on what the scenario tests")
+    seed: int = Field(0, ge=0, description="master seed: env, sensors and agent seeds derive from it")
+    layout: LayoutSpec = Field(default_factory=Layout, description="inline layout or {random: {seed, size_m}}")
+    radio: RadioConfig = Field(default_factory=RadioConfig, description="radio model and transmitter (sim.radio)")
+    robot: RobotSection = Field(default_factory=RobotSection, description="robot config and start pose (sim.robot)")
+    env: EnvConfig = Field(default_factory=EnvConfig, description="environment rates and sensors (sim.env)")
+    mission: MissionConfig = Field(default_factory=MissionConfig, description="time budget and stop rules")
+    seeker: SeekerConfig = Field(default_factory=SeekerConfig, description="belief model, planner, parameters")
+
+    @model_validator(mode="after")
+    def _check_against_layout(self) -> Scenario:
+        layout = resolve_layout(self.layout)
+        fx, fy = layout.footprint.size_x_m, layout.footprint.size_y_m
+        start = self.robot.start
+        if start is None:
+            if isinstance(self.layout, Layout):
+                raise ValueError("robot.start: required for an inline layout (x_m, y_m, yaw_rad)")
+        else:
+            _check_start(layout, self.robot, start)
+        tx = transmitter_position(self.radio)
+        if tx is not None:
+            x, y = float(tx[0]), float(tx[1])
+            if not (0.0 <= x <= fx and 0.0 <= y <= fy):
+                raise ValueError(
+                    f"radio.transmitter.position_m: ({x}, {y}) m lies outside the footprint {fx} x {fy} m"
+                )
+        return self
+
+    # ---- derived views ----------------------------------------------------------------------
+    def resolved_layout(self) -> Layout:
+        """The concrete layout (inline or drawn by the generator)."""
+        return resolve_layout(self.layout)
+
+    def start_pose(self) -> tuple[float, float, float]:
+        """(x [m], y [m], yaw [rad]): the configured start, or the automatic one for random layouts."""
+        if self.robot.start is not None:
+            return self.robot.start.as_tuple()
+        return _auto_start(self.resolved_layout(), _clearance_m(self.robot))
+
+    def with_updates(self, **sections: Any) -> Scenario:
+        """A validated copy with top-level sections replaced (dicts are merged into the section)."""
+        data = self.model_dump(mode="python")
+        for k, v in sections.items():
+            if k not in type(self).model_fields:
+                raise ValueError(f"unknown scenario section {k!r}")
+            if isinstance(v, dict) and isinstance(data.get(k), dict):
+                data[k] = {**data[k], **v}
+            else:
+                data[k] = v
+        return type(self).model_validate(data)
+
+
+def transmitter_position(radio: Any) -> tuple[float, ...] | None:
+    """The transmitter's world position from a radio config, whatever the part names it."""
+    for path in (("transmitter", "position_m"), ("transmitter_m",), ("tx_position_m",), ("transmitter", "xyz_m")):
+        obj: Any = radio
+        for p in path:
+            obj = getattr(obj, p, None)
+            if obj is None:
+                break
+        if obj is not None:
+            return tuple(float(v) for v in obj)
+    return None
+
+
+def _clearance_m(robot: Any) -> float:
+    from sim.garage import robot_radius_m
+
+    return float(robot_radius_m(robot))
+
+
+def _check_start(layout: Layout, robot: Any, start: StartPose) -> None:
+    fx, fy = layout.footprint.size_x_m, layout.footprint.size_y_m
+    x, y = start.x_m, start.y_m
+    if not (0.0 < x < fx and 0.0 < y < fy):
+        raise ValueError(f"robot.start: ({x}, {y}) m lies outside the footprint {fx} x {fy} m")
+    r = _clearance_m(robot)
+    if not layout.is_free(x, y, r):
+        hit = _blocking_solid(layout, x, y, r)
+        raise ValueError(
+            f"robot.start: ({x}, {y}) m is not free: a disc of radius {r} m there overlaps {hit}"
+        )
+
+
+def _blocking_solid(layout: Layout, x: float, y: float, r: float) -> str:
+    from shapely.geometry import Point, Polygon
+
+    disc = Point(x, y).buffer(max(r, 1e-6))
+    for s in layout.solids():
+        if s.blocks_motion and Polygon(s.footprint_polygon()).intersects(disc):
+            return f"{s.kind} {s.name}"
+    return "the outer walls"
+
+
+def _auto_start(layout: Layout, radius_m: float) -> tuple[float, float, float]:
+    """First free point on a 0.5 m scan from the south-west corner (deterministic)."""
+    fx, fy = layout.footprint.size_x_m, layout.footprint.size_y_m
+    step = 0.5
+    n = int(max(fx, fy) / step)
+    for k in range(2, 2 * n):  # diagonals x + y = k * step, nearest the corner first
+        for i in range(k + 1):
+            x, y = (i + 0.5) * step, (k - i + 0.5) * step
+            if x < fx and y < fy and layout.is_free(x, y, radius_m):
+                return (x, y, 0.0)
+    raise ValueError(f"layout {layout.name!r}: no free start pose for a robot of radius {radius_m} m")
