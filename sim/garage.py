@@ -30,8 +30,8 @@ from sim.materials import get_material
 PHYSICS_TIMESTEP_S = 0.002  # default physics step [s]
 ARENA_GEOM_GROUP = 0  # visible solids
 HIDDEN_GEOM_GROUP = 3  # ceiling and floor slab: not drawn by default visual options
-ARENA_CONTYPE = 1
-ARENA_CONAFFINITY = 1
+ARENA_CONTYPE = getattr(C, "ARENA_CONTYPE", 1)  # robot geoms: contype 2, conaffinity 1 (models/spot.xml)
+ARENA_CONAFFINITY = getattr(C, "ARENA_CONAFFINITY", 1)
 DEFAULT_ROBOT_RADIUS_M = 0.6  # clearance disc for start poses when the robot config names none
 _TOPDOWN_FOVY_DEG = 45.0
 
