@@ -1,0 +1,80 @@
+"""Radio benchmark: ground-truth map time (split by path type) and one sensor sample time."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from sim.layout import CarRow, Layout, Opening, OuterWalls, PillarGrid, Wall
+from sim.radio.config import RadioConfig, ShadowingConfig, TransmitterConfig
+from sim.radio.field import compute_snr_map
+from sim.radio.sensor import SnrSensor
+
+
+def bench_layout(size_m: tuple[float, float] = (60.0, 40.0)) -> Layout:
+    """A representative garage: pillar grid, two car rows along the long walls, a middle car row,
+    an interior wall with a door and a ramp-side wall; scaled to ``size_m``."""
+    sx, sy = float(size_m[0]), float(size_m[1])
+    nx, ny = max(1, int((sx - 6.0) // 8.0)), max(1, int((sy - 10.0) // 8.0))
+    n_cars = max(0, int((sx - 10.0) // 2.6))
+    return Layout(
+        name="bench_garage",
+        outer_walls=OuterWalls(openings={"south": [Opening(center_m=sx - 6.0, width_m=5.0)]}),
+        footprint={"size_x_m": sx, "size_y_m": sy},
+        pillars=[PillarGrid(origin_m=(7.0, 9.0), spacing_m=(8.0, 8.0), count=(nx, ny))],
+        car_rows=[
+            CarRow(start_m=(5.0, 3.0), count=n_cars, spacing_m=2.6, yaw_deg=90.0, skip=[3, 9]),
+            CarRow(start_m=(5.0, sy - 3.0), count=n_cars, spacing_m=2.6, yaw_deg=90.0, skip=[5]),
+            CarRow(start_m=(9.5, sy / 2 + 1.3), count=max(0, n_cars - 4), spacing_m=2.6, yaw_deg=90.0, skip=[7, 8]),
+        ],
+        walls=[
+            Wall(start_m=(sx / 3, sy * 0.62), end_m=(sx / 3, sy - 6.0), openings=[Opening(center_m=2.0, width_m=1.2)]),
+            Wall(start_m=(sx * 0.75, 6.0), end_m=(sx * 0.75, sy * 0.4), thickness_m=0.3),
+        ],
+    )
+
+
+def run_radio_bench(size_m: tuple[float, float] = (60.0, 40.0), resolution_m: float = 0.25, seed: int = 0) -> dict:
+    """Time the ground-truth map (no cache) with reflections and a sensor sample (median, us).
+
+    Returns ``map_s``, ``sample_us`` and the per-path-type split (``los_s``, ``reflection_s``,
+    ``inside_s``), with the grid size, number of solids and reflection paths."""
+    layout = bench_layout(size_m)
+    sx, sy = layout.footprint.size_x_m, layout.footprint.size_y_m
+    config = RadioConfig(
+        transmitter=TransmitterConfig(position_m=(sx * 0.55, sy * 0.3, 1.0)),
+        map_resolution_m=resolution_m,
+        shadowing=ShadowingConfig(seed=seed),
+    )
+    t0 = time.perf_counter()
+    snr_map = compute_snr_map(layout, config)
+    map_s = time.perf_counter() - t0
+    sensor = SnrSensor(snr_map, config, seed=seed, inside_policy="nan")
+    rng = np.random.default_rng(seed)
+    pts = np.column_stack([rng.uniform(1.0, sx - 1.0, 5000), rng.uniform(1.0, sy - 1.0, 5000), np.full(5000, 0.8)])
+    pts_list = [p for p in pts]  # numpy rows, as the environment passes them
+    times = []
+    clock = time.perf_counter_ns
+    for i, p in enumerate(pts_list):
+        t = clock()
+        sensor.sample(p, 0.1 * i)
+        times.append(clock() - t)
+    tim = snr_map.info["timings_s"]
+    finite = snr_map.snr_db[np.isfinite(snr_map.snr_db)]
+    return {
+        "map_s": map_s,
+        "sample_us": float(np.median(times)) / 1e3,
+        "sample_p99_us": float(np.percentile(times, 99)) / 1e3,
+        "los_s": tim["los_s"],
+        "reflection_s": tim["reflection_s"],
+        "inside_s": tim["inside_s"],
+        "grid_nodes": int(snr_map.snr_db.size),
+        "grid_shape": list(snr_map.shape),
+        "n_solids": len(layout.solids()),
+        "n_reflection_paths": int(snr_map.info["n_reflection_paths"]),
+        "snr_db_range": [float(finite.min()), float(finite.max())] if finite.size else [math.nan, math.nan],
+        "size_m": [sx, sy],
+        "resolution_m": resolution_m,
+    }

@@ -1,0 +1,237 @@
+"""Path solver in sionna-rt style: ``PathSolver()(scene, tx, rx, points, los=, reflection=, penetration=)``.
+
+Paths: the direct path (Friis + slab penetration per crossed solid) and first-order specular
+reflections by the image method off every box face (Fresnel half-space loss, each leg paying its own
+penetration). Path powers add incoherently. The result's properties derive from each other:
+path gain per type [dB] -> total path gain -> received power [dBm] -> SNR [dB].
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sim.radio.config import RadioConfigError, ReceiverConfig, TransmitterConfig
+from sim.radio.em import free_space_path_loss_db, fresnel_reflection_loss_db
+from sim.radio.scene import RadioScene
+
+NO_PATH_DB = -250.0  # path gain reported where no path reaches the point (all blocked) [dB]
+_SIDE_EPS_M = 1e-6  # a point this close to a face plane is not in front of it
+_CHUNK = 16384  # receivers per reflection batch (bounds memory)
+
+
+@dataclass(frozen=True)
+class Paths:
+    """Solver output for N receivers. NaN exactly where ``inside_solid`` is True.
+
+    ``gain_db_by_type``: 'los' [N] (direct path) and 'reflection' [N] (incoherent sum of first-order
+    reflections), each >= NO_PATH_DB outside solids; ``timings_s`` splits the solve time by path type."""
+
+    gain_db_by_type: dict[str, np.ndarray]
+    inside_solid: np.ndarray  # [N] bool
+    transmitter: TransmitterConfig
+    receiver: ReceiverConfig
+    timings_s: dict[str, float] = field(default_factory=dict)
+    n_reflection_paths: int = 0
+
+    @property
+    def path_gain_db(self) -> np.ndarray:
+        """Incoherent total of all path types [dB] # [N]."""
+        lin = sum(10.0 ** (g / 10.0) for g in self.gain_db_by_type.values())
+        with np.errstate(divide="ignore"):
+            total = 10.0 * np.log10(lin)
+        return np.where(self.inside_solid, np.nan, np.maximum(total, NO_PATH_DB))
+
+    @property
+    def received_power_dbm(self) -> np.ndarray:
+        """P_tx + G_tx + G_rx + path gain [dBm] # [N]."""
+        t, r = self.transmitter, self.receiver
+        return t.tx_power_dbm + t.antenna_gain_dbi + r.antenna_gain_dbi + self.path_gain_db
+
+    @property
+    def noise_floor_dbm(self) -> float:
+        return self.receiver.noise_floor_dbm
+
+    @property
+    def snr_db(self) -> np.ndarray:
+        """Noise-free SNR received power - (kTB + NF) [dB] # [N] (no sensitivity floor applied)."""
+        return self.received_power_dbm - self.noise_floor_dbm
+
+
+def check_transmitter(scene: RadioScene, transmitter: TransmitterConfig) -> np.ndarray:
+    """The transmitter position # [3]; raises ``RadioConfigError`` outside the footprint or inside a solid."""
+    if abs(transmitter.frequency_hz - scene.frequency_hz) > 1e-6 * scene.frequency_hz:
+        raise RadioConfigError(
+            f"transmitter.frequency_hz={transmitter.frequency_hz} differs from the scene's {scene.frequency_hz} Hz"
+        )
+    tx = np.asarray(transmitter.position_m, dtype=float)
+    if scene.bounds_m is not None:
+        x0, y0, x1, y1 = scene.bounds_m
+        if not (x0 <= tx[0] <= x1 and y0 <= tx[1] <= y1):
+            raise RadioConfigError(
+                f"transmitter.position_m={tuple(transmitter.position_m)} lies outside the footprint "
+                f"[{x0}, {x1}] x [{y0}, {y1}] m"
+            )
+    i = scene.box_containing(tx)
+    if i is not None:
+        s = scene.solids[i]
+        raise RadioConfigError(
+            f"transmitter.position_m={tuple(transmitter.position_m)} lies inside solid {s.name!r} ({s.kind}, {s.material})"
+        )
+    return tx
+
+
+def check_points(points_m) -> np.ndarray:
+    """Receiver points as a float array # [N, 3]; raises ``RadioConfigError`` on bad shape or non-finite values."""
+    p = np.asarray(points_m, dtype=float)
+    if p.ndim == 1 and p.shape == (3,):
+        p = p[None]
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise RadioConfigError(f"points_m must have shape [N, 3], got {p.shape}")
+    bad = ~np.all(np.isfinite(p), axis=1)
+    if bad.any():
+        i = int(np.nonzero(bad)[0][0])
+        raise RadioConfigError(f"points_m[{i}] = {p[i].tolist()} is not finite ({int(bad.sum())} bad rows)")
+    return p
+
+
+class PathSolver:
+    """Computes the noise-free field; stateless, so one instance serves any scene.
+
+    ``polarization`` ('average' | 'te' | 'tm') and ``penetration_cap_db`` follow ``RadioConfig``;
+    ``method`` picks the crossing backend ('embree' or the reference 'numpy')."""
+
+    def __init__(self, polarization: str = "average", penetration_cap_db: float = 80.0, method: str = "embree"):
+        if polarization not in ("average", "te", "tm"):
+            raise RadioConfigError(f"polarization must be 'average', 'te' or 'tm', got {polarization!r}")
+        if not penetration_cap_db > 0:
+            raise RadioConfigError(f"penetration_cap_db must be positive, got {penetration_cap_db!r}")
+        self.polarization = polarization
+        self.penetration_cap_db = float(penetration_cap_db)
+        self.method = method
+
+    def __call__(
+        self,
+        scene: RadioScene,
+        transmitter: TransmitterConfig,
+        receiver: ReceiverConfig,
+        points_m: np.ndarray,
+        *,
+        los: bool = True,
+        reflection: bool = True,
+        penetration: bool = True,
+    ) -> Paths:
+        """Paths from ``transmitter`` to receivers at ``points_m`` # [N, 3]."""
+        tx = check_transmitter(scene, transmitter)
+        p = check_points(points_m)
+        n = len(p)
+        timings: dict[str, float] = {}
+        t0 = time.perf_counter()
+        inside = scene.inside_solid(p)
+        timings["inside_s"] = time.perf_counter() - t0
+        valid = np.nonzero(~inside)[0]
+        gains: dict[str, np.ndarray] = {}
+        t0 = time.perf_counter()
+        if los:
+            g = np.full(n, np.nan)
+            g[valid] = self._direct(scene, tx, p[valid], penetration)
+            gains["los"] = g
+        timings["los_s"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        n_refl = 0
+        if reflection:
+            g = np.full(n, np.nan)
+            out = np.empty(len(valid))
+            for s in range(0, len(valid), _CHUNK):
+                idx = valid[s : s + _CHUNK]
+                out[s : s + _CHUNK], k = self._reflections(scene, tx, p[idx], penetration)
+                n_refl += k
+            g[valid] = out
+            gains["reflection"] = g
+        timings["reflection_s"] = time.perf_counter() - t0
+        return Paths(gains, inside, transmitter, receiver, timings, n_refl)
+
+    # ---- path types ----------------------------------------------------------------------------
+    def _direct(self, scene: RadioScene, tx: np.ndarray, rx: np.ndarray, penetration: bool) -> np.ndarray:
+        d = np.linalg.norm(rx - tx, axis=1)
+        g = -free_space_path_loss_db(np.maximum(d, 1e-3), scene.frequency_hz)
+        loss, crossed = scene.penetration_loss_db(
+            np.broadcast_to(tx, rx.shape), rx, self.polarization, self.penetration_cap_db, self.method
+        )
+        g = g - loss if penetration else np.where(crossed, NO_PATH_DB, g)
+        return np.maximum(g, NO_PATH_DB)
+
+    def _reflections(self, scene: RadioScene, tx: np.ndarray, rx: np.ndarray, penetration: bool) -> tuple[np.ndarray, int]:
+        """Incoherent sum of first-order reflections at ``rx`` # [n, 3] -> ([n] dB, number of paths)."""
+        n = len(rx)
+        if scene.n_boxes == 0 or n == 0:
+            return np.full(n, NO_PATH_DB), 0
+        fc = _reflector_faces(scene, tx)
+        pts, idx, refl_pts, img_d, cos_i, face_box = [], [], [], [], [], []
+        for f in range(len(fc["center"])):
+            c, nrm = fc["center"][f], fc["normal"][f]
+            h_tx = fc["h_tx"][f]
+            h_rx = (rx - c) @ nrm  # [n]
+            ok = np.nonzero(h_rx > _SIDE_EPS_M)[0]
+            if ok.size == 0:
+                continue
+            img = tx - 2.0 * h_tx * nrm
+            r = rx[ok]
+            t = h_tx / (h_tx + h_rx[ok])
+            q = img + t[:, None] * (r - img)  # specular point on the face plane # [k, 3]
+            loc = q - c
+            inside_face = (np.abs(loc @ fc["u"][f]) <= fc["hu"][f]) & (np.abs(loc @ fc["v"][f]) <= fc["hv"][f])
+            if not inside_face.any():
+                continue
+            ok, q, r = ok[inside_face], q[inside_face], r[inside_face]
+            dist = np.linalg.norm(r - img, axis=1)  # unfolded path length
+            leg = np.linalg.norm(r - q, axis=1)
+            idx.append(ok)
+            refl_pts.append(q)
+            pts.append(r)
+            img_d.append(dist)
+            cos_i.append(h_rx[ok] / np.maximum(leg, 1e-12))
+            face_box.append(np.full(ok.size, fc["box"][f]))
+        if not idx:
+            return np.full(n, NO_PATH_DB), 0
+        idx = np.concatenate(idx)
+        q = np.concatenate(refl_pts)
+        r = np.concatenate(pts)
+        dist = np.concatenate(img_d)
+        cos_i = np.concatenate(cos_i)
+        box = np.concatenate(face_box)
+        g = -free_space_path_loss_db(np.maximum(dist, 1e-3), scene.frequency_hz)
+        refl_loss = np.zeros(len(idx))
+        diel = ~scene.conductor[box]
+        refl_loss[diel] = fresnel_reflection_loss_db(scene.eta[box[diel]], cos_i[diel], self.polarization)
+        g -= refl_loss
+        # Both legs start on the reflecting face and run into its front half-space.
+        starts = np.concatenate([q, q])
+        ends = np.concatenate([np.broadcast_to(tx, q.shape), r])
+        loss, crossed = scene.penetration_loss_db(starts, ends, self.polarization, self.penetration_cap_db, self.method)
+        k = len(idx)
+        if penetration:
+            g -= np.minimum(loss[:k] + loss[k:], self.penetration_cap_db)
+        else:
+            g = np.where(crossed[:k] | crossed[k:], -np.inf, g)
+        power = np.bincount(idx, weights=10.0 ** (g / 10.0), minlength=n)
+        with np.errstate(divide="ignore"):
+            total = 10.0 * np.log10(power)
+        return np.maximum(total, NO_PATH_DB), k
+
+
+def _reflector_faces(scene: RadioScene, tx: np.ndarray) -> dict[str, np.ndarray]:
+    """Faces that can reflect the transmitter: it is in front of them, and the face is not buried in
+    another box (a wall's end against the outer wall); floor and ceiling are always kept."""
+    fc = scene.faces()
+    h_tx = np.einsum("ij,ij->i", tx - fc["center"], fc["normal"])
+    keep = h_tx > _SIDE_EPS_M
+    probe = fc["center"] + 1e-3 * fc["normal"]
+    kinds = np.array([scene.solids[b].kind for b in fc["box"]])
+    buried = scene.inside_solid(probe) & ~np.isin(kinds, ("floor", "ceiling"))
+    keep &= ~buried
+    out = {k: v[keep] for k, v in fc.items()}
+    out["h_tx"] = h_tx[keep]
+    return out
