@@ -1,0 +1,325 @@
+"""The Seeker agent: sensor readings in, body-frame velocity commands out.
+
+Each ``act`` integrates the lidar scan into the world belief, adds a fresh finite SNR sample to the
+signal belief, (re)plans at ``planner.replan_hz`` and on events (plan finished, plan blocked by a
+newly seen obstacle, stuck), and follows the active plan. Compute time counts: a plan computed at
+sim time t becomes active at t + wall_time * cpu_factor (``latency="measured"``); meanwhile the
+robot follows the previous plan, and no new plan starts before that. With measured latency, runs
+are reproducible only up to timing jitter; ``latency="zero"`` activates plans at once and makes
+runs exactly deterministic for a given seed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from seeker.belief.base import BeliefInputError, SignalModel, SnrScale
+from seeker.planner.base import Plan, PlanContext, PlannerConfig
+from seeker.planner.follower import FollowerConfig, PathFollower, VelocityLimits
+from seeker.planner.planners import make_planner
+from seeker.readings import Readings
+from seeker.world.belief import WorldBelief, WorldConfig
+
+
+class SeekerConfig(BaseModel):
+    """Everything the seeker needs: signal model, planner, world belief, follower, SNR scale."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    model: str = Field("fg", description="signal belief model name for seeker.belief.make_model (fg, gp, gp_limited)")
+    model_params: dict[str, Any] = Field(default_factory=dict, description="keyword parameters of the model")
+    planner: str = Field("hierarchical", description="planner name: hierarchical, greedy, frontier, lawnmower")
+    planner_params: PlannerConfig = Field(default_factory=PlannerConfig, description="planner parameters")
+    world: WorldConfig = Field(default_factory=WorldConfig, description="world (traversability) belief parameters")
+    follower: FollowerConfig = Field(default_factory=FollowerConfig, description="path follower parameters")
+    snr_min_db: float = Field(-10.0, description="SNR mapped to model value 0 [dB]")
+    snr_max_db: float = Field(40.0, description="SNR mapped to model value 1 [dB]")
+    stuck_time_s: float = Field(4.0, gt=0, description="no progress for this long while commanding motion = stuck [s]")
+    stuck_distance_m: float = Field(0.3, gt=0, description="progress below this distance over stuck_time_s counts as none [m]")
+    backoff_time_s: float = Field(1.5, ge=0, description="back off for this long after getting stuck [s]")
+    backoff_speed_mps: float = Field(0.3, gt=0, description="back-off speed [m/s]")
+    incumbent_places: int = Field(20, ge=1, description="measured places (highest SNR) used for the EI incumbent")
+    gradient_window_m: float = Field(6.0, gt=0, description="radius of recent measurements used to fit the SNR gradient [m]")
+
+
+def _as_limits(limits: Any) -> VelocityLimits:
+    """VelocityLimits from ours, an object with ``forward_m_s``... attributes (sim.robot's), a
+    mapping with those keys, or a (forward, backward, lateral, yaw) sequence."""
+    if isinstance(limits, VelocityLimits):
+        return limits
+    if limits is None:
+        return VelocityLimits()
+    keys = ("forward_m_s", "backward_m_s", "lateral_m_s", "yaw_rad_s")
+    if isinstance(limits, Mapping):
+        return VelocityLimits(**{k: float(limits[k]) for k in keys if k in limits})
+    if all(hasattr(limits, k) for k in keys):
+        return VelocityLimits(**{k: float(getattr(limits, k)) for k in keys})
+    if isinstance(limits, Sequence) and len(limits) == 4:
+        return VelocityLimits(**dict(zip(keys, map(float, limits), strict=True)))
+    raise ValueError(f"limits: cannot read velocity limits from {limits!r}; give {keys}")
+
+
+class Seeker:
+    """The agent. ``reset(readings)`` then ``act(readings) -> [vx, vy, yaw_rate]`` each control step."""
+
+    def __init__(self, config: SeekerConfig | None = None, limits: Any = None, seed: int | np.random.Generator = 0, model: SignalModel | None = None):
+        """``model`` overrides ``config.model`` (tests, or a caller-built model)."""
+        self.config = config or SeekerConfig()
+        self.limits = _as_limits(limits)
+        self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        self.scale = SnrScale(self.config.snr_min_db, self.config.snr_max_db)
+        self._model_override = model
+        self.model: SignalModel | None = None
+        self.world: WorldBelief | None = None
+        self.planner = make_planner(self.config.planner, self.config.planner_params)
+        self.follower = PathFollower(self.config.follower, self.limits)
+
+    # ---- lifecycle ------------------------------------------------------------------------------
+    def reset(self, readings: Readings | Mapping) -> None:
+        """Start a mission at the current readings (new model, map centred on the pose)."""
+        r = readings if isinstance(readings, Readings) else Readings.from_observation(readings)
+        if self._model_override is not None:
+            self.model = self._model_override
+        else:
+            from seeker.belief import make_model  # D's package; imported late so tests can stub it
+
+            self.model = make_model(self.config.model, **self.config.model_params)
+        self.world = WorldBelief(self.config.world, r.pose[:2])
+        self.planner = make_planner(self.config.planner, self.config.planner_params)
+        self.follower = PathFollower(self.config.follower, self.limits)
+        self.t0 = r.time_s
+        self.active: Plan | None = None
+        self.pending: Plan | None = None
+        self.pending_at_s = -math.inf
+        self.busy_until_s = -math.inf
+        self.last_plan_s = -math.inf
+        self.counters = {"snr_skipped": 0, "snr_used": 0, "lidar_dropouts": 0, "lidar_invalid_rays": 0, "scans": 0,
+                         "plans": 0, "replans_event": 0, "stuck": 0, "blocked": 0, "no_plan": 0}
+        self.model_time_s = 0.0
+        self.planner_time_s = 0.0
+        self.last_plan_wall_s = 0.0
+        self._meas_xy: list[np.ndarray] = []
+        self._meas_v: list[float] = []
+        self._hist: deque = deque()
+        self._cmd_hist: deque = deque()
+        self._backoff_until = -math.inf
+        self._backoff_dir = np.zeros(2)
+        self._obstacles_body = np.zeros((0, 2))
+        self._last_cmd = np.zeros(3)
+        self._ingest(r)
+
+    # ---- sensing --------------------------------------------------------------------------------
+    def _ingest(self, r: Readings) -> None:
+        if r.lidar_fresh:
+            finite = np.isfinite(r.lidar_ranges_m)
+            if r.lidar_ranges_m.size == 0 or not np.any(finite):
+                self.counters["lidar_dropouts"] += 1
+            else:
+                self.counters["scans"] += 1
+                self.world.integrate(r.pose, r.lidar_ranges_m, r.lidar_hit, r.lidar_directions)
+                self.counters["lidar_invalid_rays"] = self.world.grid.n_invalid_rays
+                use = finite & r.lidar_hit & (np.abs(r.lidar_directions[:, 2]) < 0.26)
+                self._obstacles_body = r.lidar_directions[use, :2] * r.lidar_ranges_m[use, None]
+        if r.snr_fresh:
+            if not math.isfinite(r.snr_db):
+                self.counters["snr_skipped"] += 1
+            else:
+                v = float(self.scale.to_model(r.snr_db))
+                t = time.perf_counter()
+                try:
+                    self.model.add_measurement(np.asarray(r.pose[:2], dtype=float), v, float(r.time_s))
+                    self.counters["snr_used"] += 1
+                    self._meas_xy.append(np.asarray(r.pose[:2], dtype=float).copy())
+                    self._meas_v.append(v)
+                except BeliefInputError:
+                    self.counters["snr_skipped"] += 1
+                self.model_time_s += time.perf_counter() - t
+
+    # ---- planning helpers -----------------------------------------------------------------------
+    def _incumbent(self) -> float:
+        if not self._meas_v:
+            return -math.inf
+        v = np.asarray(self._meas_v)
+        k = self.config.incumbent_places
+        idx = np.argsort(-v)[:k]
+        p = self.model.predict(np.asarray(self._meas_xy)[idx])
+        return float(np.max(p.mean))
+
+    def _gradient(self, xy: np.ndarray) -> np.ndarray | None:
+        """Least-squares plane fit of recent measurements within ``gradient_window_m``: [2] slope."""
+        if len(self._meas_v) < 8:
+            return None
+        P = np.asarray(self._meas_xy[-400:])
+        v = np.asarray(self._meas_v[-400:])
+        near = np.linalg.norm(P - xy, axis=1) < self.config.gradient_window_m
+        if near.sum() < 8:
+            return None
+        A = np.column_stack([P[near] - xy, np.ones(near.sum())])
+        if np.linalg.matrix_rank(A) < 3:
+            return None
+        coef, *_ = np.linalg.lstsq(A, v[near], rcond=None)
+        return coef[:2]
+
+    def _replan(self, r: Readings) -> None:
+        cfg = self.config.planner_params
+        t_wall = time.perf_counter()
+        local = self.world.local_roadmap(r.pose[:2])
+        self.model.set_local_roadmap(local)
+        ctx = PlanContext(
+            time_s=r.time_s, pose=np.asarray(r.pose, dtype=float), world=self.world, model=self.model, local=local,
+            incumbent=self._incumbent(), time_remaining_s=max(cfg.time_budget_s - (r.time_s - self.t0), 0.0),
+            rng=self.rng, gradient=self._gradient(r.pose[:2]) if cfg.gradient_weight > 0 else None,
+            active_policy=self.active.policy if self.active is not None else None,
+        )
+        plan = self.planner.plan(ctx)
+        wall = time.perf_counter() - t_wall
+        self.last_plan_wall_s = wall
+        self.planner_time_s += wall
+        self.counters["plans"] += 1
+        self.last_plan_s = r.time_s
+        self._last_local = local
+        if plan is None:
+            self.counters["no_plan"] += 1
+        delay = 0.0 if cfg.latency == "zero" else wall * cfg.cpu_factor
+        self.pending, self.pending_at_s = plan, r.time_s + delay
+        self.busy_until_s = r.time_s + delay
+        if delay <= 0.0:
+            self._activate()
+
+    def _activate(self) -> None:
+        self.active, self.pending = self.pending, None
+        self.follower.set_path(self.active.waypoints_m if self.active is not None else np.zeros((0, 2)))
+
+    def _plan_blocked(self, xy: np.ndarray) -> bool:
+        """The next few metres of the active path cross a (newly seen) obstacle margin."""
+        p = self.follower.path
+        if self.active is None or len(p) < 2:
+            return False
+        s0 = self.follower._progress_s
+        pts = np.array([self.follower._point_at(s0 + d) for d in np.arange(0.0, 4.0, 0.5)])
+        pts = np.vstack([xy[None], pts])
+        clear = self.world.grid.segment_clear(pts[:-1], pts[1:], skip_start_m=0.0)
+        # the robot itself may stand in the margin: ignore the first robot radius
+        d_from_robot = np.linalg.norm(pts[1:] - xy, axis=1)
+        return bool(np.any(~clear & (d_from_robot > self.config.world.grid.robot_radius_m + 0.3)))
+
+    def _stuck(self, t: float, xy: np.ndarray) -> bool:
+        cfg = self.config
+        self._hist.append((t, xy.copy(), float(np.linalg.norm(self._last_cmd[:2]))))
+        while self._hist and self._hist[0][0] < t - cfg.stuck_time_s:
+            self._hist.popleft()
+        if len(self._hist) < 3 or t - self._hist[0][0] < 0.9 * cfg.stuck_time_s:
+            return False
+        moving = np.mean([c > 0.1 for _, _, c in self._hist]) > 0.7
+        spread = max(np.linalg.norm(p - self._hist[0][1]) for _, p, _ in self._hist)
+        return bool(moving and spread < cfg.stuck_distance_m)
+
+    # ---- control --------------------------------------------------------------------------------
+    def act(self, readings: Readings | Mapping) -> np.ndarray:
+        """Body-frame command [vx m/s, vy m/s, yaw_rate rad/s] for this control step."""
+        if self.world is None:
+            raise RuntimeError("Seeker.act called before reset")
+        r = readings if isinstance(readings, Readings) else Readings.from_observation(readings)
+        t, xy = float(r.time_s), np.asarray(r.pose[:2], dtype=float)
+        cfg = self.config.planner_params
+        self._ingest(r)
+        if self.pending is not None and t >= self.pending_at_s:
+            self._activate()
+        # back-off after getting stuck
+        if t < self._backoff_until:
+            return self._emit(self._backoff_cmd(r))
+        if self._stuck(t, xy):
+            self.counters["stuck"] += 1
+            target = self.active.targets_m[-1] if self.active is not None and len(self.active.targets_m) else xy
+            self.world.roadmap.block_near(target)
+            self._backoff_until = t + self.config.backoff_time_s
+            self._backoff_dir = self._away_direction(r)
+            self._hist.clear()
+            self.active = None
+            self.follower.set_path(np.zeros((0, 2)))
+            self.busy_until_s = -math.inf
+            return self._emit(self._backoff_cmd(r))
+        idle = t >= self.busy_until_s
+        due = t - self.last_plan_s >= 1.0 / cfg.replan_hz
+        event = False
+        if idle and not due and t - self.last_plan_s >= cfg.min_replan_interval_s:
+            if self.active is None or self.follower.remaining_m < cfg.goal_reached_m:
+                event = True
+            elif self._plan_blocked(xy):
+                self.counters["blocked"] += 1
+                event = True
+        if idle and (due or event):
+            self.counters["replans_event"] += int(event and not due)
+            self._replan(r)
+        cmd, _reached = self.follower.command(r.pose, self._obstacles_body)
+        if self.active is None and not np.any(cmd):
+            cmd = np.array([0.0, 0.0, 0.5 * self.limits.yaw_rad_s])  # look around while waiting for a plan
+        return self._emit(cmd)
+
+    def _away_direction(self, r: Readings) -> np.ndarray:
+        pts = self._obstacles_body
+        if len(pts) == 0:
+            return np.array([-1.0, 0.0])
+        near = pts[np.linalg.norm(pts, axis=1) < 1.5]
+        if len(near) == 0:
+            near = pts[[np.argmin(np.linalg.norm(pts, axis=1))]]
+        w = near / np.maximum(np.linalg.norm(near, axis=1, keepdims=True), 1e-6) ** 2
+        d = -w.sum(axis=0)
+        n = np.linalg.norm(d)
+        return d / n if n > 1e-9 else np.array([-1.0, 0.0])
+
+    def _backoff_cmd(self, r: Readings) -> np.ndarray:
+        v = self.config.backoff_speed_mps * self._backoff_dir
+        v[0] = np.clip(v[0], -self.limits.backward_m_s, self.limits.forward_m_s)
+        v[1] = np.clip(v[1], -self.limits.lateral_m_s, self.limits.lateral_m_s)
+        v = self.follower._safe(v, self._obstacles_body)
+        return np.array([v[0], v[1], 0.0])
+
+    def _emit(self, cmd: np.ndarray) -> np.ndarray:
+        lim = self.limits
+        out = np.array([
+            np.clip(cmd[0], -lim.backward_m_s, lim.forward_m_s),
+            np.clip(cmd[1], -lim.lateral_m_s, lim.lateral_m_s),
+            np.clip(cmd[2], -lim.yaw_rad_s, lim.yaw_rad_s),
+        ])
+        self._last_cmd = out
+        return out
+
+    # ---- telemetry ------------------------------------------------------------------------------
+    def telemetry(self) -> dict:
+        """Plain dict for metrics and recordings (numpy arrays, floats, ints, strings)."""
+        active = self.active
+        local = getattr(self, "_last_local", None)
+        out = {
+            "policy": active.policy if active is not None else "none",
+            "plan_waypoints_m": active.waypoints_m.copy() if active is not None else np.zeros((0, 2)),  # [k, 2]
+            "plan_targets_m": active.targets_m.copy() if active is not None else np.zeros((0, 2)),
+            "plan_value": active.value if active is not None else 0.0,
+            "frontiers_m": self.world.roadmap.frontier_positions() if self.world is not None else np.zeros((0, 2)),  # [f, 2]
+            "model_time_s": self.model_time_s,
+            "planner_time_s": self.planner_time_s,
+            "last_plan_wall_s": self.last_plan_wall_s,
+            "n_measurements": self.counters["snr_used"],
+            "counters": dict(self.counters),
+        }
+        if local is not None and self.model is not None:
+            try:
+                p = self.model.predict_local()
+                out["local_nodes_m"] = local.positions_m.copy()  # [n, 2]
+                out["local_mean"] = self.scale.to_db(p.mean)  # [n] dB
+                out["local_var"] = self.scale.var_to_db2(p.var)  # [n] dB^2
+            except Exception:  # noqa: BLE001 - telemetry must never break control
+                pass
+        stats = getattr(self.model, "stats", None)
+        if stats is not None:
+            out["model_stats"] = {"n_measurements": stats.n_measurements, "n_nodes": stats.n_nodes, "solves": stats.solves,
+                                  "cache_hits": stats.cache_hits, "cache_misses": stats.cache_misses,
+                                  "predict_time_s": stats.predict_time_s, "update_time_s": stats.update_time_s}
+        return out

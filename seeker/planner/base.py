@@ -1,0 +1,68 @@
+"""Planner configuration, the planning context and the plan a planner returns."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from seeker.belief.base import LocalRoadmap, SignalModel
+from seeker.world.belief import WorldBelief
+
+
+class PlannerConfig(BaseModel):
+    """Parameters of the hierarchical planner, its baselines and the re-planning loop."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    beta: float = Field(3.0, ge=0, description="UCB weight on the variance: mu + beta * sigma^2 (paper: 3)")
+    gamma: float = Field(0.9, gt=0, le=1, description="local reward discount per lattice step")
+    horizon_steps: int = Field(8, ge=1, le=40, description="local receding horizon t_l in lattice steps")
+    beam_width: int = Field(8, ge=1, le=200, description="beam search width of the local tree search")
+    xi: float = Field(0.01, ge=0, description="EI exploration term (model units)")
+    front_loading_tau_s: float = Field(120.0, gt=0, description="front-loading F(t) = exp(-t / tau) [s]")
+    time_budget_s: float = Field(900.0, gt=0, description="mission time budget T [s]; frontiers beyond it are not planned")
+    max_frontiers: int = Field(12, ge=1, le=100, description="frontier candidates kept for the orienteering search")
+    selection_hysteresis: float = Field(0.15, ge=0, description="the other policy must beat the active one by this fraction")
+    replan_hz: float = Field(1.0, gt=0, le=20, description="periodic re-planning rate [Hz]")
+    min_replan_interval_s: float = Field(0.3, ge=0, description="event-triggered replans are at least this far apart [s]")
+    cpu_factor: float = Field(1.0, ge=0, description="planning wall time x cpu_factor = sim delay before a plan is active")
+    latency: Literal["measured", "zero"] = Field("measured", description="charge measured compute time, or none (deterministic)")
+    lawnmower_lane_spacing_m: float = Field(4.0, gt=0.2, description="lawnmower lane spacing [m]")
+    gradient_weight: float = Field(0.0, ge=0, description="extra local reward per metre of predicted climb along the fitted SNR gradient (model units); 0 disables")
+    goal_reached_m: float = Field(0.6, gt=0, description="a plan's end counts as reached within this distance [m]")
+
+
+@dataclass
+class PlanContext:
+    """Everything a planner may use at one planning instant."""
+
+    time_s: float
+    pose: np.ndarray  # [3] x, y, yaw
+    world: WorldBelief
+    model: SignalModel
+    local: LocalRoadmap | None
+    incumbent: float  # max posterior mean at measured places (model units); -inf if none
+    time_remaining_s: float
+    rng: np.random.Generator
+    gradient: np.ndarray | None = None  # [2] fitted SNR gradient (model units per m), if any
+    active_policy: str | None = None
+
+
+@dataclass
+class Plan:
+    """A plan: waypoints [k, 2] from the robot position, the policy that made it and its value."""
+
+    policy: str
+    waypoints_m: np.ndarray  # [k, 2]
+    utility: float = 0.0
+    p_success: float = 1.0
+    targets_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # [t, 2] frontier sequence
+    info: dict = field(default_factory=dict)
+
+    @property
+    def value(self) -> float:
+        """Selection value P(success) * utility."""
+        return self.p_success * self.utility

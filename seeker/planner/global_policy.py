@@ -1,0 +1,131 @@
+"""Global policy: a budget-feasible frontier sequence maximising sum_n F(t_p(n)) EI(n).
+
+EI is taken under the global posterior (``model.predict`` at the frontier nodes); travel times are
+shortest paths on the global roadmap. The orienteering problem is solved by greedy insertion
+followed by local improvement (2-opt segment reversal, swapping a visited frontier for an unvisited
+one, removal) until no move improves the value.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.sparse.csgraph import dijkstra
+
+from seeker.planner.acquisition import expected_improvement, front_loading
+from seeker.planner.base import Plan, PlanContext, PlannerConfig
+from seeker.world.roadmap import extract_path
+
+
+def sequence_value(seq: list[int], t0: np.ndarray, tt: np.ndarray, reward: np.ndarray, budget_s: float, tau_s: float) -> float:
+    """Value sum F(t_p(n)) reward(n) of visiting candidates ``seq`` in order; -inf if the arrival
+    at the last one exceeds ``budget_s``. ``t0`` [C] start->candidate times, ``tt`` [C, C]."""
+    if not seq:
+        return 0.0
+    t = t0[seq[0]]
+    arr = [t]
+    for a, b in zip(seq[:-1], seq[1:], strict=True):
+        t = t + tt[a, b]
+        arr.append(t)
+    if not np.isfinite(t) or t > budget_s:
+        return -np.inf
+    return float(np.sum(front_loading(np.array(arr), tau_s) * reward[seq]))
+
+
+def orienteer(t0: np.ndarray, tt: np.ndarray, reward: np.ndarray, budget_s: float, tau_s: float, max_rounds: int = 50) -> tuple[list[int], float]:
+    """Greedy insertion + 2-opt / swap / drop improvement; returns (sequence, value)."""
+    c = len(reward)
+    seq: list[int] = []
+    val = 0.0
+    while True:  # greedy insertion
+        best = (val, None)
+        for j in range(c):
+            if j in seq:
+                continue
+            for p in range(len(seq) + 1):
+                cand = seq[:p] + [j] + seq[p:]
+                v = sequence_value(cand, t0, tt, reward, budget_s, tau_s)
+                if v > best[0] + 1e-12:
+                    best = (v, cand)
+        if best[1] is None:
+            break
+        val, seq = best
+    for _ in range(max_rounds):  # local improvement
+        improved = False
+        moves = []
+        for i in range(len(seq)):
+            for k in range(i + 1, len(seq)):
+                moves.append(seq[:i] + seq[i : k + 1][::-1] + seq[k + 1 :])  # 2-opt
+            moves.append(seq[:i] + seq[i + 1 :])  # drop
+            for j in range(c):
+                if j not in seq:
+                    moves.append(seq[:i] + [j] + seq[i + 1 :])  # swap in
+        for m in moves:
+            v = sequence_value(m, t0, tt, reward, budget_s, tau_s)
+            if v > val + 1e-12:
+                val, seq, improved = v, m, True
+        if not improved:
+            break
+    return seq, val
+
+
+def frontier_graph(ctx: PlanContext):
+    """(graph, node positions, frontier flags, start index, start->all travel times, predecessors)."""
+    mat, pos, fr, _ = ctx.world.roadmap.graph(ctx.pose[:2])
+    s = len(pos) - 1
+    d, pred = dijkstra(mat, directed=False, indices=s, return_predecessors=True)
+    return mat, pos, fr, s, d, pred
+
+
+def plan_global(ctx: PlanContext, cfg: PlannerConfig, name: str = "global") -> Plan | None:
+    """The best budget-feasible frontier sequence; waypoints lead to its first frontier. None when
+    no frontier is reachable within the remaining time."""
+    mat, pos, fr, s, d, pred = frontier_graph(ctx)
+    budget = ctx.time_remaining_s
+    cand = np.nonzero(fr & np.isfinite(d) & (d <= budget))[0]
+    if len(cand) == 0:
+        return None
+    p = ctx.model.predict(pos[cand])
+    ei = expected_improvement(p.mean, p.var, ctx.incumbent, cfg.xi)
+    # keep the most promising candidates by their single-visit value
+    single = front_loading(d[cand], cfg.front_loading_tau_s) * ei
+    keep = np.argsort(-single)[: cfg.max_frontiers]
+    cand, ei = cand[keep], ei[keep]
+    dall = dijkstra(mat, directed=False, indices=cand)  # [C, N]
+    tt = dall[:, cand]
+    seq, val = orienteer(d[cand], tt, ei, budget, cfg.front_loading_tau_s)
+    if not seq:
+        return None
+    first = int(cand[seq[0]])
+    nodes = extract_path(pred, s, first)
+    if not nodes:
+        return None
+    wps = pos[nodes]
+    p_succ = ctx.world.path_success_probability(wps)
+    return Plan(name, wps, utility=val, p_success=p_succ, targets_m=pos[cand[seq]],
+                info={"ei": ei[seq].tolist(), "arrival_s": float(d[first]), "n_frontiers": int(fr.sum())})
+
+
+def plan_nearest_frontier(ctx: PlanContext, name: str = "frontier") -> Plan | None:
+    """Path to the frontier with the shortest travel time (ignores the signal)."""
+    mat, pos, fr, s, d, pred = frontier_graph(ctx)
+    cand = np.nonzero(fr & np.isfinite(d))[0]
+    if len(cand) == 0:
+        return None
+    # skip frontiers right under the robot (they vanish as soon as it looks)
+    far = cand[d[cand] > 1.0 / ctx.world.config.roadmap.nominal_speed_mps]
+    cand = far if len(far) else cand
+    first = int(cand[np.argmin(d[cand])])
+    nodes = extract_path(pred, s, first)
+    return Plan(name, pos[nodes], utility=1.0, p_success=1.0, targets_m=pos[[first]])
+
+
+def plan_to_point(ctx: PlanContext, goal_xy_m: np.ndarray, name: str) -> Plan | None:
+    """Shortest roadmap path to the reachable node nearest ``goal_xy_m``."""
+    mat, pos, fr, s, d, pred = frontier_graph(ctx)
+    ok = np.nonzero(np.isfinite(d))[0]
+    ok = ok[ok != s]
+    if len(ok) == 0:
+        return None
+    j = int(ok[np.argmin(np.linalg.norm(pos[ok] - goal_xy_m, axis=1))])
+    nodes = extract_path(pred, s, j)
+    return Plan(name, pos[nodes], utility=1.0, p_success=1.0, targets_m=pos[[j]])

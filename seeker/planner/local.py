@@ -1,0 +1,107 @@
+"""Local policy: receding-horizon beam search over lattice paths of the local roadmap.
+
+Reward of visiting node ``n`` at step k: ``gamma^(k-1) * UCB(n | hypothetical measurements at the
+path's earlier nodes)``; hypothetical values are the predicted means there, so a path collects
+little for information it has already gathered (non-myopic). Each beam state costs one
+``model.predict_local(prefix positions, prefix values)`` which scores all its children at once;
+repeated prefixes are answered from the model's cache. Nodes are not revisited within a path.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from seeker.belief.base import LocalRoadmap
+from seeker.planner.acquisition import expected_improvement, front_loading, ucb
+from seeker.planner.base import Plan, PlanContext, PlannerConfig
+
+
+def adjacency(roadmap: LocalRoadmap) -> list[np.ndarray]:
+    """Neighbour index arrays per node from the undirected edge list."""
+    n = len(roadmap.positions_m)
+    e = roadmap.edges
+    if e.size == 0:
+        return [np.zeros(0, dtype=np.int64) for _ in range(n)]
+    src = np.concatenate([e[:, 0], e[:, 1]])
+    dst = np.concatenate([e[:, 1], e[:, 0]])
+    order = np.argsort(src, kind="stable")
+    src, dst = src[order], dst[order]
+    bounds = np.searchsorted(src, np.arange(n + 1))
+    return [dst[bounds[i] : bounds[i + 1]] for i in range(n)]
+
+
+def start_node(ctx: PlanContext, roadmap: LocalRoadmap, adj: list[np.ndarray]) -> int | None:
+    """The nearest lattice node with neighbours that the robot can reach in a straight line."""
+    xy = ctx.pose[:2]
+    d = np.linalg.norm(roadmap.positions_m - xy, axis=1)
+    order = np.argsort(d)[:9]
+    cand = [int(i) for i in order if len(adj[i]) > 0]
+    if not cand:
+        return None
+    clear = ctx.world.grid.segment_clear(
+        np.repeat(xy[None], len(cand), 0), roadmap.positions_m[cand], skip_start_m=ctx.world.grid.config.robot_radius_m + 0.1
+    )
+    for i, c in zip(cand, clear, strict=True):
+        if c:
+            return i
+    return cand[0]
+
+
+def plan_local(ctx: PlanContext, cfg: PlannerConfig, name: str = "local") -> Plan | None:
+    """Best discounted-UCB lattice path of ``cfg.horizon_steps`` steps (beam search), or None when
+    the robot has no traversable neighbour. ``utility`` = sum_k F(t_k) EI_k along the path under
+    the same path-conditioned posteriors (the selection currency shared with the global policy)."""
+    rm = ctx.local
+    if rm is None:
+        return None
+    adj = adjacency(rm)
+    s = start_node(ctx, rm, adj)
+    if s is None:
+        return None
+    model = ctx.model
+    pos = rm.positions_m
+    base = model.predict_local()
+    spacing = float(np.median(np.linalg.norm(pos[rm.edges[:, 0]] - pos[rm.edges[:, 1]], axis=1))) if rm.edges.size else 1.0
+    step_time_s = spacing / ctx.world.config.roadmap.nominal_speed_mps
+    grad_bonus = None
+    if cfg.gradient_weight > 0 and ctx.gradient is not None and np.all(np.isfinite(ctx.gradient)):
+        grad_bonus = cfg.gradient_weight * ((pos - ctx.pose[:2]) @ ctx.gradient)  # [n] predicted climb
+    # beam state: (score, path nodes, hyp values, per-step (mean, var))
+    beams = [(0.0, [s], [float(base.mean[s])], [])]
+    finished = []
+    n_calls = 0
+    for k in range(cfg.horizon_steps):
+        children = {}
+        for score, path, vals, stats in beams:
+            pred = model.predict_local(pos[path], np.asarray(vals))
+            n_calls += 1
+            r = ucb(pred.mean, pred.var, cfg.beta)
+            if grad_bonus is not None:
+                r = r + grad_bonus
+            nbrs = [int(j) for j in adj[path[-1]] if j not in path]
+            if not nbrs:
+                finished.append((score, path, vals, stats))
+                continue
+            disc = cfg.gamma**k
+            for j in nbrs:
+                sc = score + disc * float(r[j])
+                key = (j, frozenset(path))
+                if key not in children or children[key][0] < sc:
+                    children[key] = (sc, path + [j], vals + [float(pred.mean[j])], stats + [(float(pred.mean[j]), float(pred.var[j]))])
+        if not children:
+            break
+        beams = sorted(children.values(), key=lambda b: -b[0])[: cfg.beam_width]
+    pool = beams + finished
+    pool = [b for b in pool if len(b[1]) > 1]
+    if not pool:
+        return None
+    score, path, _, stats = max(pool, key=lambda b: b[0])
+    mu = np.array([m for m, _ in stats])
+    var = np.array([v for _, v in stats])
+    t_k = step_time_s * np.arange(1, len(stats) + 1)
+    ei = expected_improvement(mu, var, ctx.incumbent, cfg.xi)
+    utility = float(np.sum(front_loading(t_k, cfg.front_loading_tau_s) * ei))
+    wps = np.vstack([ctx.pose[None, :2], pos[path]])
+    p_succ = ctx.world.path_success_probability(wps)
+    return Plan(name, wps, utility=utility, p_success=p_succ, targets_m=pos[path[-1:]],
+                info={"ucb_score": score, "predict_calls": n_calls, "nodes": path})

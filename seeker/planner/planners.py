@@ -1,0 +1,154 @@
+"""Planners selectable by name: ``hierarchical`` (default), ``greedy``, ``frontier``, ``lawnmower``.
+
+Every planner maps a ``PlanContext`` to a ``Plan`` (or None: nothing to do) and works with any
+signal model. Selection in ``hierarchical``: argmax over {local, global} of P(success) * utility,
+where P(success) is the product over the path's cells of (1 - risk) (see
+``WorldBelief.path_success_probability``) and both utilities are in one currency: the sum over the
+places a plan visits of F(t_arrival) * EI (same F, EI, incumbent and xi); the local policy is
+*optimised* with discounted UCB and only *scored* this way. A hysteresis keeps the active policy
+unless the other beats it by ``selection_hysteresis``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from seeker.planner.acquisition import ucb
+from seeker.planner.base import Plan, PlanContext, PlannerConfig
+from seeker.planner.global_policy import plan_global, plan_nearest_frontier, plan_to_point
+from seeker.planner.local import adjacency, plan_local, start_node
+
+
+def select_plan(candidates: list[Plan | None], active_policy: str | None, hysteresis: float) -> Plan | None:
+    """argmax P(success) * utility, preferring ``active_policy`` unless beaten by the hysteresis."""
+    plans = [p for p in candidates if p is not None]
+    if not plans:
+        return None
+    best = max(plans, key=lambda p: p.value)
+    if active_policy is not None:
+        act = [p for p in plans if p.policy == active_policy]
+        if act and act[0] is not best and best.value <= (1.0 + hysteresis) * act[0].value:
+            return act[0]
+    return best
+
+
+class Planner:
+    """Base class: ``plan(ctx) -> Plan | None``; ``name`` is the registry name."""
+
+    name = "base"
+
+    def __init__(self, config: PlannerConfig):
+        self.config = config
+
+    def plan(self, ctx: PlanContext) -> Plan | None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+class HierarchicalPlanner(Planner):
+    """Local UCB receding horizon + global EI frontier orienteering, with risk-aware selection."""
+
+    name = "hierarchical"
+
+    def plan(self, ctx: PlanContext) -> Plan | None:
+        local = plan_local(ctx, self.config, "local")
+        glob = plan_global(ctx, self.config, "global")
+        chosen = select_plan([local, glob], ctx.active_policy, self.config.selection_hysteresis)
+        if chosen is not None:
+            chosen.info["values"] = {p.policy: p.value for p in (local, glob) if p is not None}
+        return chosen
+
+
+class GreedyPlanner(Planner):
+    """Step to the lattice neighbour with the highest UCB (myopic)."""
+
+    name = "greedy"
+
+    def plan(self, ctx: PlanContext) -> Plan | None:
+        rm = ctx.local
+        if rm is None:
+            return None
+        adj = adjacency(rm)
+        s = start_node(ctx, rm, adj)
+        if s is None:
+            return None
+        p = ctx.model.predict_local()
+        r = ucb(p.mean, p.var, self.config.beta)
+        nb = adj[s]
+        j = int(nb[np.argmax(r[nb])])
+        wps = np.vstack([ctx.pose[None, :2], rm.positions_m[[s, j]]])
+        return Plan("greedy", wps, utility=float(r[j]), p_success=ctx.world.path_success_probability(wps), targets_m=rm.positions_m[[j]])
+
+
+class FrontierPlanner(Planner):
+    """Nearest frontier by travel time, ignoring the signal; greedy steps once none is left."""
+
+    name = "frontier"
+
+    def __init__(self, config: PlannerConfig):
+        super().__init__(config)
+        self._fallback = GreedyPlanner(config)
+
+    def plan(self, ctx: PlanContext) -> Plan | None:
+        return plan_nearest_frontier(ctx, "frontier") or self._fallback.plan(ctx)
+
+
+class LawnmowerPlanner(Planner):
+    """Boustrophedon coverage: lanes along x every ``lawnmower_lane_spacing_m`` over the bounding
+    box of the mapped space (recomputed as the map grows), visited in alternating directions; a
+    lane end that cannot be reached is replaced by the nearest reachable roadmap node."""
+
+    name = "lawnmower"
+
+    def __init__(self, config: PlannerConfig):
+        super().__init__(config)
+        self._lane = 0
+        self._end = 0  # which end of the lane is the current goal
+        self._stall = 0
+
+    def _bbox(self, ctx: PlanContext) -> tuple[float, float, float, float] | None:
+        g = ctx.world.grid
+        iy, ix = np.nonzero(g.free)
+        if len(iy) == 0:
+            return None
+        lo = g.cell_center(np.array([iy.min()]), np.array([ix.min()]))[0]
+        hi = g.cell_center(np.array([iy.max()]), np.array([ix.max()]))[0]
+        return lo[0], lo[1], hi[0], hi[1]
+
+    def plan(self, ctx: PlanContext) -> Plan | None:
+        box = self._bbox(ctx)
+        if box is None:
+            return None
+        x0, y0, x1, y1 = box
+        sp = self.config.lawnmower_lane_spacing_m
+        n_lanes = max(1, int(np.floor((y1 - y0) / sp)) + 1)
+        for _ in range(2 * n_lanes + 2):
+            lane = self._lane % n_lanes
+            y = min(y0 + sp / 2 + lane * sp, y1)
+            # even sweeps go west->east on even lanes; the end flag alternates along the lane
+            goal = np.array([x1 if (lane + self._end) % 2 == 0 else x0, y])
+            plan = plan_to_point(ctx, goal, "lawnmower")
+            near = plan is not None and np.linalg.norm(plan.waypoints_m[-1] - ctx.pose[:2]) < 1.5
+            if plan is not None and not near:
+                return plan
+            # reached this lane end (or it is unreachable): next end / lane
+            if self._end == 0:
+                self._end = 1
+            else:
+                self._end = 0
+                self._lane += 1
+        return None
+
+
+PLANNERS: dict[str, type[Planner]] = {
+    "hierarchical": HierarchicalPlanner,
+    "greedy": GreedyPlanner,
+    "frontier": FrontierPlanner,
+    "lawnmower": LawnmowerPlanner,
+}
+
+
+def make_planner(name: str, config: PlannerConfig | None = None) -> Planner:
+    """A planner by registry name; ``ValueError`` naming the known ones otherwise."""
+    if name not in PLANNERS:
+        raise ValueError(f"unknown planner {name!r}; known: {', '.join(PLANNERS)}")
+    return PLANNERS[name](config or PlannerConfig())

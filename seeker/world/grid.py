@@ -1,0 +1,214 @@
+"""Log-odds occupancy mapping from a 2-D lidar, traversability (inflated obstacles) and frontier cells.
+
+The map is a square of ``2 * half_extent_m`` centred on the start position (the robot does not
+know the garage's size). Cells: ``L[iy, ix]`` covers ``origin + ((ix, iy) + 0.5) * resolution``.
+Updates are incremental: each scan recomputes the derived layers only in the window it touched.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+from scipy import ndimage
+
+
+class GridConfig(BaseModel):
+    """Occupancy-grid parameters."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    resolution_m: float = Field(0.2, gt=0.01, le=2.0, description="cell size [m]")
+    half_extent_m: float = Field(80.0, gt=1.0, description="map half-width around the start [m]")
+    robot_radius_m: float = Field(0.4, ge=0.0, le=2.0, description="obstacle inflation radius (robot half-width + margin) [m]")
+    log_odds_hit: float = Field(0.85, gt=0, description="log-odds added to a cell holding a return")
+    log_odds_miss: float = Field(0.4, gt=0, description="log-odds removed from a cell a ray passed through")
+    log_odds_clamp: float = Field(5.0, gt=0, description="log-odds saturation (keeps the map adaptive)")
+    occupied_log_odds: float = Field(0.6, description="cells above this are obstacles (p > 0.65)")
+    free_log_odds: float = Field(-0.35, description="cells below this are known free (p < 0.41; one clear pass suffices)")
+    max_elevation_rad: float = Field(0.26, gt=0, description="rays steeper than this (floor/ceiling) are not mapped")
+    no_return_clear_m: float = Field(5.0, ge=0, description="rays without a return clear free space up to this range [m]")
+
+
+def _disc(radius_cells: int) -> np.ndarray:
+    r = radius_cells
+    yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
+    return (xx**2 + yy**2) <= (r + 0.3) ** 2
+
+
+class OccupancyMap:
+    """Log-odds grid with derived layers ``occupied``, ``inflated`` (not traversable), ``free`` and
+    ``observed``; all [ny, nx] arrays indexed ``[iy, ix]``."""
+
+    def __init__(self, config: GridConfig, center_m: np.ndarray):
+        c = np.asarray(center_m, dtype=float).reshape(-1)[:2]
+        if not np.all(np.isfinite(c)):
+            raise ValueError(f"OccupancyMap: center_m={center_m!r} must be finite")
+        self.config = config
+        self.resolution_m = config.resolution_m
+        n = int(math.ceil(2 * config.half_extent_m / config.resolution_m))
+        self.origin_m = c - n * config.resolution_m / 2  # [2]
+        self.shape = (n, n)
+        self.log_odds = np.zeros(self.shape, dtype=np.float32)
+        self.observed = np.zeros(self.shape, dtype=bool)
+        self.occupied = np.zeros(self.shape, dtype=bool)
+        self.inflated = np.zeros(self.shape, dtype=bool)  # within robot radius of an obstacle
+        self._inflate_cells = max(0, int(math.ceil(config.robot_radius_m / config.resolution_m - 0.25)))
+        self._disc = _disc(self._inflate_cells) if self._inflate_cells > 0 else None
+        self.n_scans = 0
+        self.n_invalid_rays = 0
+
+    # ---- coordinates --------------------------------------------------------------------------
+    def index(self, xy_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(iy, ix) int arrays of points # [N, 2]; may lie outside the grid (see ``inside``)."""
+        xy = np.atleast_2d(np.asarray(xy_m, dtype=float))
+        ij = np.floor((xy - self.origin_m) / self.resolution_m).astype(np.int64)
+        return ij[:, 1], ij[:, 0]
+
+    def inside(self, iy: np.ndarray, ix: np.ndarray) -> np.ndarray:
+        return (iy >= 0) & (iy < self.shape[0]) & (ix >= 0) & (ix < self.shape[1])
+
+    def cell_center(self, iy, ix) -> np.ndarray:
+        """World coordinates of cell centres # [N, 2]."""
+        return self.origin_m + (np.stack([np.asarray(ix), np.asarray(iy)], axis=-1) + 0.5) * self.resolution_m
+
+    @property
+    def free(self) -> np.ndarray:
+        """Known free cells # [ny, nx] bool."""
+        return self.observed & (self.log_odds < self.config.free_log_odds)
+
+    def probability(self) -> np.ndarray:
+        """Occupancy probability # [ny, nx]; 0.5 where unobserved."""
+        return 1.0 / (1.0 + np.exp(-self.log_odds.astype(float)))
+
+    # ---- integration --------------------------------------------------------------------------
+    def integrate_scan(self, pose: np.ndarray, ranges_m: np.ndarray, hit: np.ndarray, directions: np.ndarray) -> tuple[int, int, int, int] | None:
+        """Mark one scan (lidar at the pose, directions in the body-yaw frame). Returns the touched
+        cell window (iy0, iy1, ix0, ix1) (half-open) or None if nothing was marked. Non-finite
+        ranges are skipped and counted in ``n_invalid_rays``."""
+        cfg = self.config
+        pose = np.asarray(pose, dtype=float)
+        ranges_m = np.asarray(ranges_m, dtype=float)
+        hit = np.asarray(hit, dtype=bool)
+        directions = np.asarray(directions, dtype=float)
+        finite = np.isfinite(ranges_m) & np.all(np.isfinite(directions), axis=1)
+        self.n_invalid_rays += int(np.count_nonzero(~finite))
+        d2 = directions[:, :2]
+        horiz = np.linalg.norm(d2, axis=1)
+        elev_ok = np.abs(directions[:, 2]) <= math.sin(cfg.max_elevation_rad) * np.linalg.norm(directions, axis=1)
+        use = finite & elev_ok & (horiz > 1e-6) & (ranges_m > 0)
+        if not np.any(use):
+            return None
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        dw = d2[use] / horiz[use, None]
+        dw = np.stack([c * dw[:, 0] - s * dw[:, 1], s * dw[:, 0] + c * dw[:, 1]], axis=1)  # [R, 2] world
+        r = ranges_m[use] * horiz[use]  # horizontal range
+        h = hit[use]
+        free_len = np.where(h, r - 0.75 * self.resolution_m, np.minimum(r, cfg.no_return_clear_m))
+        free_len = np.maximum(free_len, 0.0)
+        step = 0.5 * self.resolution_m
+        n_s = int(math.ceil(free_len.max() / step)) + 1 if free_len.size else 1
+        t = np.arange(n_s) * step  # [S]
+        mask = t[None, :] < free_len[:, None]  # [R, S]
+        pts = pose[None, None, :2] + dw[:, None, :] * t[None, :, None]  # [R, S, 2]
+        fy, fx = self.index(pts[mask])
+        ok = self.inside(fy, fx)
+        free_flat = np.unique(fy[ok] * self.shape[1] + fx[ok])
+        ends = pose[None, :2] + dw[h] * r[h, None]
+        hy, hx = self.index(ends)
+        ok = self.inside(hy, hx)
+        hit_flat = np.unique(hy[ok] * self.shape[1] + hx[ok])
+        free_flat = np.setdiff1d(free_flat, hit_flat, assume_unique=True)
+        lo = self.log_odds.reshape(-1)
+        lo[free_flat] -= cfg.log_odds_miss
+        lo[hit_flat] += cfg.log_odds_hit
+        touched = np.concatenate([free_flat, hit_flat])
+        if touched.size == 0:
+            return None
+        lo[touched] = np.clip(lo[touched], -cfg.log_odds_clamp, cfg.log_odds_clamp)
+        self.observed.reshape(-1)[touched] = True
+        self.n_scans += 1
+        ty, tx = np.divmod(touched, self.shape[1])
+        window = (int(ty.min()), int(ty.max()) + 1, int(tx.min()), int(tx.max()) + 1)
+        self._update_derived(window)
+        return window
+
+    def _update_derived(self, window: tuple[int, int, int, int]) -> None:
+        """Recompute ``occupied`` in the window and ``inflated`` where it may have changed."""
+        iy0, iy1, ix0, ix1 = window
+        self.occupied[iy0:iy1, ix0:ix1] = self.log_odds[iy0:iy1, ix0:ix1] > self.config.occupied_log_odds
+        m = self._inflate_cells
+        if self._disc is None:
+            self.inflated[iy0:iy1, ix0:ix1] = self.occupied[iy0:iy1, ix0:ix1]
+            return
+        ny, nx = self.shape
+        # cells within m of the window may change; they depend on occupancy within 2m of it
+        a0, a1, b0, b1 = max(iy0 - m, 0), min(iy1 + m, ny), max(ix0 - m, 0), min(ix1 + m, nx)
+        w0, w1, v0, v1 = max(iy0 - 2 * m, 0), min(iy1 + 2 * m, ny), max(ix0 - 2 * m, 0), min(ix1 + 2 * m, nx)
+        dil = ndimage.binary_dilation(self.occupied[w0:w1, v0:v1], structure=self._disc)
+        self.inflated[a0:a1, b0:b1] = dil[a0 - w0 : a1 - w0, b0 - v0 : b1 - v0]
+
+    # ---- queries ------------------------------------------------------------------------------
+    def frontier_cells(self, window: tuple[int, int, int, int] | None = None) -> np.ndarray:
+        """Boolean [ny, nx] (or window-sized) mask of known-free, traversable cells 4-adjacent to an
+        unobserved cell."""
+        iy0, iy1, ix0, ix1 = window if window is not None else (0, self.shape[0], 0, self.shape[1])
+        ny, nx = self.shape
+        a0, a1, b0, b1 = max(iy0 - 1, 0), min(iy1 + 1, ny), max(ix0 - 1, 0), min(ix1 + 1, nx)
+        obs = self.observed[a0:a1, b0:b1]
+        unk = np.pad(~obs, 1, constant_values=False)
+        adj = unk[:-2, 1:-1] | unk[2:, 1:-1] | unk[1:-1, :-2] | unk[1:-1, 2:]
+        lo = self.log_odds[a0:a1, b0:b1]
+        f = obs & (lo < self.config.free_log_odds) & ~self.inflated[a0:a1, b0:b1] & adj
+        return f[iy0 - a0 : iy1 - a0, ix0 - b0 : ix1 - b0]
+
+    def segment_clear(self, a_m: np.ndarray, b_m: np.ndarray, allow_unknown: bool = True, skip_start_m: float = 0.0) -> np.ndarray:
+        """For segments a->b (# [N, 2] each) True where every sampled cell is traversable: not
+        inflated and (``allow_unknown`` or known free). Samples every half cell; the first
+        ``skip_start_m`` of each segment is not checked (the robot may start inside the margin).
+        Out-of-map cells are blocked."""
+        a = np.atleast_2d(np.asarray(a_m, dtype=float))
+        b = np.atleast_2d(np.asarray(b_m, dtype=float))
+        if len(a) == 0:
+            return np.zeros(0, dtype=bool)
+        length = np.linalg.norm(b - a, axis=1)
+        n = int(math.ceil(length.max() / (0.5 * self.resolution_m))) + 1
+        u = np.linspace(0.0, 1.0, max(n, 2))  # [S]
+        pts = a[:, None, :] + (b - a)[:, None, :] * u[None, :, None]  # [N, S, 2]
+        iy, ix = self.index(pts.reshape(-1, 2))
+        ok = self.inside(iy, ix)
+        good = np.zeros(len(iy), dtype=bool)
+        iyc, ixc = iy[ok], ix[ok]
+        g = ~self.inflated[iyc, ixc]
+        if not allow_unknown:
+            g &= self.observed[iyc, ixc] & (self.log_odds[iyc, ixc] < self.config.free_log_odds)
+        good[ok] = g
+        good = good.reshape(len(a), -1)
+        if skip_start_m > 0:
+            good |= (u[None, :] * length[:, None]) < skip_start_m
+        return np.all(good, axis=1)
+
+    def traversable_at(self, xy_m: np.ndarray) -> np.ndarray:
+        """Not inflated and inside the map, per point # [N, 2] -> [N] bool (unknown counts as traversable)."""
+        iy, ix = self.index(xy_m)
+        ok = self.inside(iy, ix)
+        out = np.zeros(len(iy), dtype=bool)
+        out[ok] = ~self.inflated[iy[ok], ix[ok]]
+        return out
+
+    def occupancy_probability_at(self, xy_m: np.ndarray, half_width_m: float = 0.0) -> np.ndarray:
+        """Max occupancy probability in a square of half width around each point # [N, 2] -> [N]
+        (0.5 for unobserved cells, 1 outside the map)."""
+        xy = np.atleast_2d(np.asarray(xy_m, dtype=float))
+        k = int(round(half_width_m / self.resolution_m))
+        iy, ix = self.index(xy)
+        offs = np.arange(-k, k + 1)
+        ys = iy[:, None, None] + offs[None, :, None]
+        xs = ix[:, None, None] + offs[None, None, :]
+        ys, xs = np.broadcast_arrays(ys, xs)
+        ok = self.inside(ys, xs)
+        lo = np.full(ys.shape, np.inf)
+        lo[ok] = self.log_odds[ys[ok], xs[ok]]
+        lo = lo.reshape(len(xy), -1).max(axis=1)
+        return 1.0 / (1.0 + np.exp(-np.minimum(lo, 50.0)))

@@ -1,0 +1,243 @@
+"""Information roadmaps built from the occupancy map.
+
+* Local IRM: a metre-level lattice around the robot (``build_local_roadmap`` ->
+  ``seeker.belief.base.LocalRoadmap``), 8-connected between traversable nodes, each edge's straight
+  segment checked on the inflated grid (unknown space counts as traversable; obstacles never).
+* Global IRM (``GlobalRoadmap``): a sparse topological graph over known free space, one node per
+  coarse cell of ``node_spacing_m`` (the free, traversable fine cell nearest the coarse-cell centre),
+  edges to the 8 coarse neighbours whose straight segment lies in known free space, weighted by the
+  travel time at ``nominal_speed_mps``; frontier nodes are those whose coarse cell holds frontier
+  cells. It is updated incrementally in the coarse cells a scan touched.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from seeker.belief.base import LocalRoadmap
+from seeker.world.grid import OccupancyMap
+
+_NEIGH8 = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]  # (dy, dx)
+
+
+class RoadmapConfig(BaseModel):
+    """Local lattice and global roadmap parameters."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    local_rows: int = Field(15, ge=3, le=101, description="local lattice rows (n)")
+    local_cols: int = Field(15, ge=3, le=101, description="local lattice columns (m)")
+    local_spacing_m: float = Field(1.0, gt=0.1, description="local lattice spacing [m]")
+    node_spacing_m: float = Field(2.0, gt=0.2, description="global roadmap coarse cell size [m]")
+    nominal_speed_mps: float = Field(0.8, gt=0, description="speed used for edge travel times [m/s]")
+    min_frontier_cells: int = Field(3, ge=1, description="frontier cells a coarse cell needs to be a frontier node")
+    start_link_radius_m: float = Field(4.5, gt=0, description="robot-to-node connection radius when planning [m]")
+
+
+def build_local_roadmap(grid: OccupancyMap, robot_xy_m: np.ndarray, config: RoadmapConfig) -> LocalRoadmap:
+    """The local lattice centred on the lattice point nearest the robot (world-aligned, so
+    consecutive roadmaps share node positions). ``p_occ`` is the max occupancy probability within
+    a quarter spacing of the node (0.5 unknown)."""
+    s = config.local_spacing_m
+    rows, cols = config.local_rows, config.local_cols
+    c = np.round(np.asarray(robot_xy_m, dtype=float)[:2] / s) * s
+    xs = c[0] + (np.arange(cols) - (cols - 1) / 2) * s
+    ys = c[1] + (np.arange(rows) - (rows - 1) / 2) * s
+    gx, gy = np.meshgrid(xs, ys)
+    pos = np.stack([gx.ravel(), gy.ravel()], axis=1)  # [rows*cols, 2] row-major
+    p_occ = grid.occupancy_probability_at(pos, half_width_m=0.25 * s)
+    trav = grid.traversable_at(pos)
+    idx = np.arange(rows * cols).reshape(rows, cols)
+    pairs = []
+    for dy, dx in [(0, 1), (1, 0), (1, 1), (1, -1)]:  # dy >= 0: each undirected pair once
+        xa = slice(0, cols - dx) if dx >= 0 else slice(-dx, cols)
+        xb = slice(dx, cols) if dx >= 0 else slice(0, cols + dx)
+        a, b = idx[0 : rows - dy, xa], idx[dy:rows, xb]
+        pairs.append(np.stack([a.ravel(), b.ravel()], axis=1))
+    e = np.concatenate(pairs)
+    e = e[trav[e[:, 0]] & trav[e[:, 1]]]
+    if len(e):
+        e = e[grid.segment_clear(pos[e[:, 0]], pos[e[:, 1]], allow_unknown=True)]
+    return LocalRoadmap(positions_m=pos, p_occ=np.clip(p_occ, 0.0, 1.0), edges=e.astype(np.int64).reshape(-1, 2), center_m=c, shape=(rows, cols))
+
+
+class GlobalRoadmap:
+    """Sparse topological graph of the explored space; see the module docstring."""
+
+    def __init__(self, grid: OccupancyMap, config: RoadmapConfig):
+        self.grid = grid
+        self.config = config
+        self.k = max(1, int(round(config.node_spacing_m / grid.resolution_m)))  # fine cells per coarse cell
+        self.cshape = (math.ceil(grid.shape[0] / self.k), math.ceil(grid.shape[1] / self.k))
+        self.node_xy = np.full(self.cshape + (2,), np.nan)  # [cy, cx, 2] NaN where no node
+        self.frontier = np.zeros(self.cshape, dtype=bool)
+        self.edge_time = np.full(self.cshape + (8,), np.inf)  # travel time to each of 8 neighbours [s]
+        self.blocked = np.zeros(self.cshape, dtype=bool)  # marked unreachable by the agent
+        self.version = 0
+        # fine offsets inside a coarse cell sorted by distance to its centre (representative choice)
+        oy, ox = np.mgrid[0 : self.k, 0 : self.k]
+        d = (oy + 0.5 - self.k / 2) ** 2 + (ox + 0.5 - self.k / 2) ** 2
+        order = np.argsort(d.ravel(), kind="stable")
+        self._offs = np.stack([oy.ravel()[order], ox.ravel()[order]], axis=1)  # [k*k, 2]
+
+    # ---- incremental update ---------------------------------------------------------------------
+    def update(self, window: tuple[int, int, int, int] | None) -> None:
+        """Recompute nodes, frontier flags and edges in the coarse cells overlapping the fine
+        ``window`` (grown by the inflation margin) and the edges of their neighbours."""
+        if window is None:
+            return
+        m = self.grid._inflate_cells + 1
+        iy0, iy1, ix0, ix1 = window
+        cy0, cy1 = max((iy0 - m) // self.k, 0), min((iy1 + m - 1) // self.k + 1, self.cshape[0])
+        cx0, cx1 = max((ix0 - m) // self.k, 0), min((ix1 + m - 1) // self.k + 1, self.cshape[1])
+        self._update_nodes(cy0, cy1, cx0, cx1)
+        self._update_edges(max(cy0 - 1, 0), min(cy1 + 1, self.cshape[0]), max(cx0 - 1, 0), min(cx1 + 1, self.cshape[1]))
+        self.version += 1
+
+    def _update_nodes(self, cy0, cy1, cx0, cx1) -> None:
+        g, k = self.grid, self.k
+        fy0, fy1 = cy0 * k, min(cy1 * k, g.shape[0])
+        fx0, fx1 = cx0 * k, min(cx1 * k, g.shape[1])
+        ok = g.free[fy0:fy1, fx0:fx1] & ~g.inflated[fy0:fy1, fx0:fx1]
+        fr = g.frontier_cells((fy0, fy1, fx0, fx1))
+        pad_y, pad_x = (cy1 - cy0) * k - ok.shape[0], (cx1 - cx0) * k - ok.shape[1]
+        ok = np.pad(ok, ((0, pad_y), (0, pad_x)))
+        fr = np.pad(fr, ((0, pad_y), (0, pad_x)))
+        ny, nx = cy1 - cy0, cx1 - cx0
+        blocks = ok.reshape(ny, k, nx, k).transpose(0, 2, 1, 3).reshape(ny, nx, k * k)
+        flat_order = self._offs[:, 0] * k + self._offs[:, 1]
+        ordered = blocks[:, :, flat_order]  # [ny, nx, k*k] in centre-distance order
+        has = ordered.any(axis=2)
+        first = ordered.argmax(axis=2)
+        oy, ox = self._offs[first, 0], self._offs[first, 1]
+        cyy, cxx = np.mgrid[cy0:cy1, cx0:cx1]
+        xy = g.cell_center(cyy * k + oy, cxx * k + ox)
+        xy[~has] = np.nan
+        self.node_xy[cy0:cy1, cx0:cx1] = xy
+        nfr = fr.reshape(ny, k, nx, k).sum(axis=(1, 3))
+        self.frontier[cy0:cy1, cx0:cx1] = has & (nfr >= self.config.min_frontier_cells)
+
+    def _update_edges(self, cy0, cy1, cx0, cx1) -> None:
+        a_list, b_list, where = [], [], []
+        for d, (dy, dx) in enumerate(_NEIGH8):
+            for cy in range(cy0, cy1):
+                ny_ = cy + dy
+                if not (0 <= ny_ < self.cshape[0]):
+                    self.edge_time[cy, cx0:cx1, d] = np.inf
+                    continue
+                for cx in range(cx0, cx1):
+                    nx_ = cx + dx
+                    self.edge_time[cy, cx, d] = np.inf
+                    if not (0 <= nx_ < self.cshape[1]):
+                        continue
+                    a, b = self.node_xy[cy, cx], self.node_xy[ny_, nx_]
+                    if np.isnan(a[0]) or np.isnan(b[0]):
+                        continue
+                    a_list.append(a)
+                    b_list.append(b)
+                    where.append((cy, cx, d))
+        if not where:
+            return
+        a, b = np.array(a_list), np.array(b_list)
+        clear = self.grid.segment_clear(a, b, allow_unknown=False)
+        t = np.linalg.norm(b - a, axis=1) / self.config.nominal_speed_mps
+        for (cy, cx, d), c, tt in zip(where, clear, t, strict=True):
+            if c:
+                self.edge_time[cy, cx, d] = tt
+        # keep symmetric: the reverse edge of every updated cell's neighbour
+        for (cy, cx, d), c, tt in zip(where, clear, t, strict=True):
+            dy, dx = _NEIGH8[d]
+            self.edge_time[cy + dy, cx + dx, 7 - d] = tt if c else np.inf
+
+    # ---- queries --------------------------------------------------------------------------------
+    def nodes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(positions [N, 2], frontier flags [N]) of all current nodes."""
+        ok = ~np.isnan(self.node_xy[..., 0])
+        return self.node_xy[ok], self.frontier[ok]
+
+    def frontier_positions(self) -> np.ndarray:
+        """Frontier node positions # [F, 2] (blocked ones excluded)."""
+        ok = ~np.isnan(self.node_xy[..., 0]) & self.frontier & ~self.blocked
+        return self.node_xy[ok]
+
+    def n_edges(self) -> int:
+        return int(np.isfinite(self.edge_time).sum() // 2)
+
+    def block_near(self, xy_m: np.ndarray, radius_m: float = 1.5) -> None:
+        """Mark coarse cells within ``radius_m`` of a point unreachable as targets (stuck recovery)."""
+        c = np.floor((np.asarray(xy_m)[:2] - self.grid.origin_m) / (self.k * self.grid.resolution_m)).astype(int)
+        r = int(math.ceil(radius_m / (self.k * self.grid.resolution_m)))
+        y0, y1 = max(c[1] - r, 0), min(c[1] + r + 1, self.cshape[0])
+        x0, x1 = max(c[0] - r, 0), min(c[0] + r + 1, self.cshape[1])
+        self.blocked[y0:y1, x0:x1] = True
+
+    def graph(self, start_xy_m: np.ndarray | None = None):
+        """Sparse travel-time graph over the current nodes, plus (last index) a virtual start node
+        linked to nodes within ``start_link_radius_m`` by clear segments (the first robot radius
+        is not checked: the robot may stand in the inflation margin).
+
+        Returns (csr_matrix [N(+1), N(+1)], positions [N(+1), 2], frontier flags [N(+1)],
+        coarse (cy, cx) per node [N, 2])."""
+        ok = ~np.isnan(self.node_xy[..., 0])
+        cidx = np.argwhere(ok)  # [N, 2]
+        n = len(cidx)
+        lin = -np.ones(self.cshape, dtype=np.int64)
+        lin[ok] = np.arange(n)
+        pos = self.node_xy[ok]
+        rows, cols, w = [], [], []
+        for d, (dy, dx) in enumerate(_NEIGH8):
+            t = self.edge_time[cidx[:, 0], cidx[:, 1], d]
+            good = np.isfinite(t)
+            src = np.nonzero(good)[0]
+            ty, tx = cidx[good, 0] + dy, cidx[good, 1] + dx
+            dst = lin[ty, tx]
+            keep = dst >= 0
+            rows.append(src[keep])
+            cols.append(dst[keep])
+            w.append(t[good][keep])
+        fr = self.frontier[ok] & ~self.blocked[ok]
+        if start_xy_m is not None:
+            s = np.asarray(start_xy_m, dtype=float)[:2]
+            dist = np.linalg.norm(pos - s, axis=1) if n else np.zeros(0)
+            cand = np.nonzero(dist <= self.config.start_link_radius_m)[0]
+            if len(cand):
+                clear = self.grid.segment_clear(np.repeat(s[None], len(cand), 0), pos[cand], allow_unknown=True, skip_start_m=self.grid.config.robot_radius_m + 0.1)
+                cand_ok = cand[clear]
+                if len(cand_ok) == 0:  # fall back to the nearest node so the robot is never cut off
+                    cand_ok = cand[np.argsort(dist[cand])[:1]]
+                rows += [np.full(len(cand_ok), n), cand_ok]
+                cols += [cand_ok, np.full(len(cand_ok), n)]
+                tt = dist[cand_ok] / self.config.nominal_speed_mps + 1e-3
+                w += [tt, tt]
+            pos = np.vstack([pos, s[None]])
+            fr = np.append(fr, False)
+            n += 1
+        r = np.concatenate(rows) if rows else np.zeros(0, int)
+        c = np.concatenate(cols) if cols else np.zeros(0, int)
+        ww = np.concatenate(w) if w else np.zeros(0)
+        mat = csr_matrix((ww, (r, c)), shape=(n, n))
+        return mat, pos, fr, cidx
+
+
+def shortest_paths_from(mat: csr_matrix, source: int) -> tuple[np.ndarray, np.ndarray]:
+    """(travel times [N], predecessors [N]) from one node (inf / -9999 where unreachable)."""
+    d, pred = dijkstra(mat, directed=False, indices=source, return_predecessors=True)
+    return d, pred
+
+
+def extract_path(pred: np.ndarray, source: int, target: int) -> list[int]:
+    """Node sequence source..target from a predecessor array ([] if unreachable)."""
+    if source == target:
+        return [source]
+    path = [target]
+    while path[-1] != source:
+        p = pred[path[-1]]
+        if p < 0:
+            return []
+        path.append(int(p))
+    return path[::-1]
