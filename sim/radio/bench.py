@@ -19,6 +19,13 @@ def bench_layout(size_m: tuple[float, float] = (60.0, 40.0)) -> Layout:
     sx, sy = float(size_m[0]), float(size_m[1])
     nx, ny = max(1, int((sx - 6.0) // 8.0)), max(1, int((sy - 10.0) // 8.0))
     n_cars = max(0, int((sx - 10.0) // 2.6))
+    y_mid = 9.0 + 8.0 * ((ny - 1) // 2) + 4.0  # middle car row between two pillar rows
+    walls = []
+    if sy - 6.5 - (y_mid + 2.6) > 2.0:
+        length = sy - 6.5 - (y_mid + 2.6)
+        walls.append(Wall(start_m=(sx / 3, y_mid + 2.6), end_m=(sx / 3, sy - 6.5), openings=[Opening(center_m=0.4 * length, width_m=1.2)]))
+    if y_mid - 2.6 - 6.0 > 1.0:
+        walls.append(Wall(start_m=(sx * 0.75, 6.0), end_m=(sx * 0.75, y_mid - 2.6), thickness_m=0.3))
     return Layout(
         name="bench_garage",
         outer_walls=OuterWalls(openings={"south": [Opening(center_m=sx - 6.0, width_m=5.0)]}),
@@ -27,12 +34,9 @@ def bench_layout(size_m: tuple[float, float] = (60.0, 40.0)) -> Layout:
         car_rows=[
             CarRow(start_m=(5.0, 3.0), count=n_cars, spacing_m=2.6, yaw_deg=90.0, skip=[3, 9]),
             CarRow(start_m=(5.0, sy - 3.0), count=n_cars, spacing_m=2.6, yaw_deg=90.0, skip=[5]),
-            CarRow(start_m=(9.5, sy / 2 + 1.3), count=max(0, n_cars - 4), spacing_m=2.6, yaw_deg=90.0, skip=[7, 8]),
+            CarRow(start_m=(9.5, y_mid), count=max(0, n_cars - 4), spacing_m=2.6, yaw_deg=90.0, skip=[7, 8]),
         ],
-        walls=[
-            Wall(start_m=(sx / 3, sy * 0.62), end_m=(sx / 3, sy - 6.0), openings=[Opening(center_m=2.0, width_m=1.2)]),
-            Wall(start_m=(sx * 0.75, 6.0), end_m=(sx * 0.75, sy * 0.4), thickness_m=0.3),
-        ],
+        walls=walls,
     )
 
 

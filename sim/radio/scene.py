@@ -258,7 +258,17 @@ class RadioScene:
         cos_in = np.where(single & (dot_first > 0), 0.0, np.abs(dot_first))
         cos_out = np.where(single & (dot_first <= 0), 0.0, np.abs(dot_last))
         cos = np.maximum(cos_in, cos_out)
-        return _Crossings(r, bx, np.maximum(t_out - t_in, 0.0), cos)
+        chord = np.maximum(t_out - t_in, 0.0)
+        # A lone hit whose segment end is not really inside the box is a corner clip whose second
+        # hit fell within the step: a negligible chord, not a crossing to the segment's end.
+        if single.any():
+            s = np.nonzero(single)[0]
+            end_t = np.where(dot_first[s] > 0, _EPS_M, t_end[r[s]])
+            p = a[r[s]] + u[r[s]] * end_t[:, None]
+            local = np.einsum("ki,kij->kj", p - self.centers_m[bx[s]], self.rotations[bx[s]])
+            really = np.all(np.abs(local) <= self.half_sizes_m[bx[s]] + 2 * _EPS_M, axis=1)
+            chord[s[~really]] = 0.0
+        return _Crossings(r, bx, chord, cos)
 
     def penetration_loss_db(
         self,
