@@ -17,6 +17,7 @@ Geom conventions (tests and the lidar rely on them):
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -63,8 +64,9 @@ def arena_spec(layout: Layout, timestep_s: float = PHYSICS_TIMESTEP_S) -> mujoco
     # Offscreen buffers large enough for 1280x720 videos (the default is 640x480).
     spec.visual.global_.offwidth = 1920
     spec.visual.global_.offheight = 1080
-    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
-    spec.visual.headlight.diffuse = [0.5, 0.5, 0.5]
+    spec.visual.headlight.ambient = [0.3, 0.3, 0.3]
+    spec.visual.headlight.diffuse = [0.35, 0.35, 0.35]
+    spec.visual.headlight.specular = [0.05, 0.05, 0.05]
     spec.visual.map.zfar = 200.0
     spec.stat.center = [fx / 2, fy / 2, h / 2]
     spec.stat.extent = float(math.hypot(fx, fy) / 2)
@@ -114,7 +116,8 @@ def arena_spec(layout: Layout, timestep_s: float = PHYSICS_TIMESTEP_S) -> mujoco
         light.type = mujoco.mjtLightType.mjLIGHT_DIRECTIONAL
         light.pos = [x, y, h + 10.0]
         light.dir = [0.0, 0.0, -1.0]
-        light.diffuse = [0.45, 0.45, 0.45]
+        light.diffuse = [0.3, 0.3, 0.3]
+        light.specular = [0.05, 0.05, 0.05]
         light.castshadow = False
 
     cam = wb.add_camera()
@@ -195,8 +198,12 @@ def build_world(
     radius = robot_radius_m(robot_config) if clearance_radius_m is None else float(clearance_radius_m)
     pose = check_start_pose(layout, start_pose, radius)
     spec = robot_mod.attach_robot(arena_spec(layout, timestep_s), robot_config, pose)
-    model = spec.compile()
+    with warnings.catch_warnings():
+        # attach_robot attaches with an empty prefix on purpose (names match sim.constants).
+        warnings.filterwarnings("ignore", message="Attaching a spec with an empty prefix")
+        model = spec.compile()
     physics = SpotPhysics.from_model(model)
+    physics.reset_home()
     controller = robot_mod.make_controller(robot_config)
     return _finish_world(physics, controller, layout, robot_config, pose)
 

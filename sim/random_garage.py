@@ -183,11 +183,13 @@ def random_garage(
     n_partitions: int | None = None,
     car_density: float = 0.75,
     robot_radius_m: float = 0.35,
+    start_clearance_m: float = 0.6,
     max_attempts: int = 20,
 ) -> GeneratedGarage:
     """A random valid garage with connected free space for a disc of ``robot_radius_m``, and a free
     start pose near the west wall facing east. Same seed, same garage.
 
+    The start pose is free for a disc of ``start_clearance_m`` (``RobotConfig.clearance_radius_m``).
     ``n_bays`` (0-2 closed rooms) and ``n_partitions`` (walls between pillars) are drawn when None.
     Raises ``ValueError`` for a footprint under 16 x 12 m or out-of-range counts.
     """
@@ -212,7 +214,7 @@ def random_garage(
         if attempt >= max_attempts // 2:
             bays, parts = 0, 0
         layout = _candidate(rng, fx, fy, start[:2], bays, parts, car_density)
-        if layout.is_free(start[0], start[1], robot_radius_m) and free_space_connected(layout, robot_radius_m):
+        if layout.is_free(start[0], start[1], max(robot_radius_m, start_clearance_m)) and free_space_connected(layout, robot_radius_m):
             return GeneratedGarage(layout, start)
     raise RuntimeError(f"no connected garage after {max_attempts} attempts for size {size_m}")  # pragma: no cover
 
