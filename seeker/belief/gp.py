@@ -69,10 +69,6 @@ class GPModel:
         x = np.zeros((cap, 2))
         x[: self._n] = self._x[: self._n]
         self._x = x
-        if self._chol is not None:
-            ch = np.zeros((cap, cap))
-            ch[: self._n, : self._n] = self._chol[: self._n, : self._n]
-            self._chol = ch
 
     def add_measurement(self, position_m, value, time_s) -> None:
         """Add a measurement (``position_m`` [2] m, ``value`` model units); raises
@@ -122,8 +118,8 @@ class GPModel:
             self._chol = chol
         if chol is not None and self._n:
             n = self._n
-            if len(self._chol) < len(self._ysum):
-                self._chol = np.zeros((len(self._ysum), len(self._ysum)))
+            if len(self._chol) < n:
+                self._chol = np.zeros((n + n // 4, n + n // 4))
             k = self.kernel(self._x[:n], self._x[:n])
             k[np.diag_indices(n)] += self.training_noise_var
             self._chol[:n, :n] = cholesky(k, lower=True)
@@ -131,6 +127,11 @@ class GPModel:
 
     def _extend_row(self, i: int):
         """Row i of L for K + D with rows < i fixed (rank-one Cholesky extension, O(i^2))."""
+        if i >= len(self._chol):
+            cap = max(2 * len(self._chol), i + 1)
+            ch = np.zeros((cap, cap))
+            ch[:i, :i] = self._chol[:i, :i]
+            self._chol = ch
         x = self._x[i : i + 1]
         kii = self.config.signal_var + self.config.noise_var / self._cnt[i]
         if i == 0:
@@ -180,27 +181,32 @@ class GPModel:
             k[np.diag_indices(n)] += c.noise_var / self._cnt[idx]
             chol = cholesky(k, lower=True) if n else np.zeros((0, 0))
             y = self._ysum[idx] / self._cnt[idx] - c.prior_mean
+        if len(x) + len(hyp) == 0:
+            return np.full(len(q), c.prior_mean), np.full(len(q), c.signal_var)
+        # Posterior from the (possibly extended) factor [[L, 0], [L21, L22]] by partitioned
+        # triangular solves, so the n x n factor is never copied.
+        if not len(hyp) and idx is None and self._alpha is not None:
+            alpha = self._alpha
+        else:
+            alpha = cho_solve((chol, True), y, check_finite=False) if n else np.zeros(0)
+            if not len(hyp) and idx is None:
+                self._alpha = alpha
+        ks = self.kernel(x, q)  # [n, Q]
+        v1 = solve_triangular(chol, ks, lower=True, check_finite=False) if n else np.zeros((0, len(q)))
+        mean = c.prior_mean + ks.T @ alpha
+        var = c.signal_var - np.sum(v1 * v1, axis=0)
         if len(hyp):
-            # Rank-H extension of L with the hypothetical observations.
+            # Rank-H Cholesky extension with the hypothetical observations (noise_var each).
             k12 = self.kernel(x, hyp)  # [n, H]
             l21 = solve_triangular(chol, k12, lower=True, check_finite=False).T if n else np.zeros((len(hyp), 0))
             k22 = self.kernel(hyp, hyp) + c.noise_var * np.eye(len(hyp))
             l22 = cholesky(k22 - l21 @ l21.T, lower=True)
-            chol = np.block([[chol, np.zeros((n, len(hyp)))], [l21, l22]])
-            x = np.vstack([x, hyp])
-            y = np.concatenate([y, vals - c.prior_mean])
-        if len(x) == 0:
-            return np.full(len(q), c.prior_mean), np.full(len(q), c.signal_var)
-        if not len(hyp) and idx is None and self._alpha is not None:
-            alpha = self._alpha
-        else:
-            alpha = cho_solve((chol, True), y, check_finite=False)
-            if not len(hyp) and idx is None:
-                self._alpha = alpha
-        ks = self.kernel(x, q)  # [n, Q]
-        v = solve_triangular(chol, ks, lower=True, check_finite=False)
-        mean = c.prior_mean + ks.T @ alpha
-        var = c.signal_var - np.sum(v * v, axis=0)
+            # Innovation of the hypotheticals given the data, whitened: z = L22^-1 (y_h - m_h).
+            z1 = solve_triangular(chol, y, lower=True, check_finite=False) if n else np.zeros(0)
+            z2 = solve_triangular(l22, (vals - c.prior_mean) - l21 @ z1, lower=True, check_finite=False)
+            v2 = solve_triangular(l22, self.kernel(hyp, q) - l21 @ v1, lower=True, check_finite=False)
+            mean = mean + v2.T @ z2
+            var = var - np.sum(v2 * v2, axis=0)
         self._stats.solves += 1
         return mean, var
 
