@@ -1,0 +1,470 @@
+"""Run one scenario: build the environment and the seeker, step until the budget, a fall or (when
+asked) the source, and write a run folder.
+
+A run folder holds ``config.yaml`` (the resolved scenario), ``metrics.parquet`` (the time series of
+``scenarios.metrics.MetricsRecorder``), ``summary.json``, and on request ``video.mp4`` and
+``recording.rrd``. It is written into ``<out>.tmp`` and renamed into place at the end, so a folder
+without the suffix is always complete; Ctrl-C still produces one, with status "interrupted".
+
+``summary.json`` ``status``: "reached" / "not reached" (the run ended normally and the robot did or
+did not come within ``mission.goal_radius_m`` of the transmitter), "fallen", "physics_error",
+"interrupted", "error"; ``end_reason`` says why it ended: "budget", "stop_at_source", "fallen",
+"physics_error", "interrupted", "error".
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import time
+import traceback
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from scenarios.loader import scenario_to_yaml
+from scenarios.schema import Scenario
+
+END_BUDGET = "budget"
+END_SOURCE = "stop_at_source"
+STATUS_INTERRUPTED = "interrupted"
+STATUS_ERROR = "error"
+DONE_STATUSES = ("reached", "not reached", "fallen", "physics_error")  # runs a resumed sweep skips
+
+_VIDEO_PERIOD_S = 0.25  # one video frame per 0.25 s of sim time; at 20 fps the video plays 5x
+_RECORD_PERIOD_S = 1.0  # belief / plan snapshots into the Rerun recording [s sim time]
+
+
+def derive_seeds(seed: int) -> dict[str, int]:
+    """Independent child seeds of the scenario seed for the env, the SNR sensor and the agent."""
+    children = np.random.SeedSequence(int(seed)).spawn(3)
+    return {k: int(c.generate_state(1)[0]) for k, c in zip(("env", "sensor", "agent"), children, strict=True)}
+
+
+def build(scenario: Scenario):
+    """(env, agent, layout, transmitter_m) for a scenario: ``sim.env.make_env`` with the radio
+    sensor of ``sim.radio`` and a ``seeker.agent.Seeker``; nothing is stepped."""
+    from seeker.agent import Seeker
+    from sim.env import EnvConfig, make_env
+    from sim.radio import SnrSensor
+
+    seeds = derive_seeds(scenario.seed)
+    layout = scenario.resolved_layout()
+    sensor = SnrSensor.from_layout(layout, scenario.radio, seed=seeds["sensor"], inside_policy="nan")
+    tx = np.asarray(scenario.radio.transmitter.position_m, dtype=float)  # [3]
+    # The mission budget is the episode length (one place to set it); the rest is the scenario's.
+    env_cfg = EnvConfig.model_validate({**scenario.env.model_dump(), "time_limit_s": scenario.mission.time_budget_s})
+    robot_cfg = scenario.robot.robot_config()
+    env = make_env(layout, robot_cfg, env_cfg, scenario.start_pose(), seeds["env"], snr_sensor=sensor, transmitter_m=tx)
+    agent = Seeker(scenario.seeker, limits=robot_cfg.limits, seed=seeds["agent"])
+    return env, agent, layout, tx
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _json_default(o: Any):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    return repr(o)
+
+
+def _clean_json(obj: Any) -> Any:
+    """NaN and infinities become None so summary.json is strict JSON."""
+    if isinstance(obj, dict):
+        return {str(k): _clean_json(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_clean_json(v) for v in obj]
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def _finish_dir(tmp: Path, out: Path) -> None:
+    """Move the finished ``tmp`` folder onto ``out`` (replacing an older run there)."""
+    if out.exists():
+        old = out.with_name(out.name + ".old")
+        if old.exists():
+            shutil.rmtree(old)
+        os.replace(out, old)
+        os.replace(tmp, out)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        os.replace(tmp, out)
+
+
+def write_error_run(out_dir: str | Path, error: BaseException, tb: str = "", extra: dict | None = None) -> Path:
+    """A run folder for a run that failed: ``error.json`` and a summary with status "error"."""
+    out = Path(out_dir)
+    tmp = out.with_name(out.name + ".tmp")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    err = {"type": type(error).__name__, "message": str(error), "traceback": tb}
+    (tmp / "error.json").write_text(json.dumps(_clean_json(err), indent=2, default=_json_default))
+    summary = {"status": STATUS_ERROR, "error": f"{type(error).__name__}: {error}", **(extra or {})}
+    for k in ("scenario", "model", "planner", "seed", "base"):
+        summary.setdefault(k, None)
+    (tmp / "summary.json").write_text(json.dumps(_clean_json(summary), indent=2, default=_json_default))
+    _finish_dir(tmp, out)
+    return out
+
+
+def run_scenario(
+    scenario: Scenario,
+    out_dir: str | Path,
+    video: bool = False,
+    rerun: bool = False,
+    quiet: bool = False,
+    progress: Callable[[float, float], None] | None = None,
+) -> dict:
+    """Run ``scenario`` and write its run folder at ``out_dir``; returns the summary dict.
+
+    ``progress(sim_time_s, budget_s)`` is called every control step (a progress bar, or a test
+    hook: raising ``KeyboardInterrupt`` there behaves as Ctrl-C: the folder is written with status
+    "interrupted" and the interrupt re-raised). Other exceptions propagate after the partial folder
+    is written with status "error" and ``error.json``.
+    """
+    from scenarios.metrics import MetricsRecorder
+
+    out = Path(out_dir)
+    tmp = out.with_name(out.name + ".tmp")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    _atomic_write(tmp / "config.yaml", scenario_to_yaml(scenario))
+    wall0 = time.perf_counter()
+    status, error, interrupted = STATUS_ERROR, None, False
+    env = agent = recorder = video_rec = rr_log = None
+    try:
+        env, agent, layout, tx = build(scenario)
+        mission = scenario.mission
+        recorder = MetricsRecorder(transmitter_m=tx, goal_radius_m=mission.goal_radius_m)
+        if video:
+            video_rec = _Video(env, tmp / "video.mp4")
+        if rerun:
+            rr_log = _RerunLog(tmp / "recording.rrd", layout, tx, scenario.name)
+        ts = env.reset()
+        agent.reset(ts.observation)
+        _record(recorder, ts.observation, _light_telemetry(agent))
+        budget = mission.time_budget_s
+        status = END_BUDGET
+        while True:
+            obs = ts.observation
+            action = agent.act(obs)
+            ts = env.step(action)
+            obs = ts.observation
+            t = float(obs["time_s"])
+            need_tel = rr_log is not None and rr_log.due(t) or video_rec is not None and video_rec.due(t)
+            tel = agent.telemetry() if need_tel else None
+            _record(recorder, obs, tel if tel is not None else _light_telemetry(agent))
+            if rr_log is not None:
+                rr_log.step(obs, tel)
+            if video_rec is not None:
+                video_rec.step(obs, tel)
+            if progress is not None:
+                progress(t, budget)
+            if ts.last():
+                status = END_BUDGET if env.status == "time_limit" else str(env.status)
+                break
+            if mission.stop_at_source and recorder.reached:
+                status = END_SOURCE
+                break
+            if t >= budget - 1e-9:
+                break
+    except KeyboardInterrupt:
+        status, interrupted = STATUS_INTERRUPTED, True
+    except Exception as e:  # noqa: BLE001 - recorded in the run folder, then re-raised
+        status, error = STATUS_ERROR, (e, traceback.format_exc())
+    wall = time.perf_counter() - wall0
+    try:
+        summary = _finish(scenario, tmp, status, wall, env, agent, recorder, video_rec, rr_log, error)
+    except KeyboardInterrupt:  # a second Ctrl-C while writing: keep what is there
+        summary = {"status": STATUS_INTERRUPTED}
+        interrupted = True
+    _finish_dir(tmp, out)
+    if interrupted:
+        raise KeyboardInterrupt
+    if error is not None:
+        raise error[0]
+    del quiet  # the CLI prints the summary and the progress; library callers get it returned
+    return summary
+
+
+def _light_telemetry(agent) -> dict:
+    """The per-step numbers the metrics table needs, without the agent's belief queries."""
+    active = getattr(agent, "active", None)
+    return {
+        "model_time_s": getattr(agent, "model_time_s", float("nan")),
+        "planner_time_s": getattr(agent, "planner_time_s", float("nan")),
+        "n_measurements": getattr(agent, "counters", {}).get("snr_used", 0),
+        "policy": active.policy if active is not None else "none",
+    }
+
+
+def _record(recorder, obs: dict, tel: dict) -> None:
+    recorder.record(float(obs["time_s"]), obs["pose_true"], float(obs["snr_db"]), bool(obs["snr_fresh"]), tel)
+
+
+def _finish(scenario, tmp: Path, end, wall, env, agent, recorder, video_rec, rr_log, error) -> dict:
+    summary: dict[str, Any] = {}
+    notes = []
+    stats = dict(env.stats) if env is not None else {}
+    reached = bool(recorder is not None and recorder.reached)
+    if end in (END_BUDGET, END_SOURCE):
+        status = "reached" if reached else "not reached"
+    else:
+        status = end  # fallen, physics_error, interrupted, error
+    if recorder is not None:
+        try:
+            recorder.frame().to_parquet(tmp / "metrics.parquet", index=False)
+            falls = int(end == "fallen")
+            summary.update(recorder.summary(status if status in ("reached", "not reached", "fallen", "interrupted", "error") else None,
+                                            falls=falls, collisions=int(stats.get("collisions", 0))))
+        except Exception as e:  # noqa: BLE001 - a partial run still gets its summary
+            notes.append(f"metrics not written: {type(e).__name__}: {e}")
+    for name, sink in (("video", video_rec), ("recording", rr_log)):
+        if sink is not None:
+            try:
+                sink.close()
+            except Exception as e:  # noqa: BLE001
+                notes.append(f"{name} not written: {type(e).__name__}: {e}")
+    sim_time = float(env.time_s) if env is not None else 0.0
+    n_meas = summary.get("n_measurements")
+    if n_meas is None and env is not None:
+        n_meas = int(env.stats.get("snr_samples", 0))
+    summary.update({
+        "status": status,
+        "end_reason": end,
+        "reached": reached,
+        "scenario": scenario.name,
+        "model": scenario.seeker.model,
+        "planner": scenario.seeker.planner,
+        "seed": scenario.seed,
+        "base": scenario.robot.base,
+        "time_budget_s": scenario.mission.time_budget_s,
+        "sim_time_s": sim_time,
+        "wall_time_s": wall,
+        "real_time_factor": sim_time / wall if wall > 0 else None,
+        "n_measurements": n_meas,
+    })
+    if env is not None:
+        summary["env_stats"] = stats
+        summary["env_status"] = env.status
+    if agent is not None and getattr(agent, "world", None) is not None:
+        try:
+            tel = agent.telemetry()
+            summary["agent"] = {k: tel[k] for k in ("model_time_s", "planner_time_s", "counters", "model_stats") if k in tel}
+        except Exception as e:  # noqa: BLE001
+            notes.append(f"agent telemetry failed: {type(e).__name__}: {e}")
+    if error is not None:
+        exc, tb = error
+        summary["error"] = f"{type(exc).__name__}: {exc}"
+        (tmp / "error.json").write_text(json.dumps({"type": type(exc).__name__, "message": str(exc), "traceback": tb}, indent=2))
+    if notes:
+        summary["notes"] = notes
+    _atomic_write(tmp / "summary.json", json.dumps(_clean_json(summary), indent=2, default=_json_default))
+    return summary
+
+
+# ---- video ---------------------------------------------------------------------------------
+
+
+class _Video:
+    """Offscreen mp4 of the run (sim.render): robot, measurements coloured by SNR, local belief."""
+
+    def __init__(self, env, path: Path, fps: float = 20.0):
+        from sim.render import VideoRecorder
+
+        self._rec = VideoRecorder(env.physics, path, fps=fps)
+        self._next_t = 0.0
+        self._pts: list[tuple[float, float, float]] = []
+        self._snr: list[float] = []
+        self._belief: list = []
+
+    def due(self, t: float) -> bool:
+        return t >= self._next_t
+
+    def step(self, obs: dict, tel: dict | None) -> None:
+        if bool(obs["snr_fresh"]) and math.isfinite(float(obs["snr_db"])):
+            x, y, _ = (float(v) for v in obs["pose_true"])
+            self._pts.append((x, y, 0.05))
+            self._snr.append(float(obs["snr_db"]))
+        t = float(obs["time_s"])
+        if t < self._next_t:
+            return
+        self._next_t = t + _VIDEO_PERIOD_S
+        from sim.render import Marker, snr_markers
+
+        markers = snr_markers(np.asarray(self._pts[-1500:]).reshape(-1, 3), np.asarray(self._snr[-1500:]), size_m=0.08)
+        if tel is not None and "local_nodes_m" in tel:
+            from matplotlib import colormaps
+
+            nodes, mean = tel["local_nodes_m"], tel["local_mean"]
+            ok = np.isfinite(mean)
+            if ok.any():
+                lo, hi = float(np.min(mean[ok])), float(np.max(mean[ok]))
+                cols = colormaps["viridis"](np.clip((mean - lo) / max(hi - lo, 1e-9), 0, 1))
+                self._belief = [
+                    Marker((float(p[0]), float(p[1]), 2.0), tuple(float(c) for c in col[:3]) + (0.6,), (0.12, 0.12, 0.02), "box")
+                    for p, col, k in zip(nodes, cols, ok, strict=True) if k
+                ][:1200]
+        self._rec.capture(markers + self._belief)
+
+    def close(self) -> None:
+        self._rec.close()
+
+
+# ---- Rerun recording ---------------------------------------------------------------------------
+
+
+def _snr_colors(snr_db: np.ndarray, lo: float = -10.0, hi: float = 40.0) -> np.ndarray:
+    from matplotlib import colormaps
+
+    c = colormaps["viridis"](np.clip((np.asarray(snr_db, float) - lo) / (hi - lo), 0.0, 1.0))
+    return (c[:, :3] * 255).astype(np.uint8)  # [N, 3]
+
+
+class _RerunLog:
+    """A Rerun recording saved to a file (no viewer needed): the garage as boxes, the trajectory,
+    measurements coloured by SNR, the local factor-graph mean as spheres (height = mean) and its
+    variance as flat squares, frontiers and the current plan, on a ``sim_time`` timeline."""
+
+    def __init__(self, path: Path, layout, transmitter_m: np.ndarray, name: str):
+        import rerun as rr
+        from scipy.spatial.transform import Rotation
+
+        self._rr = rr
+        self._rec = rr.RecordingStream("radio_seeker", recording_id=f"{name}-{time.time_ns()}")
+        self._rec.save(str(path))
+        self._next_t = 0.0
+        self._traj: list[tuple[float, float, float]] = []
+        self._meas_n = 0
+        solids = [s for s in layout.solids() if s.kind not in ("floor", "ceiling")]
+        if solids:
+            quats = Rotation.from_matrix(np.stack([s.rotation() for s in solids])).as_quat()  # [n, 4] xyzw
+            from sim.materials import get_material
+
+            cols = np.array([np.array(get_material(s.material).rgba[:3]) * 255 for s in solids], dtype=np.uint8)
+            self._rec.log(
+                "world/garage",
+                rr.Boxes3D(centers=[s.center_m for s in solids], half_sizes=[s.half_size_m for s in solids],
+                           quaternions=quats, colors=cols, labels=[s.name for s in solids], show_labels=False),
+                static=True,
+            )
+        self._rec.log("world/transmitter", rr.Points3D([transmitter_m], radii=0.3, colors=[[255, 0, 0]], labels=["transmitter"]), static=True)
+
+    def due(self, t: float) -> bool:
+        return t >= self._next_t
+
+    def step(self, obs: dict, tel: dict | None) -> None:
+        rr = self._rr
+        t = float(obs["time_s"])
+        self._rec.set_time("sim_time", duration=t)
+        x, y, yaw = (float(v) for v in obs["pose_true"])
+        self._traj.append((x, y, 0.1))
+        self._rec.log("world/robot", rr.Points3D([[x, y, 0.5]], radii=0.3, colors=[[255, 255, 255]]))
+        self._rec.log("world/robot/heading", rr.Arrows3D(origins=[[x, y, 0.5]], vectors=[[math.cos(yaw), math.sin(yaw), 0.0]]))
+        if bool(obs["snr_fresh"]) and math.isfinite(float(obs["snr_db"])):
+            s = float(obs["snr_db"])
+            self._rec.log("world/measurements", rr.Points3D([[x, y, 0.05]], radii=0.08, colors=_snr_colors(np.array([s]))))
+            self._rec.log("metrics/snr_db", rr.Scalars(s))
+            self._meas_n += 1
+        if t < self._next_t:
+            return
+        self._next_t = t + _RECORD_PERIOD_S
+        self._rec.log("world/trajectory", rr.LineStrips3D([self._traj], colors=[[255, 200, 0]], radii=0.05))
+        if tel is None:
+            return
+        if "local_nodes_m" in tel:
+            nodes, mean, var = tel["local_nodes_m"], np.asarray(tel["local_mean"]), np.asarray(tel["local_var"])
+            ok = np.isfinite(mean) & np.isfinite(var)
+            n = nodes[ok]
+            # Mean as spheres lifted by the mean (1 dB = 5 cm above 2 m), variance as flat squares on the floor.
+            z = 2.0 + 0.05 * (mean[ok] + 10.0)
+            self._rec.log("world/belief/mean", rr.Points3D(np.column_stack([n, z]), radii=0.1, colors=_snr_colors(mean[ok])))
+            sd = np.sqrt(np.maximum(var[ok], 0.0))
+            half = np.clip(0.05 + 0.02 * sd, 0.05, 0.4)
+            self._rec.log(
+                "world/belief/variance",
+                rr.Boxes3D(centers=np.column_stack([n, np.full(len(n), 0.02)]),
+                           half_sizes=np.column_stack([half, half, np.full(len(n), 0.005)]),
+                           colors=[[200, 60, 200]] * len(n), fill_mode="solid"),
+            )
+        fr = np.asarray(tel.get("frontiers_m", np.zeros((0, 2))), dtype=float).reshape(-1, 2)
+        self._rec.log("world/frontiers", rr.Points3D(np.column_stack([fr, np.full(len(fr), 0.2)]), radii=0.15, colors=[[0, 200, 255]] * len(fr)))
+        wp = np.asarray(tel.get("plan_waypoints_m", np.zeros((0, 2))), dtype=float).reshape(-1, 2)
+        if len(wp) >= 2:
+            self._rec.log("world/plan", rr.LineStrips3D([np.column_stack([wp, np.full(len(wp), 0.15)])], colors=[[255, 60, 60]], radii=0.06))
+        else:
+            self._rec.log("world/plan", rr.Clear(recursive=False))
+        for k in ("model_time_s", "planner_time_s"):
+            if k in tel:
+                self._rec.log(f"metrics/{k}", rr.Scalars(float(tel[k])))
+
+    def close(self) -> None:
+        self._rec.flush()
+        self._rec.disconnect()
+
+
+# ---- maps ------------------------------------------------------------------------------------
+
+
+def scenario_snr_map(scenario: Scenario):
+    """The scenario's ground-truth (noise-free) SNR map, from sim.radio's cache."""
+    from sim.radio import ground_truth_map
+
+    return ground_truth_map(scenario.resolved_layout(), scenario.radio)
+
+
+def write_snr_map_png(scenario: Scenario, path: str | Path) -> Path:
+    """``sim.radio.plot_snr_map`` of a scenario's ground-truth map (transmitter marked)."""
+    from sim.radio import plot_snr_map
+
+    m = scenario_snr_map(scenario)
+    return plot_snr_map(m, scenario.resolved_layout(), path, scenario.radio.transmitter.position_m,
+                        title=f"{scenario.name}: ground-truth SNR [dB]", floor_db=scenario.radio.receiver.snr_floor_db)
+
+
+def scenario_snr_map_figure(config_yaml: str | Path):
+    """(fig, ax) with a run's ground-truth SNR map and obstacles drawn, for trajectory overlays."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Polygon
+
+    from scenarios.loader import load_scenario
+
+    scenario = load_scenario(config_yaml)
+    m = scenario_snr_map(scenario)
+    floor = scenario.radio.receiver.snr_floor_db
+    snr = np.maximum(m.snr_db, floor)
+    xs, ys = m.node_coordinates()
+    r = m.resolution_m
+    extent = (xs[0] - r / 2, xs[-1] + r / 2, ys[0] - r / 2, ys[-1] + r / 2)
+    fig, ax = plt.subplots(figsize=(10, max(3.0, 10 * (extent[3] - extent[2]) / (extent[1] - extent[0])) + 0.6))
+    cmap = matplotlib.colormaps["viridis"].copy()
+    cmap.set_bad("white")
+    im = ax.imshow(np.ma.masked_invalid(snr), origin="lower", extent=extent, cmap=cmap, interpolation="nearest")
+    for s in scenario.resolved_layout().solids():
+        if s.blocks_motion:
+            ax.add_patch(Polygon(s.footprint_polygon(), closed=True, facecolor="white", edgecolor="0.7", linewidth=0.3))
+    tx = scenario.radio.transmitter.position_m
+    ax.plot([tx[0]], [tx[1]], marker="*", color="red", markersize=14, markeredgecolor="k")
+    ax.set(xlabel="x [m]", ylabel="y [m]", aspect="equal")
+    fig.colorbar(im, ax=ax, label="SNR [dB]", shrink=0.8)
+    return fig, ax

@@ -1,0 +1,324 @@
+"""Sweeps: a grid of runs (scenario x model x planner x seed x override set) on a local process
+pool or on Ray, each run written atomically into its own folder under ``<out>/runs/``.
+
+The sweep folder holds ``sweep.yaml`` (a copy of the sweep file), ``sweep.json`` (its hash and the
+run list) and ``runs/<run_id>/``. A failing run leaves ``error.json`` and a summary with status
+"error" and does not stop the sweep; ``resume`` skips finished runs and refuses a folder written
+by another sweep file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import socket
+import time
+import traceback
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from scenarios.loader import SWEEP_DIR, ScenarioError, format_validation_error, read_yaml
+
+DONE_STATUSES = ("reached", "not reached", "fallen", "physics_error")  # finished runs (resume skips them)
+RUNS_DIR = "runs"
+
+
+class SweepError(ValueError):
+    """A sweep that cannot start (bad file, foreign or non-empty folder, unreachable cluster)."""
+
+
+class SweepConfig(BaseModel):
+    """A sweep file: the grid axes, shared overrides and what each run writes."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str = Field("sweep", description="sweep name (default output folder name)")
+    description: str = Field("", description="what the sweep reproduces")
+    scenarios: list[str] = Field(min_length=1, description="scenario names or YAML paths (relative to the sweep file)")
+    models: list[str | None] = Field([None], description="belief models (fg, gp, gp_limited); null = the scenario's")
+    planners: list[str | None] = Field([None], description="planners; null = the scenario's")
+    seeds: list[int] = Field([0], min_length=1, description="run seeds (the scenario's top-level seed); an int N means 0..N-1")
+    base: Literal["legged", "planar"] | None = Field(None, description="robot base for every run; null = the scenario's")
+    overrides: list[list[str]] = Field([[]], min_length=1, description="override sets, one grid axis (each a list of key=value)")
+    set: list[str] = Field([], description="overrides applied to every run (key=value)")
+    video: bool = Field(False, description="write video.mp4 in every run folder")
+    rerun: bool = Field(False, description="write recording.rrd in every run folder")
+    workers: int | None = Field(None, ge=1, description="default number of parallel runs (CLI --workers wins)")
+
+    @field_validator("seeds", mode="before")
+    @classmethod
+    def _seed_count(cls, v):
+        if isinstance(v, int) and not isinstance(v, bool):
+            if v < 1:
+                raise ValueError(f"seeds: a count must be >= 1, got {v}")
+            return list(range(v))
+        return v
+
+
+class RunSpec(BaseModel):
+    """One run of a sweep: what to load and where to write it."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    run_id: str
+    scenario: str
+    model: str | None = None
+    planner: str | None = None
+    seed: int = 0
+    base: str | None = None
+    overrides: list[str] = []
+    out_dir: str = ""
+    video: bool = False
+    rerun: bool = False
+
+    def all_overrides(self) -> list[str]:
+        """Dotted overrides for ``load_scenario``: the grid point first, the sweep's sets after."""
+        return run_overrides(model=self.model, planner=self.planner, seed=self.seed, base=self.base) + list(self.overrides)
+
+
+def run_overrides(model: str | None = None, planner: str | None = None, seed: int | None = None, base: str | None = None) -> list[str]:
+    """The dotted overrides that select a model, planner, seed and base (shared with ``seeker run``)."""
+    out = []
+    if model is not None:
+        out.append(f"seeker.model={model}")
+    if planner is not None:
+        out.append(f"seeker.planner={planner}")
+    if seed is not None:
+        out.append(f"seed={int(seed)}")
+    if base is not None:
+        out.append(f"robot.base={base}")
+    return out
+
+
+def load_sweep(path: str | Path) -> tuple[SweepConfig, Path]:
+    """A validated sweep file (path or packaged name under ``scenarios/sweeps``); raises ``SweepError``."""
+    p = Path(path)
+    if not p.is_file():
+        cand = SWEEP_DIR / f"{path}.yaml"
+        if p.suffix in (".yaml", ".yml") or not cand.is_file():
+            known = ", ".join(sorted(q.stem for q in SWEEP_DIR.glob("*.yaml")))
+            raise SweepError(f"{path}: no such sweep file (packaged sweeps: {known})")
+        p = cand
+    try:
+        raw = read_yaml(p)
+    except ScenarioError as e:
+        raise SweepError(str(e)) from None
+    if not isinstance(raw, dict):
+        raise SweepError(f"{p}: a sweep must be a mapping, got {type(raw).__name__}")
+    try:
+        return SweepConfig.model_validate(raw), p
+    except ValidationError as e:
+        raise SweepError(format_validation_error(e, str(p))) from None
+
+
+def sweep_hash(path: Path) -> str:
+    """SHA-256 of the sweep file's bytes: a folder belongs to exactly one sweep file."""
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def expand_runs(sweep: SweepConfig, sweep_path: Path, out_dir: Path) -> list[RunSpec]:
+    """The grid, in a stable order; run ids are unique, readable folder names."""
+    runs = []
+    multi_ov = len(sweep.overrides) > 1
+    for sc in sweep.scenarios:
+        ref = sc
+        rel = (sweep_path.parent / sc)
+        if sc.endswith((".yaml", ".yml")) and rel.is_file():
+            ref = str(rel.resolve())
+        for model in sweep.models:
+            for planner in sweep.planners:
+                for k, ov in enumerate(sweep.overrides):
+                    for seed in sweep.seeds:
+                        parts = [Path(sc).stem, model or "default", planner or "default"]
+                        if multi_ov:
+                            parts.append(f"o{k}")
+                        parts.append(f"s{seed}")
+                        rid = "__".join(parts)
+                        runs.append(
+                            RunSpec(
+                                run_id=rid, scenario=ref, model=model, planner=planner, seed=seed,
+                                base=sweep.base, overrides=list(ov) + list(sweep.set),
+                                out_dir=str(out_dir / RUNS_DIR / rid), video=sweep.video, rerun=sweep.rerun,
+                            )
+                        )
+    ids = [r.run_id for r in runs]
+    if len(set(ids)) != len(ids):
+        dup = sorted({i for i in ids if ids.count(i) > 1})
+        raise SweepError(f"sweep {sweep_path}: duplicate runs {dup[:3]} (repeated scenario, model, planner or seed)")
+    return runs
+
+
+def run_status(run_dir: Path) -> str | None:
+    """The status recorded in a run folder's summary.json, or None when it has none."""
+    try:
+        return json.loads((run_dir / "summary.json").read_text()).get("status")
+    except (OSError, ValueError):
+        return None
+
+
+def execute_run(spec: RunSpec) -> dict:
+    """Load and run one grid point; any failure is written as an error run folder, never raised."""
+    from scenarios.runner import run_scenario, write_error_run
+
+    t0 = time.perf_counter()
+    try:
+        from scenarios.loader import load_scenario
+
+        scenario = load_scenario(spec.scenario, spec.all_overrides())
+        summary = run_scenario(scenario, spec.out_dir, video=spec.video, rerun=spec.rerun, quiet=True)
+        return {"run_id": spec.run_id, "status": summary.get("status", "ok"), "wall_time_s": time.perf_counter() - t0}
+    except Exception as e:  # noqa: BLE001 - a failing run must not stop the sweep
+        write_error_run(spec.out_dir, e, traceback.format_exc(), extra={"run_id": spec.run_id, **spec.model_dump()})
+        return {"run_id": spec.run_id, "status": "error", "error": f"{type(e).__name__}: {e}", "wall_time_s": time.perf_counter() - t0}
+
+
+def prepare_sweep_dir(sweep: SweepConfig, sweep_path: Path, out_dir: Path, resume: bool) -> list[RunSpec]:
+    """Create or check the sweep folder; returns the runs still to do (all of them when fresh)."""
+    digest = sweep_hash(sweep_path)
+    meta_path = out_dir / "sweep.json"
+    runs = expand_runs(sweep, sweep_path, out_dir)
+    if out_dir.exists() and any(out_dir.iterdir()):
+        if not meta_path.is_file():
+            raise SweepError(f"{out_dir}: exists and is not a sweep folder (no sweep.json); choose another --out")
+        meta = json.loads(meta_path.read_text())
+        if meta.get("sweep_hash") != digest:
+            raise SweepError(
+                f"{out_dir}: written by another sweep file ({meta.get('sweep_file')}, hash "
+                f"{str(meta.get('sweep_hash'))[:12]}) than {sweep_path} (hash {digest[:12]}); refusing to mix them"
+            )
+        if not resume:
+            raise SweepError(f"{out_dir}: already holds this sweep; pass --resume to finish it or choose another --out")
+        return [r for r in runs if run_status(Path(r.out_dir)) not in DONE_STATUSES]
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "sweep.yaml").write_bytes(sweep_path.read_bytes())
+    meta = {
+        "name": sweep.name, "sweep_file": str(sweep_path), "sweep_hash": digest,
+        "created_unix_s": time.time(), "runs": [r.run_id for r in runs],
+    }
+    tmp = meta_path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(meta, indent=2))
+    os.replace(tmp, meta_path)
+    return runs
+
+
+def check_ray_address(address: str, timeout_s: float = 3.0) -> None:
+    """Fail fast when a Ray head is not reachable (a TCP connect with a short timeout)."""
+    if address in ("auto", "local"):
+        return
+    hostport = address.split("://", 1)[-1]
+    host, sep, port = hostport.rpartition(":")
+    if not sep or not port.isdigit():
+        raise SweepError(f"--address {address!r}: expected HOST:PORT or ray://HOST:PORT")
+    try:
+        with socket.create_connection((host or "127.0.0.1", int(port)), timeout=timeout_s):
+            pass
+    except OSError as e:
+        raise SweepError(f"Ray cluster at {address!r} is not reachable within {timeout_s:g} s: {e.strerror or e}") from None
+
+
+def run_sweep(
+    sweep_path: str | Path,
+    out_dir: str | Path | None = None,
+    executor: Literal["local", "ray"] = "local",
+    workers: int | None = None,
+    address: str | None = None,
+    resume: bool = False,
+    progress: Callable[[dict, int, int], None] | None = None,
+) -> dict:
+    """Run a sweep; returns {"out_dir", "n_runs", "n_done", "n_error", "skipped", "results"}.
+
+    ``progress(result, n_finished, n_total)`` is called after every run. Raises ``SweepError``
+    before any run starts when the file, the folder or the cluster is wrong.
+    """
+    sweep, path = load_sweep(sweep_path)
+    out = Path(out_dir) if out_dir is not None else Path("runs") / sweep.name
+    if executor == "ray" and address:
+        check_ray_address(address)  # before touching the folder, so a typo costs nothing
+    total = len(expand_runs(sweep, path, out))
+    todo = prepare_sweep_dir(sweep, path, out, resume)
+    n_workers = workers or sweep.workers or max(1, (os.cpu_count() or 2) - 0)
+    results: list[dict] = []
+
+    def _done(res: dict) -> None:
+        results.append(res)
+        if progress is not None:
+            progress(res, len(results), len(todo))
+
+    if executor == "local":
+        _run_local(todo, n_workers, _done)
+    elif executor == "ray":
+        _run_ray(todo, n_workers, address, _done)
+    else:
+        raise SweepError(f"--executor {executor!r}: use local or ray")
+    n_err = sum(r["status"] == "error" for r in results)
+    summary = {
+        "out_dir": str(out), "n_runs": total, "n_done": len(results) - n_err, "n_error": n_err,
+        "skipped": total - len(todo), "results": results,
+    }
+    (out / "sweep_result.json").write_text(json.dumps(summary, indent=2, default=str))
+    return summary
+
+
+def _run_local(todo: Sequence[RunSpec], n_workers: int, done: Callable[[dict], None]) -> None:
+    if not todo:
+        return
+    if n_workers == 1:  # in-process: no pickling, easier to debug
+        for spec in todo:
+            done(execute_run(spec))
+        return
+    import multiprocessing as mp
+
+    with ProcessPoolExecutor(max_workers=min(n_workers, len(todo)), mp_context=mp.get_context("spawn")) as pool:
+        pending = {pool.submit(execute_run, spec): spec for spec in todo}
+        while pending:
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                spec = pending.pop(fut)
+                try:
+                    done(fut.result())
+                except Exception as e:  # noqa: BLE001 - a worker that died (e.g. killed by the OS)
+                    from scenarios.runner import write_error_run
+
+                    write_error_run(spec.out_dir, e, traceback.format_exc(), extra={"run_id": spec.run_id})
+                    done({"run_id": spec.run_id, "status": "error", "error": f"worker died: {type(e).__name__}: {e}"})
+
+
+def _run_ray(todo: Sequence[RunSpec], n_workers: int, address: str | None, done: Callable[[dict], None]) -> None:
+    try:
+        import ray
+    except ImportError:
+        raise SweepError("--executor ray needs ray: pip install 'radio-seeker[ray]'") from None
+    started_here = not ray.is_initialized()
+    if started_here:
+        kwargs: dict[str, Any] = {"ignore_reinit_error": True, "log_to_driver": False, "include_dashboard": False}
+        if address:
+            ray.init(address=address, **kwargs)
+        else:
+            ray.init(num_cpus=n_workers, **kwargs)
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=0)(execute_run)
+        pending = {remote.remote(spec): spec for spec in todo}
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            for ref in ready:
+                spec = pending.pop(ref)
+                try:
+                    done(ray.get(ref))
+                except Exception as e:  # noqa: BLE001 - the task or its worker failed
+                    from scenarios.runner import write_error_run
+
+                    write_error_run(spec.out_dir, e, traceback.format_exc(), extra={"run_id": spec.run_id})
+                    done({"run_id": spec.run_id, "status": "error", "error": f"ray task failed: {type(e).__name__}: {e}"})
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+def sweep_to_yaml(sweep: SweepConfig) -> str:
+    return yaml.safe_dump(sweep.model_dump(mode="json"), sort_keys=False)
