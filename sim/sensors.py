@@ -250,7 +250,8 @@ class PoseSensor:
         if cfg.position_noise_std_m > 0 or cfg.yaw_noise_std_rad > 0:
             sd = np.array([cfg.position_noise_std_m] * 2 + [cfg.yaw_noise_std_rad])
             out = out + self._rng.normal(0.0, 1.0, 3) * sd
-        out[2] = float(wrap_angle(out[2]))
+        if not -math.pi <= out[2] < math.pi:  # wrap only when needed: exact truth stays exact
+            out[2] = float(wrap_angle(out[2]))
         return out
 
 
