@@ -8,13 +8,14 @@ from seeker.belief.base import LocalRoadmap, ModelStats, Prediction
 
 
 class TinyGP:
-    """Exact GP (squared exponential, length 3 m, prior var 1, prior mean 0, noise 0.01) that keeps
+    """Exact GP (squared exponential, length 3 m, prior var 1, prior mean 0.5, noise 0.01) that keeps
     one measurement per 0.5 m cell (the latest); implements seeker.belief.base.SignalModel."""
 
     name = "tiny_gp"
 
-    def __init__(self, length_m=3.0, prior_var=1.0, noise_var=0.01, cell_m=0.5):
+    def __init__(self, length_m=3.0, prior_var=1.0, noise_var=0.01, cell_m=0.5, prior_mean=0.5):
         self.length_m, self.prior_var, self.noise_var, self.cell_m = length_m, prior_var, noise_var, cell_m
+        self.prior_mean = prior_mean
         self._pts: dict[tuple[int, int], tuple[np.ndarray, float]] = {}
         self._local: LocalRoadmap | None = None
         self._stats = ModelStats()
@@ -41,14 +42,14 @@ class TinyGP:
             xs += list(np.atleast_2d(hypothetical_m))
             ys += list(np.asarray(hypothetical_values, dtype=float))
         if not xs:
-            return Prediction(np.zeros(len(q)), np.full(len(q), self.prior_var))
-        X, y = np.asarray(xs), np.asarray(ys)
+            return Prediction(np.full(len(q), self.prior_mean), np.full(len(q), self.prior_var))
+        X, y = np.asarray(xs), np.asarray(ys) - self.prior_mean
         K = self._k(X, X) + self.noise_var * np.eye(len(X))
         Ks = self._k(q, X)
         L = np.linalg.cholesky(K)
         a = np.linalg.solve(L.T, np.linalg.solve(L, y))
         v = np.linalg.solve(L, Ks.T)
-        return Prediction(Ks @ a, np.maximum(self.prior_var - np.sum(v * v, axis=0), 1e-9))
+        return Prediction(self.prior_mean + Ks @ a, np.maximum(self.prior_var - np.sum(v * v, axis=0), 1e-9))
 
     def predict_local(self, hypothetical_m=None, hypothetical_values=None):
         return self.predict(self._local.positions_m, hypothetical_m, hypothetical_values)

@@ -31,12 +31,9 @@ def sequence_value(seq: list[int], t0: np.ndarray, tt: np.ndarray, reward: np.nd
     return float(np.sum(front_loading(np.array(arr), tau_s) * reward[seq]))
 
 
-def orienteer(t0: np.ndarray, tt: np.ndarray, reward: np.ndarray, budget_s: float, tau_s: float, max_rounds: int = 50) -> tuple[list[int], float]:
-    """Greedy insertion + 2-opt / swap / drop improvement; returns (sequence, value)."""
+def _insert_greedy(seq, val, t0, tt, reward, budget_s, tau_s):
     c = len(reward)
-    seq: list[int] = []
-    val = 0.0
-    while True:  # greedy insertion
+    while True:
         best = (val, None)
         for j in range(c):
             if j in seq:
@@ -47,18 +44,30 @@ def orienteer(t0: np.ndarray, tt: np.ndarray, reward: np.ndarray, budget_s: floa
                 if v > best[0] + 1e-12:
                     best = (v, cand)
         if best[1] is None:
-            break
+            return seq, val
         val, seq = best
-    for _ in range(max_rounds):  # local improvement
+
+
+def _improve(seq, val, t0, tt, reward, budget_s, tau_s, max_rounds):
+    c = len(reward)
+    for _ in range(max_rounds):
         improved = False
         moves = []
-        for i in range(len(seq)):
-            for k in range(i + 1, len(seq)):
+        n = len(seq)
+        for i in range(n):
+            for k in range(i + 1, n):
                 moves.append(seq[:i] + seq[i : k + 1][::-1] + seq[k + 1 :])  # 2-opt
-            moves.append(seq[:i] + seq[i + 1 :])  # drop
+            rest = seq[:i] + seq[i + 1 :]
+            moves.append(rest)  # drop
+            for p in range(n):
+                if p != i:
+                    moves.append(rest[:p] + [seq[i]] + rest[p:])  # relocate
             for j in range(c):
                 if j not in seq:
                     moves.append(seq[:i] + [j] + seq[i + 1 :])  # swap in
+        for j in range(c):
+            if j not in seq:
+                moves += [seq[:p] + [j] + seq[p:] for p in range(n + 1)]  # insert
         for m in moves:
             v = sequence_value(m, t0, tt, reward, budget_s, tau_s)
             if v > val + 1e-12:
@@ -66,6 +75,23 @@ def orienteer(t0: np.ndarray, tt: np.ndarray, reward: np.ndarray, budget_s: floa
         if not improved:
             break
     return seq, val
+
+
+def orienteer(t0: np.ndarray, tt: np.ndarray, reward: np.ndarray, budget_s: float, tau_s: float,
+              n_starts: int = 4, max_rounds: int = 30) -> tuple[list[int], float]:
+    """Budget-constrained orienteering with front-loading: greedy insertion from the empty tour and
+    from each of the ``n_starts`` best single visits, each followed by local improvement
+    (2-opt, relocate, swap, insert, drop); returns the best (sequence, value)."""
+    single = np.array([sequence_value([j], t0, tt, reward, budget_s, tau_s) for j in range(len(reward))])
+    starts = [[]] + [[int(j)] for j in np.argsort(-single)[:n_starts] if np.isfinite(single[j])]
+    best: tuple[list[int], float] = ([], 0.0)
+    for st in starts:
+        v0 = sequence_value(st, t0, tt, reward, budget_s, tau_s)
+        seq, val = _insert_greedy(list(st), v0, t0, tt, reward, budget_s, tau_s)
+        seq, val = _improve(seq, val, t0, tt, reward, budget_s, tau_s, max_rounds)
+        if val > best[1] + 1e-12:
+            best = (seq, val)
+    return best
 
 
 def frontier_graph(ctx: PlanContext):

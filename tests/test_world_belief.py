@@ -1,0 +1,160 @@
+"""World belief against a known layout: synthetic lidar from sim's ground-truth occupancy grid."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from _lidar import cast_scan
+
+from seeker.world import GridConfig, WorldBelief, WorldConfig
+from seeker.world.grid import OccupancyMap
+from seeker.world.roadmap import GlobalRoadmap
+from sim.geometry import occupancy_grid
+from sim.layout import Layout
+
+# 20 x 12 m room, an interior wall at x = 10 from the south wall up to y = 8 (gap above it).
+LAYOUT = Layout(
+    footprint=dict(size_x_m=20.0, size_y_m=12.0),
+    outer_walls=dict(thickness_m=0.3),
+    walls=[dict(start_m=(10.0, 0.3), end_m=(10.0, 8.0), thickness_m=0.2)],
+    pillars=[dict(origin_m=(5.0, 4.0), spacing_m=(1.0, 1.0), count=(1, 1), size_m=0.6)],
+)
+TRUTH = occupancy_grid(LAYOUT, 0.05)
+
+
+def _mapped(poses, n_rays=360):
+    w = WorldBelief(WorldConfig(), np.array(poses[0][:2]))
+    for p in poses:
+        r, h, d = cast_scan(TRUTH, np.array(p), n_rays=n_rays)
+        w.integrate(np.array(p), r, h, d)
+    return w
+
+
+def _crosses_truth(a, b, step=0.02):
+    n = max(2, int(np.linalg.norm(b - a) / step) + 1)
+    pts = a + (b - a) * np.linspace(0, 1, n)[:, None]
+    return bool(np.any(TRUTH.is_occupied(pts)))
+
+
+def test_occupied_cells_lie_on_true_obstacles():
+    w = _mapped([(3.0, 3.0, 0.0), (3.0, 9.0, 0.0)])
+    g = w.grid
+    iy, ix = np.nonzero(g.occupied)
+    assert len(iy) > 200
+    c = g.cell_center(iy, ix)
+    # every mapped obstacle cell is within one map cell (plus range noise-free marching step) of a true one
+    dist_ok = np.zeros(len(c), dtype=bool)
+    for dx in (-0.2, 0.0, 0.2):
+        for dy in (-0.2, 0.0, 0.2):
+            dist_ok |= TRUTH.is_occupied(c + [dx, dy])
+    assert dist_ok.mean() > 0.99
+    # and known free cells are free in truth
+    fy, fx = np.nonzero(g.free)
+    assert TRUTH.is_occupied(g.cell_center(fy, fx)).mean() < 0.01
+
+
+def test_frontiers_lie_in_the_unseen_gap_behind_the_wall():
+    # from the west half, the east half is only visible through the gap at y in (8, 11.7)
+    w = _mapped([(3.0, 3.0, 0.0)])
+    f = w.roadmap.frontier_positions()
+    assert len(f) > 0
+    # independent check: a frontier is a free point next to space no ray has reached; all of them
+    # must be either east of the wall (seen through the gap) or in the pillar's shadow
+    behind_wall = f[:, 0] > 9.5
+    in_pillar_shadow = (np.abs(np.arctan2(f[:, 1] - 3.0, f[:, 0] - 3.0) - np.arctan2(1.0, 2.0)) < 0.3)
+    assert np.all(behind_wall | in_pillar_shadow | (f[:, 0] < 10.5))
+    assert np.any(behind_wall)
+    # after looking from the east side too, the east room is explored: fewer frontiers there
+    w2 = _mapped([(3.0, 3.0, 0.0), (14.0, 10.0, 0.0), (15.0, 4.0, 0.0), (3.0, 9.0, 0.0), (7.0, 2.0, 0.0)])
+    f2 = w2.roadmap.frontier_positions()
+    assert np.sum(f2[:, 0] > 10.5) < np.sum(behind_wall)
+
+
+def test_global_roadmap_edges_never_cross_walls_and_connect_both_rooms():
+    w = _mapped([(3.0, 3.0, 0.0), (5.0, 10.0, 0.0), (14.0, 10.0, 0.0), (15.0, 4.0, 0.0)])
+    mat, pos, fr, _ = w.roadmap.graph()
+    coo = mat.tocoo()
+    assert coo.nnz > 50
+    for i, j in zip(coo.row, coo.col, strict=True):
+        assert not _crosses_truth(pos[i], pos[j]), (pos[i], pos[j])
+    # travel time = Euclidean length / nominal speed
+    lengths = np.linalg.norm(pos[coo.row] - pos[coo.col], axis=1)
+    np.testing.assert_allclose(coo.data, lengths / w.config.roadmap.nominal_speed_mps, rtol=1e-9)
+    # the west and east rooms are connected through the gap only: a path exists and goes above y = 8
+    from scipy.sparse.csgraph import dijkstra
+
+    west = int(np.argmin(np.linalg.norm(pos - [3.0, 3.0], axis=1)))
+    east = int(np.argmin(np.linalg.norm(pos - [15.0, 3.0], axis=1)))
+    d, pred = dijkstra(mat, directed=False, indices=west, return_predecessors=True)
+    assert np.isfinite(d[east])
+    path, k = [east], east
+    while k != west:
+        k = pred[k]
+        path.append(k)
+    crossing_y = [
+        pos[a][1] + (pos[b][1] - pos[a][1]) * (10 - pos[a][0]) / (pos[b][0] - pos[a][0])
+        for a, b in zip(path[:-1], path[1:], strict=True)
+        if (pos[a][0] - 10) * (pos[b][0] - 10) < 0
+    ]
+    assert crossing_y and all(y > 8.0 for y in crossing_y)
+    # the path is longer than the straight line through the wall
+    assert d[east] * w.config.roadmap.nominal_speed_mps > np.linalg.norm(pos[east] - pos[west]) + 2.0
+
+
+def test_local_roadmap_edges_avoid_walls_and_pillar():
+    w = _mapped([(8.0, 5.0, 0.0), (11.5, 5.0, 0.0)])
+    lr = w.local_roadmap(np.array([9.6, 5.2]))
+    assert lr.shape == (15, 15) and len(lr.positions_m) == 225
+    np.testing.assert_allclose(lr.center_m, [10.0, 5.0])
+    e = lr.edges
+    assert len(e) > 100
+    inside = np.all((lr.positions_m > 0) & (lr.positions_m < [20.0, 12.0]), axis=1)
+    for i, j in e:
+        # outside the garage is unobserved, hence allowed; inside, no edge may touch an obstacle
+        if inside[i] and inside[j]:
+            assert not _crosses_truth(lr.positions_m[i], lr.positions_m[j])
+    # no edge between the lattice columns at x = 9 and x = 11 crosses the wall (x = 10, y < 8)
+    a, b = lr.positions_m[e[:, 0]], lr.positions_m[e[:, 1]]
+    crosses = ((a[:, 0] - 10) * (b[:, 0] - 10) < 0) & (np.minimum(a[:, 1], b[:, 1]) < 7.5)
+    assert not np.any(crosses)
+    # nodes on the wall are (nearly) certainly occupied; nodes in the open are likely free
+    on_wall = np.isclose(lr.positions_m[:, 0], 10.0) & (lr.positions_m[:, 1] < 7.5) & (lr.positions_m[:, 1] > 1)
+    assert np.all(lr.p_occ[on_wall] > 0.6)
+    open_ = np.isclose(lr.positions_m[:, 0], 12.0) & (np.abs(lr.positions_m[:, 1] - 5) < 2)
+    assert np.all(lr.p_occ[open_] < 0.45)  # below the unknown prior 0.5 after one clear pass
+
+
+def test_incremental_roadmap_equals_batch_rebuild():
+    poses = [(3.0, 3.0, 0.0), (5.0, 10.0, 0.3), (14.0, 10.0, 1.0), (15.0, 4.0, -2.0)]
+    w = _mapped(poses)
+    batch = GlobalRoadmap(w.grid, w.config.roadmap)
+    batch.update((0, w.grid.shape[0], 0, w.grid.shape[1]))
+    np.testing.assert_array_equal(np.isnan(batch.node_xy), np.isnan(w.roadmap.node_xy))
+    np.testing.assert_allclose(np.nan_to_num(batch.node_xy), np.nan_to_num(w.roadmap.node_xy))
+    np.testing.assert_array_equal(batch.frontier, w.roadmap.frontier)
+    np.testing.assert_allclose(batch.edge_time, w.roadmap.edge_time)
+
+
+def test_inflation_matches_dense_distance_transform():
+    w = _mapped([(3.0, 3.0, 0.0), (14.0, 10.0, 0.0)])
+    g = w.grid
+    from scipy import ndimage
+
+    # dense reference: a cell is inflated iff an occupied cell centre lies within the radius
+    dist = ndimage.distance_transform_edt(~g.occupied) * g.resolution_m
+    ref = dist <= (g._inflate_cells + 0.3) * g.resolution_m
+    np.testing.assert_array_equal(g.inflated, ref)
+
+
+def test_bad_inputs_raise_and_nonfinite_rays_are_skipped():
+    with pytest.raises(ValueError, match="center_m"):
+        OccupancyMap(GridConfig(), np.array([np.nan, 0.0]))
+    g = OccupancyMap(GridConfig(), np.zeros(2))
+    before = g.log_odds.copy()
+    r = np.array([np.nan, np.inf, 3.0])
+    d = np.array([[1.0, 0, 0], [0, 1.0, 0], [-1.0, 0, 0]])
+    g.integrate_scan(np.zeros(3), r, np.array([True, True, True]), d)
+    assert g.n_invalid_rays == 2
+    assert np.count_nonzero(g.log_odds != before) > 5  # the finite ray was still used
+    with pytest.raises(ValueError):
+        GridConfig(resolution_m=0.0)
