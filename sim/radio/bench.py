@@ -17,10 +17,14 @@ def bench_layout(size_m: tuple[float, float] = (60.0, 40.0)) -> Layout:
     """A representative garage: pillar grid, two car rows along the long walls, a middle car row,
     an interior wall with a door and a ramp-side wall; scaled to ``size_m``."""
     sx, sy = float(size_m[0]), float(size_m[1])
-    nx, ny = max(1, int((sx - 6.0) // 8.0)), max(1, int((sy - 10.0) // 8.0))
+    nx = max(1, int((sx - 6.0) // 8.0))
+    ny = int((sy - 14.55) // 8.0) + 1 if sy >= 14.55 else 0  # pillar rows clear of the north car row
     n_cars = max(0, int((sx - 10.0) // 2.6))
     y_mid = 9.0 + 8.0 * ((ny - 1) // 2) + 4.0  # middle car row between two pillar rows
+    mid_fits = ny >= 1 and y_mid + 2.25 < sy - 5.75
     walls = []
+    if not mid_fits:
+        y_mid = sy / 2
     if sy - 6.5 - (y_mid + 2.6) > 2.0:
         length = sy - 6.5 - (y_mid + 2.6)
         walls.append(Wall(start_m=(sx / 3, y_mid + 2.6), end_m=(sx / 3, sy - 6.5), openings=[Opening(center_m=0.4 * length, width_m=1.2)]))
@@ -30,11 +34,11 @@ def bench_layout(size_m: tuple[float, float] = (60.0, 40.0)) -> Layout:
         name="bench_garage",
         outer_walls=OuterWalls(openings={"south": [Opening(center_m=sx - 6.0, width_m=5.0)]}),
         footprint={"size_x_m": sx, "size_y_m": sy},
-        pillars=[PillarGrid(origin_m=(7.0, 9.0), spacing_m=(8.0, 8.0), count=(nx, ny))],
+        pillars=[PillarGrid(origin_m=(7.0, 9.0), spacing_m=(8.0, 8.0), count=(nx, ny))] if ny else [],
         car_rows=[
             CarRow(start_m=(5.0, 3.0), count=n_cars, spacing_m=2.6, yaw_deg=90.0, skip=[3, 9]),
             CarRow(start_m=(5.0, sy - 3.0), count=n_cars, spacing_m=2.6, yaw_deg=90.0, skip=[5]),
-            CarRow(start_m=(9.5, y_mid), count=max(0, n_cars - 4), spacing_m=2.6, yaw_deg=90.0, skip=[7, 8]),
+            CarRow(start_m=(9.5, y_mid), count=max(0, n_cars - 4) if mid_fits else 0, spacing_m=2.6, yaw_deg=90.0, skip=[7, 8]),
         ],
         walls=walls,
     )
@@ -48,7 +52,7 @@ def run_radio_bench(size_m: tuple[float, float] = (60.0, 40.0), resolution_m: fl
     layout = bench_layout(size_m)
     sx, sy = layout.footprint.size_x_m, layout.footprint.size_y_m
     config = RadioConfig(
-        transmitter=TransmitterConfig(position_m=(sx * 0.55, sy * 0.3, 1.0)),
+        transmitter=TransmitterConfig(position_m=_free_point(layout, (sx * 0.55, sy * 0.3), 1.0)),
         map_resolution_m=resolution_m,
         shadowing=ShadowingConfig(seed=seed),
     )
@@ -82,3 +86,14 @@ def run_radio_bench(size_m: tuple[float, float] = (60.0, 40.0), resolution_m: fl
         "size_m": [sx, sy],
         "resolution_m": resolution_m,
     }
+
+
+def _free_point(layout: Layout, xy_m: tuple[float, float], z_m: float) -> tuple[float, float, float]:
+    """The grid point nearest ``xy_m`` (0.5 m steps) that lies 0.5 m clear of every obstacle."""
+    xs = np.arange(1.0, layout.footprint.size_x_m - 1.0, 0.5)
+    ys = np.arange(1.0, layout.footprint.size_y_m - 1.0, 0.5)
+    cand = sorted(((x, y) for x in xs for y in ys), key=lambda p: math.dist(p, xy_m))
+    for x, y in cand:
+        if layout.is_free(float(x), float(y), radius_m=0.5):
+            return (float(x), float(y), z_m)
+    raise ValueError(f"no free transmitter position in layout {layout.name!r}")

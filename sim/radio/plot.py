@@ -42,8 +42,7 @@ def plot_snr_map(
     ax = fig.add_subplot(1, 1, 1)
     import matplotlib
 
-    cmap = matplotlib.colormaps["viridis"].copy()
-    cmap.set_bad("white")  # NaN = inside solids
+    cmap = matplotlib.colormaps["viridis"].with_extremes(bad="white")  # NaN = inside solids
     im = ax.imshow(np.ma.masked_invalid(snr), origin="lower", extent=extent, cmap=cmap, norm=Normalize(vmin, vmax), interpolation="nearest")
     if layout is not None:
         for s in layout.solids():
