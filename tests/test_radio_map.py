@@ -173,6 +173,10 @@ def test_sensor_gaussian_noise_statistics_and_seeding():
     assert x.mean() == pytest.approx(20.0, abs=0.05) and x.std() == pytest.approx(2.0, rel=0.03)
     s2 = SnrSensor(_map_const(), cfg, seed=5)
     assert [s2.sample((0.5, 0.5, 0.8), 0.0) for _ in range(5)] == x[:5].tolist()
+    s2.reset(np.random.default_rng(5))  # an episode reset with the same seed replays the samples
+    assert [s2.sample((0.5, 0.5, 0.8), 0.0) for _ in range(5)] == x[:5].tolist()
+    s2.reset(6)
+    assert [s2.sample((0.5, 0.5, 0.8), 0.0) for _ in range(5)] != x[:5].tolist()
 
 
 def test_sensor_rician_power_statistics():

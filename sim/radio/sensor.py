@@ -65,6 +65,13 @@ class SnrSensor:
         """Build on the scenario's cached ground-truth map (computed once per layout and config)."""
         return cls(ground_truth_map(layout, config), config, seed, **kw)
 
+    def reset(self, seed: int | np.random.Generator | None = None) -> None:
+        """New episode: reseed fading and dropouts (the shadowing field stays: it belongs to the place)."""
+        self._rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        self._normals, self._uniforms = [], []
+        self.last_inside_solid = False
+        self.n_samples = 0
+
     def _normal(self) -> float:
         if not self._normals:
             self._normals = self._rng.standard_normal(_BLOCK).tolist()
