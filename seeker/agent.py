@@ -18,12 +18,12 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from seeker.belief.base import BeliefInputError, SignalModel, SnrScale
 from seeker.planner.base import Plan, PlanContext, PlannerConfig
 from seeker.planner.follower import FollowerConfig, PathFollower, VelocityLimits
-from seeker.planner.planners import make_planner
+from seeker.planner.planners import PLANNERS, make_planner
 from seeker.readings import Readings
 from seeker.world.belief import WorldBelief, WorldConfig
 
@@ -48,6 +48,13 @@ class SeekerConfig(BaseModel):
     incumbent_places: int = Field(20, ge=1, description="measured places (highest SNR) used for the EI incumbent")
     gradient_window_m: float = Field(6.0, gt=0, description="radius of recent measurements used to fit the SNR gradient [m]")
 
+    @field_validator("planner")
+    @classmethod
+    def _known_planner(cls, v: str) -> str:
+        if v not in PLANNERS:
+            raise ValueError(f"unknown planner {v!r}; known: {', '.join(PLANNERS)}")
+        return v
+
 
 def _as_limits(limits: Any) -> VelocityLimits:
     """VelocityLimits from ours, an object with ``forward_m_s``... attributes (sim.robot's), a
@@ -61,7 +68,7 @@ def _as_limits(limits: Any) -> VelocityLimits:
         return VelocityLimits(**{k: float(limits[k]) for k in keys if k in limits})
     if all(hasattr(limits, k) for k in keys):
         return VelocityLimits(**{k: float(getattr(limits, k)) for k in keys})
-    if isinstance(limits, Sequence) and len(limits) == 4:
+    if isinstance(limits, Sequence) and not isinstance(limits, str) and len(limits) == 4:
         return VelocityLimits(**dict(zip(keys, map(float, limits), strict=True)))
     raise ValueError(f"limits: cannot read velocity limits from {limits!r}; give {keys}")
 

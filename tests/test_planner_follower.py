@@ -1,0 +1,61 @@
+"""Path follower on independent kinematic models (unicycle and holonomic), within the limits."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from seeker.planner import FollowerConfig, PathFollower, VelocityLimits
+
+LIMITS = VelocityLimits(forward_m_s=1.0, backward_m_s=0.5, lateral_m_s=0.4, yaw_rad_s=0.8)
+
+
+def _integrate(pose, cmd, dt, holonomic):
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    vy = cmd[1] if holonomic else 0.0
+    return np.array([pose[0] + dt * (c * cmd[0] - s * vy), pose[1] + dt * (s * cmd[0] + c * vy), pose[2] + dt * cmd[2]])
+
+
+@pytest.mark.parametrize("holonomic", [True, False])
+def test_follower_reaches_every_waypoint_within_limits(holonomic):
+    wps = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 3.0], [0.0, 5.0], [-2.0, 1.0]])
+    f = PathFollower(FollowerConfig(), LIMITS)
+    f.set_path(wps)
+    pose = np.array([0.0, 0.0, np.pi / 2])  # facing away from the first leg
+    dt, visited, reached = 0.05, np.zeros(len(wps), dtype=bool), False
+    max_dev = 0.0
+    for _ in range(1200):
+        cmd, reached = f.command(pose)
+        assert -LIMITS.backward_m_s - 1e-12 <= cmd[0] <= LIMITS.forward_m_s + 1e-12
+        assert abs(cmd[1]) <= LIMITS.lateral_m_s + 1e-12 and abs(cmd[2]) <= LIMITS.yaw_rad_s + 1e-12
+        if reached:
+            break
+        pose = _integrate(pose, cmd, dt, holonomic)
+        visited |= np.linalg.norm(wps - pose[:2], axis=1) < 0.6
+        # deviation from the polyline (dense reference distance)
+        seg = np.linspace(0, 1, 200)[:, None]
+        dense = np.vstack([a + (b - a) * seg for a, b in zip(wps[:-1], wps[1:], strict=True)])
+        max_dev = max(max_dev, np.min(np.linalg.norm(dense - pose[:2], axis=1)))
+    assert reached
+    assert np.linalg.norm(pose[:2] - wps[-1]) < FollowerConfig().goal_tolerance_m + 0.05
+    assert visited.all()
+    assert max_dev < 0.8
+
+
+def test_safety_check_stops_before_a_return_ahead():
+    f = PathFollower(FollowerConfig(), LIMITS)
+    f.set_path(np.array([[0.0, 0.0], [5.0, 0.0]]))
+    wall = np.stack([np.full(21, 0.75), np.linspace(-1, 1, 21)], axis=1)  # returns 0.75 m ahead [21, 2]
+    cmd, _ = f.command(np.zeros(3), wall)
+    # footprint front at 0.55 m + margin 0.1: moving on would leave < 0.1 m, so forward speed is cut
+    assert cmd[0] * FollowerConfig().safety_horizon_s <= 0.75 - 0.55 - 0.1 + 1e-9 or cmd[0] == 0.0
+    free, _ = f.command(np.zeros(3), wall + [3.0, 0.0])
+    assert free[0] > 0.5
+
+
+def test_bad_path_raises_and_keeps_old_path():
+    f = PathFollower(FollowerConfig(), LIMITS)
+    f.set_path(np.array([[0.0, 0.0], [1.0, 0.0]]))
+    with pytest.raises(ValueError, match="waypoints_m"):
+        f.set_path(np.array([[0.0, np.nan], [1.0, 0.0]]))
+    assert f.path.shape == (2, 2)
