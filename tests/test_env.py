@@ -1,0 +1,225 @@
+"""The dm_env loop: specs, smoke run, rates, determinism, action checks, collisions, falls, time limit."""
+
+from __future__ import annotations
+
+import math
+
+import dm_env
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from sim import constants as C
+from sim.env import STATUS_FALLEN, STATUS_RUNNING, STATUS_TIME_LIMIT, EnvConfig, make_env
+from sim.garage import StartPoseError
+from sim.layout import Footprint, Layout, PillarGrid
+from sim.robot import RobotConfig
+from sim.sensors import ConstantSnr, LidarConfig, PoseSensorConfig
+
+ROOM = Layout(
+    footprint=Footprint(size_x_m=12.0, size_y_m=10.0),
+    pillars=[PillarGrid(origin_m=(8.0, 7.5), spacing_m=(4.0, 4.0), count=(1, 1))],
+)
+PLANAR = RobotConfig(base="planar")
+SMALL_LIDAR = LidarConfig(horizontal_resolution_deg=4.0)
+
+
+def _env(robot=PLANAR, seed=0, start=(4.0, 4.0, 0.0), snr=True, **cfg):
+    cfg.setdefault("lidar", SMALL_LIDAR)
+    return make_env(ROOM, robot, EnvConfig(**cfg), start_pose=start, seed=seed,
+                    snr_sensor=ConstantSnr(20.0, source_m=np.array([10.0, 8.0, 1.0])) if snr else None,
+                    transmitter_m=np.array([10.0, 8.0, 1.0]))
+
+
+def _check_obs(env, obs):
+    spec = env.observation_spec()
+    assert set(obs) == set(spec)
+    for k, s in spec.items():
+        s.validate(obs[k])  # shape and dtype as declared
+        if k != C.OBS_SNR and np.issubdtype(s.dtype, np.floating):
+            assert np.all(np.isfinite(obs[k])), k
+
+
+@pytest.mark.parametrize("base", ["legged", "planar"])
+def test_smoke_random_commands(base):
+    env = _env(RobotConfig(base=base), seed=3)
+    rng = np.random.default_rng(0)
+    ts = env.reset()
+    assert ts.first() and env.status == STATUS_RUNNING
+    _check_obs(env, ts.observation)
+    spec = env.action_spec()
+    for k in range(40):  # 2 s
+        if k % 10 == 0:
+            a = rng.uniform(spec.minimum, spec.maximum)
+        ts = env.step(a)
+        _check_obs(env, ts.observation)
+        snr = ts.observation[C.OBS_SNR]
+        assert np.isfinite(snr) == bool(ts.observation[C.OBS_SNR_FRESH])
+    assert ts.mid() and env.status == STATUS_RUNNING, env.events
+    assert ts.observation[C.OBS_TIME] == pytest.approx(2.0)
+    assert env.stats["steps"] == 40 and env.stats["clipped_actions"] == 0
+    assert ts.observation[C.OBS_ANTENNA_HEIGHT] > 0.5
+
+
+def test_action_spec_is_the_robot_limits():
+    env = _env()
+    spec = env.action_spec()
+    lim = PLANAR.limits
+    assert isinstance(spec, dm_env.specs.BoundedArray) and spec.shape == (3,)
+    np.testing.assert_array_equal(spec.minimum, [-lim.backward_m_s, -lim.lateral_m_s, -lim.yaw_rad_s])
+    np.testing.assert_array_equal(spec.maximum, [lim.forward_m_s, lim.lateral_m_s, lim.yaw_rad_s])
+    custom = _env(command_min=(-0.2, -0.1, -0.3), command_max=(0.5, 0.1, 0.3)).action_spec()
+    np.testing.assert_array_equal(custom.maximum, [0.5, 0.1, 0.3])
+
+
+def test_bad_actions_raise_and_leave_state_unchanged():
+    env = _env()
+    env.reset()
+    env.step([0.2, 0.0, 0.0])
+    t, stats = env.time_s, dict(env.stats)
+    for bad in ([np.nan, 0.0, 0.0], [0.0, np.inf, 0.0]):
+        with pytest.raises(ValueError, match="finite"):
+            env.step(bad)
+    with pytest.raises(ValueError, match="shape"):
+        env.step([0.1, 0.2])
+    assert env.time_s == t and env.stats == stats
+
+
+def test_clipped_actions_counted_and_speed_bounded():
+    env = _env(start=(2.0, 2.0, 0.0))
+    env.reset()
+    for _ in range(40):
+        ts = env.step([5.0, 0.0, 0.0])
+    assert env.stats["clipped_actions"] == 40
+    assert ts.observation[C.OBS_BASE_VELOCITY][0] == pytest.approx(PLANAR.limits.forward_m_s, abs=0.03)
+
+
+def test_rates_and_controller_period():
+    env = _env(control_rate_hz=20.0, snr_rate_hz=5.0)
+    calls = []
+    apply = env.world.controller.apply
+    env.world.controller.apply = lambda physics, cmd: calls.append(physics.data.time) or apply(physics, cmd)
+    ts = env.reset()
+    assert ts.observation[C.OBS_LIDAR_FRESH] and ts.observation[C.OBS_SNR_FRESH]
+    lidar_fresh, snr_fresh = [], []
+    for _ in range(20):
+        ts = env.step([0.3, 0.0, 0.1])
+        lidar_fresh.append(bool(ts.observation[C.OBS_LIDAR_FRESH]))
+        snr_fresh.append(bool(ts.observation[C.OBS_SNR_FRESH]))
+        if not snr_fresh[-1]:
+            assert math.isnan(ts.observation[C.OBS_SNR])
+    # 10 Hz lidar at 20 Hz control: every second step; 5 Hz SNR: every fourth.
+    assert lidar_fresh == [False, True] * 10
+    assert snr_fresh == [False, False, False, True] * 5
+    assert env.stats["lidar_scans"] == 11 and env.stats["snr_samples"] == 6
+    # Controller at 50 Hz: 50 calls in 1 s, at multiples of 0.02 s.
+    assert len(calls) == 50
+    np.testing.assert_allclose(np.diff(calls), PLANAR.control_period_s, atol=1e-9)
+
+
+def test_no_snr_sensor_gives_nan():
+    env = _env(snr=False)
+    ts = env.reset()
+    for _ in range(5):
+        ts = env.step([0.0, 0.0, 0.0])
+        assert math.isnan(ts.observation[C.OBS_SNR]) and not ts.observation[C.OBS_SNR_FRESH]
+        assert ts.reward == 0.0
+
+
+def test_snr_is_sampled_at_the_antenna():
+    src = np.array([10.0, 8.0, 1.0])
+    env = _env(snr_rate_hz=20.0)
+    env.reset()
+    ts = env.step([0.3, 0.0, 0.0])
+    ant = env.physics.antenna_position()
+    # ConstantSnr: 20 dB at 1 m, free-space decay (the sample was taken at the end of the step).
+    expected = 20.0 - 20.0 * math.log10(np.linalg.norm(ant - src))
+    assert ts.observation[C.OBS_SNR] == pytest.approx(expected, abs=1e-6)
+    assert ts.reward == pytest.approx(expected, abs=1e-6)
+    assert ts.observation[C.OBS_ANTENNA_HEIGHT] == pytest.approx(ant[2])
+
+
+def _run(env, n=20):
+    ts = env.reset()
+    out = [ts.observation]
+    for k in range(n):
+        ts = env.step([0.5, 0.2 * math.sin(k / 3), 0.4])
+        out.append(ts.observation)
+    return out
+
+
+def test_same_seed_same_trajectory_other_seed_differs():
+    noisy = dict(pose_sensor=PoseSensorConfig(position_noise_std_m=0.05, yaw_drift_std_rad_per_sqrt_s=0.01),
+                 lidar=LidarConfig(horizontal_resolution_deg=4.0, noise_std_m=0.02, dropout_probability=0.1))
+    a = _run(_env(RobotConfig(), seed=5, **noisy))
+    b = _run(_env(RobotConfig(), seed=5, **noisy))
+    c = _run(_env(RobotConfig(), seed=6, **noisy))
+    for oa, ob in zip(a, b, strict=True):
+        for k in oa:
+            np.testing.assert_array_equal(oa[k], ob[k], err_msg=k)
+    assert not np.array_equal(a[-1][C.OBS_POSE], c[-1][C.OBS_POSE])
+    assert not np.array_equal(a[-1][C.OBS_LIDAR_RANGES], c[-1][C.OBS_LIDAR_RANGES])
+    # The physics itself has no noise: the true trajectory does not depend on the seed.
+    np.testing.assert_array_equal(a[-1][C.OBS_POSE_TRUE], c[-1][C.OBS_POSE_TRUE])
+
+
+def test_time_limit_truncates_then_restarts():
+    env = _env(time_limit_s=0.5)
+    env.reset()
+    steps = [env.step([0.1, 0.0, 0.0]) for _ in range(10)]
+    assert all(s.mid() for s in steps[:-1]) and steps[-1].last()
+    assert steps[-1].discount == 1.0 and env.status == STATUS_TIME_LIMIT
+    assert env.events[-1][1] == STATUS_TIME_LIMIT and env.events[-1][0] == pytest.approx(0.5)
+    ts = env.step([0.1, 0.0, 0.0])
+    assert ts.first() and env.status == STATUS_RUNNING and env.time_s == 0.0
+
+
+def test_fall_terminates():
+    env = _env(RobotConfig(base="legged"))
+    env.reset()
+    q = env.physics.named.data.qpos[C.FREE_JOINT]
+    roll = 1.4  # beyond fall_max_tilt_rad
+    q[3:7] = [math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0]
+    env.physics.forward()
+    ts = env.step([0.0, 0.0, 0.0])
+    assert ts.last() and ts.discount == 0.0
+    assert env.status == STATUS_FALLEN and env.events[-1][1] == STATUS_FALLEN
+
+
+def test_collision_with_wall_is_counted_and_blocks_motion():
+    # Facing the east wall (inner face at x = 12 - 0.3) from 3 m away, driving at 1 m/s for 5 s.
+    env = _env(start=(8.0, 3.0, 0.0))
+    env.reset()
+    xs = []
+    for _ in range(100):
+        ts = env.step([1.0, 0.0, 0.0])
+        xs.append(ts.observation[C.OBS_POSE_TRUE][0])
+    kinds = [e for e in env.events if e[1] == "collision"]
+    assert env.stats["collisions"] >= 1 and kinds
+    assert kinds[0][2]["obstacle"] == "outer_east_0"
+    # The bumper box (half length 0.53 m) stops at the face: the torso centre never passes 11.7 - 0.53.
+    face = 12.0 - 0.3
+    assert max(xs) < face - 0.53 + 0.03
+    assert max(xs) > face - 0.53 - 0.05
+    assert env.stats["distance_travelled_m"] == pytest.approx(max(xs) - 8.0, abs=0.05)
+
+
+def test_no_collisions_in_free_motion():
+    env = _env(start=(3.0, 3.0, 0.0))
+    env.reset()
+    for _ in range(20):
+        env.step([0.5, 0.0, 0.0])
+    assert env.stats["collisions"] == 0
+
+
+def test_bad_configs_and_start_pose():
+    with pytest.raises(ValidationError, match="control_rate_hz"):
+        EnvConfig(control_rate_hz=30.0)
+    with pytest.raises(ValidationError, match="command_min"):
+        EnvConfig(command_min=(0.1, -0.1, -0.1), command_max=(0.5, 0.1, 0.1))
+    with pytest.raises(StartPoseError, match="start_pose"):
+        _env(start=(8.0, 7.5, 0.0))  # inside the pillar
+    with pytest.raises(ValueError, match="seed"):
+        _env(seed=-1)
+    with pytest.raises(ValueError, match="transmitter_m"):
+        make_env(ROOM, PLANAR, EnvConfig(), start_pose=(4.0, 4.0, 0.0), transmitter_m=[1.0, np.nan, 0.0])
