@@ -9,12 +9,10 @@ from __future__ import annotations
 
 import functools
 import json
-import logging
 import math
 import os
 import sys
 import time
-import warnings
 from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
@@ -105,10 +103,16 @@ def _guarded(fn):
 
 
 def _quiet_libraries() -> None:
-    """Silence import-time chatter that is not ours (absl spec warnings, GLFW without a display)."""
-    logging.getLogger("absl").setLevel(logging.ERROR)
-    warnings.filterwarnings("ignore", message=".*DISPLAY.*")
-    warnings.filterwarnings("ignore", module="glfw")
+    # Worker processes (spawned pool, Ray) import mujoco while unpickling their task, before any
+    # code of ours runs there: the environment variable reaches them, a filter set here would not.
+    if "PYTHONWARNINGS" not in os.environ:
+        os.environ["PYTHONWARNINGS"] = "ignore::Warning:glfw"
+    import warnings
+
+    warnings.filterwarnings("ignore", module="glfw")  # before the import below pulls in mujoco
+    from scenarios.sweep import quiet_libraries
+
+    quiet_libraries()
 
 
 def _fmt(v) -> str:
@@ -201,7 +205,7 @@ def _print_summary(summary: dict, out: Path) -> None:
 @_guarded
 def sweep(
     sweep_file: Annotated[str, typer.Argument(help="sweep YAML (path, or a name under scenarios/sweeps)")],
-    executor: Annotated[Executor, typer.Option(help="local process pool or Ray tasks")] = Executor.local,
+    executor: Annotated[Executor | None, typer.Option(help="local process pool or Ray tasks (default: the sweep's, else local)")] = None,
     address: Annotated[str | None, typer.Option(help="Ray cluster address HOST:PORT (default: a local Ray instance)")] = None,
     workers: Annotated[int | None, typer.Option(min=1, help="parallel runs (default: the sweep's, else the CPU count)")] = None,
     resume: Annotated[bool, typer.Option("--resume", help="finish a sweep folder: skip completed runs")] = False,
@@ -212,7 +216,7 @@ def sweep(
     from scenarios.sweep import run_sweep
 
     if quiet:
-        res = run_sweep(sweep_file, out, executor.value, workers, address, resume)
+        res = run_sweep(sweep_file, out, executor.value if executor else None, workers, address, resume)
     else:
         from rich.progress import (
             BarColumn,
@@ -230,7 +234,7 @@ def sweep(
                 colour = "red" if result["status"] == "error" else "green"
                 bar.update(task, completed=done, total=total, description=f"[{colour}]{result['run_id']}: {result['status']}")
 
-            res = run_sweep(sweep_file, out, executor.value, workers, address, resume, progress=progress)
+            res = run_sweep(sweep_file, out, executor.value if executor else None, workers, address, resume, progress=progress)
     if not quiet:
         out_console.print(f"sweep folder {res['out_dir']}: {res['n_runs']} runs, {res['skipped']} skipped (done before), "
                           f"{res['n_done']} finished, {res['n_error']} failed")

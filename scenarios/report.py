@@ -104,13 +104,14 @@ def _final_metrics(runs: pd.DataFrame) -> pd.DataFrame:
     out = []
     for _, r in runs.iterrows():
         mp = Path(r["run_dir"]) / "metrics.parquet"
-        fin = {"max_snr_db": math.nan, "cum_snr_db": math.nan, "n_measurements": 0}
+        fin = {"final_max_snr_db": math.nan, "final_cum_snr_db": math.nan, "final_n_measurements": 0}
         if mp.is_file():
             ser = snr_series(pd.read_parquet(mp))
             if len(ser):
-                fin = {"max_snr_db": float(ser["max_snr_db"].iloc[-1]), "cum_snr_db": float(ser["cum_snr_db"].iloc[-1]), "n_measurements": len(ser)}
+                fin = {"final_max_snr_db": float(ser["max_snr_db"].iloc[-1]), "final_cum_snr_db": float(ser["cum_snr_db"].iloc[-1]),
+                       "final_n_measurements": len(ser)}
         out.append(fin)
-    return pd.concat([runs.reset_index(drop=True), pd.DataFrame(out)], axis=1)
+    return pd.concat([runs.reset_index(drop=True), pd.DataFrame(out, columns=list(out[0]) if out else None)], axis=1)
 
 
 def summary_table(runs: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
@@ -120,8 +121,8 @@ def summary_table(runs: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
     rows = []
     for (sc, model), g in df.groupby(["scenario", "model"], sort=True):
         good = g[g["status"] != "error"]
-        mx, mx_ci, n = mean_ci(good["max_snr_db"].tolist(), confidence)
-        cs, cs_ci, _ = mean_ci(good["cum_snr_db"].tolist(), confidence)
+        mx, mx_ci, n = mean_ci(good["final_max_snr_db"].tolist(), confidence)
+        cs, cs_ci, _ = mean_ci(good["final_cum_snr_db"].tolist(), confidence)
         reached = good["reached"].astype(float).mean() if "reached" in good.columns and len(good) else math.nan
         rtf = good["real_time_factor"].astype(float).mean() if "real_time_factor" in good.columns and len(good) else math.nan
         rows.append({
@@ -222,7 +223,8 @@ def plot_map_with_trajectories(scenario_name: str, runs: pd.DataFrame, path: Pat
 
 
 def make_report(root: str | Path, out_dir: str | Path | None = None, confidence: float = 0.95, maps: bool = True) -> dict:
-    """Write ``sim_results.png``, ``map_<scenario>.png`` (when ``maps``), ``summary.csv`` and
+    """Write ``sim_results.png``, ``snr_map_<scenario>.png`` and ``map_<scenario>.png`` (ground truth,
+    and with trajectories, when ``maps``), ``summary.csv`` and
     ``report.md`` into ``out_dir`` (default ``<root>/report``); returns their paths and the table."""
     root = Path(root)
     runs = collect_runs(root)
@@ -233,8 +235,13 @@ def make_report(root: str | Path, out_dir: str | Path | None = None, confidence:
     figs = {"sim_results": plot_sim_results(runs, out / "sim_results.png")}
     map_errors = {}
     if maps:
+        from scenarios.loader import load_scenario
+        from scenarios.runner import write_snr_map_png
+
         for sc, g in runs[runs["status"] != "error"].groupby("scenario"):
             try:
+                scenario = load_scenario(Path(g.iloc[0]["run_dir"]) / "config.yaml")
+                figs[f"snr_map_{sc}"] = write_snr_map_png(scenario, out / f"snr_map_{sc}.png")
                 figs[f"map_{sc}"] = plot_map_with_trajectories(sc, g, out / f"map_{sc}.png")
             except Exception as e:  # noqa: BLE001 - a missing map must not sink the whole report
                 map_errors[sc] = f"{type(e).__name__}: {e}"
@@ -251,8 +258,10 @@ def make_report(root: str | Path, out_dir: str | Path | None = None, confidence:
         "![sim results](sim_results.png)\n",
     ]
     for k, p in figs.items():
-        if k.startswith("map_"):
-            md += [f"\n## {k[4:]}: ground-truth SNR map and trajectories\n", f"![{k}]({p.name})\n"]
+        if k.startswith("snr_map_"):
+            md += [f"\n## {k[8:]}: ground-truth SNR map\n", f"![{k}]({p.name})\n"]
+        elif k.startswith("map_"):
+            md += [f"\n## {k[4:]}: trajectories on the ground-truth SNR map\n", f"![{k}]({p.name})\n"]
     for sc, err in map_errors.items():
         md.append(f"\n(no map for {sc}: {err})\n")
     if n_err:

@@ -146,7 +146,7 @@ def run_scenario(
         shutil.rmtree(tmp)
     tmp.mkdir(parents=True)
     _atomic_write(tmp / "config.yaml", scenario_to_yaml(scenario))
-    wall0 = time.perf_counter()
+    wall0 = loop0 = time.perf_counter()
     status, error, interrupted = STATUS_ERROR, None, False
     env = agent = recorder = video_rec = rr_log = None
     try:
@@ -159,6 +159,7 @@ def run_scenario(
             rr_log = _RerunLog(tmp / "recording.rrd", layout, tx, scenario.name)
         ts = env.reset()
         agent.reset(ts.observation)
+        loop0 = time.perf_counter()
         _record(recorder, ts.observation, _light_telemetry(agent))
         budget = mission.time_budget_s
         status = END_BUDGET
@@ -189,7 +190,7 @@ def run_scenario(
         status, interrupted = STATUS_INTERRUPTED, True
     except Exception as e:  # noqa: BLE001 - recorded in the run folder, then re-raised
         status, error = STATUS_ERROR, (e, traceback.format_exc())
-    wall = time.perf_counter() - wall0
+    wall = (time.perf_counter() - wall0, time.perf_counter() - loop0)
     try:
         summary = _finish(scenario, tmp, status, wall, env, agent, recorder, video_rec, rr_log, error)
     except KeyboardInterrupt:  # a second Ctrl-C while writing: keep what is there
@@ -257,8 +258,10 @@ def _finish(scenario, tmp: Path, end, wall, env, agent, recorder, video_rec, rr_
         "base": scenario.robot.base,
         "time_budget_s": scenario.mission.time_budget_s,
         "sim_time_s": sim_time,
-        "wall_time_s": wall,
-        "real_time_factor": sim_time / wall if wall > 0 else None,
+        "wall_time_s": wall[0],
+        "loop_wall_time_s": wall[1],
+        # sim seconds per wall second of the control loop (setup, map and imports excluded)
+        "real_time_factor": sim_time / wall[1] if wall[1] > 0 else None,
         "n_measurements": n_meas,
     })
     if env is not None:

@@ -50,6 +50,7 @@ class SweepConfig(BaseModel):
     video: bool = Field(False, description="write video.mp4 in every run folder")
     rerun: bool = Field(False, description="write recording.rrd in every run folder")
     workers: int | None = Field(None, ge=1, description="default number of parallel runs (CLI --workers wins)")
+    executor: Literal["local", "ray"] | None = Field(None, description="default executor (CLI --executor wins); null = local")
 
     @field_validator("seeds", mode="before")
     @classmethod
@@ -162,8 +163,19 @@ def run_status(run_dir: Path) -> str | None:
         return None
 
 
+def quiet_libraries() -> None:
+    """Silence import-time chatter that is not ours (absl MjSpec warnings, GLFW without a display)."""
+    import logging
+    import warnings
+
+    logging.getLogger("absl").setLevel(logging.ERROR)
+    warnings.filterwarnings("ignore", message=".*DISPLAY.*")
+    warnings.filterwarnings("ignore", module="glfw")
+
+
 def execute_run(spec: RunSpec) -> dict:
     """Load and run one grid point; any failure is written as an error run folder, never raised."""
+    quiet_libraries()
     from scenarios.runner import run_scenario, write_error_run
 
     t0 = time.perf_counter()
@@ -225,7 +237,7 @@ def check_ray_address(address: str, timeout_s: float = 3.0) -> None:
 def run_sweep(
     sweep_path: str | Path,
     out_dir: str | Path | None = None,
-    executor: Literal["local", "ray"] = "local",
+    executor: Literal["local", "ray"] | None = None,
     workers: int | None = None,
     address: str | None = None,
     resume: bool = False,
@@ -238,11 +250,12 @@ def run_sweep(
     """
     sweep, path = load_sweep(sweep_path)
     out = Path(out_dir) if out_dir is not None else Path("runs") / sweep.name
+    executor = executor or sweep.executor or "local"
     if executor == "ray" and address:
         check_ray_address(address)  # before touching the folder, so a typo costs nothing
     total = len(expand_runs(sweep, path, out))
     todo = prepare_sweep_dir(sweep, path, out, resume)
-    n_workers = workers or sweep.workers or max(1, (os.cpu_count() or 2) - 0)
+    n_workers = workers or sweep.workers or max(1, os.cpu_count() or 1)
     results: list[dict] = []
 
     def _done(res: dict) -> None:
@@ -258,7 +271,7 @@ def run_sweep(
         raise SweepError(f"--executor {executor!r}: use local or ray")
     n_err = sum(r["status"] == "error" for r in results)
     summary = {
-        "out_dir": str(out), "n_runs": total, "n_done": len(results) - n_err, "n_error": n_err,
+        "out_dir": str(out), "executor": executor, "workers": n_workers, "n_runs": total, "n_done": len(results) - n_err, "n_error": n_err,
         "skipped": total - len(todo), "results": results,
     }
     (out / "sweep_result.json").write_text(json.dumps(summary, indent=2, default=str))
@@ -274,7 +287,7 @@ def _run_local(todo: Sequence[RunSpec], n_workers: int, done: Callable[[dict], N
         return
     import multiprocessing as mp
 
-    with ProcessPoolExecutor(max_workers=min(n_workers, len(todo)), mp_context=mp.get_context("spawn")) as pool:
+    with ProcessPoolExecutor(max_workers=min(n_workers, len(todo)), mp_context=mp.get_context("spawn"), initializer=quiet_libraries) as pool:
         pending = {pool.submit(execute_run, spec): spec for spec in todo}
         while pending:
             finished, _ = wait(pending, return_when=FIRST_COMPLETED)
@@ -296,7 +309,10 @@ def _run_ray(todo: Sequence[RunSpec], n_workers: int, address: str | None, done:
         raise SweepError("--executor ray needs ray: pip install 'radio-seeker[ray]'") from None
     started_here = not ray.is_initialized()
     if started_here:
-        kwargs: dict[str, Any] = {"ignore_reinit_error": True, "log_to_driver": False, "include_dashboard": False}
+        import logging
+
+        kwargs: dict[str, Any] = {"ignore_reinit_error": True, "log_to_driver": False, "include_dashboard": False,
+                                  "logging_level": logging.WARNING}
         if address:
             ray.init(address=address, **kwargs)
         else:
