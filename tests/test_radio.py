@@ -234,8 +234,8 @@ def test_reciprocity_in_a_garage():
     solver = PathSolver()
     rx = ReceiverConfig()
     a, b = pts[:12], pts[12:]
-    fwd = np.array([solver(scene, _tx(tuple(a[i])), rx, b[i : i + 1]).path_gain_db[0] for i in range(12)])
-    rev = np.array([solver(scene, _tx(tuple(b[i])), rx, a[i : i + 1]).path_gain_db[0] for i in range(12)])
+    fwd = np.array([solver(scene, _tx(tuple(a[i])), rx, b[i : i + 1], diffraction=True).path_gain_db[0] for i in range(12)])
+    rev = np.array([solver(scene, _tx(tuple(b[i])), rx, a[i : i + 1], diffraction=True).path_gain_db[0] for i in range(12)])
     np.testing.assert_allclose(fwd, rev, atol=0.01)
 
 
@@ -278,8 +278,8 @@ def test_embree_and_numpy_crossings_agree():
     np.testing.assert_allclose(le, ln, atol=0.02)
     # The full solver agrees too (direct + reflections) on a handful of receivers.
     tx = _tx((20.0, 8.5, 1.0))
-    pe = PathSolver(method="embree")(scene, tx, ReceiverConfig(), b[:300])
-    pn = PathSolver(method="numpy")(scene, tx, ReceiverConfig(), b[:300])
+    pe = PathSolver(method="embree")(scene, tx, ReceiverConfig(), b[:300], diffraction=True)
+    pn = PathSolver(method="numpy")(scene, tx, ReceiverConfig(), b[:300], diffraction=True)
     np.testing.assert_allclose(pe.path_gain_db, pn.path_gain_db, atol=0.02)
 
 
@@ -325,3 +325,28 @@ def test_points_inside_solids_are_flagged_and_nan():
     assert np.all(np.isfinite(paths.snr_db[~paths.inside_solid]))
     for g in paths.gain_db_by_type.values():
         assert np.all(np.isnan(g[paths.inside_solid])) and np.all(np.isfinite(g[~paths.inside_solid]))
+
+
+def _knife_edge_j_db(nu):
+    """ITU-R P.526 eq. (31) single knife-edge loss, evaluated independently of the solver."""
+    return 6.9 + 20 * math.log10(math.sqrt((nu - 0.1) ** 2 + 1) + nu - 0.1)
+
+
+@pytest.mark.parametrize("offset_m", [0.3, 1.0, 2.5])
+def test_knife_edge_diffraction_behind_a_metal_screen(offset_m):
+    # A tall metal screen in the plane x = 5 covering y <= 0; Tx and Rx at y = -offset, 5 m either side.
+    screen = Solid("screen", "wall", (5.0, -30.0, 2.0), (30.0, 0.01, 5.0), "metal", 0.02, math.pi / 2)
+    scene = RadioScene.from_solids([screen], F)
+    pts = np.array([[10.0, -offset_m, 1.0]])
+    paths = PathSolver()(scene, _tx((0.0, -offset_m, 1.0)), ReceiverConfig(), pts, reflection=False, diffraction=True)
+    lam = C / F
+    d1 = d2 = math.hypot(5.0, offset_m)
+    nu = offset_m * math.sqrt(2 / lam * (1 / d1 + 1 / d2))
+    exact_const = 20 * math.log10(4 * math.pi / C)
+    ref = -(20 * math.log10(10.0) + 20 * math.log10(F) + exact_const) - _knife_edge_j_db(nu)
+    # The far edges (30 m away) add nothing measurable; the blocked direct path is 80 dB down.
+    assert paths.gain_db_by_type["diffraction"][0] == pytest.approx(ref, abs=0.1)
+    assert paths.path_gain_db[0] == pytest.approx(ref, abs=0.1)
+    # Without an obstruction there is no diffracted path.
+    clear = PathSolver()(scene, _tx((0.0, 3.0, 1.0)), ReceiverConfig(), np.array([[10.0, 3.0, 1.0]]), reflection=False, diffraction=True)
+    assert clear.gain_db_by_type["diffraction"][0] <= -249.0

@@ -48,7 +48,7 @@ def run_radio_bench(size_m: tuple[float, float] = (60.0, 40.0), resolution_m: fl
     """Time the ground-truth map (no cache) with reflections and a sensor sample (median, us).
 
     Returns ``map_s``, ``sample_us`` and the per-path-type split (``los_s``, ``reflection_s``,
-    ``inside_s``), with the grid size, number of solids and reflection paths."""
+    ``diffraction_s``, ``inside_s``), with the grid size, number of solids and reflection paths."""
     layout = bench_layout(size_m)
     sx, sy = layout.footprint.size_x_m, layout.footprint.size_y_m
     config = RadioConfig(
@@ -77,6 +77,8 @@ def run_radio_bench(size_m: tuple[float, float] = (60.0, 40.0), resolution_m: fl
         "sample_p99_us": float(np.percentile(times, 99)) / 1e3,
         "los_s": tim["los_s"],
         "reflection_s": tim["reflection_s"],
+        "diffraction_s": tim["diffraction_s"],
+        "n_diffraction_paths": int(snr_map.info["n_diffraction_paths"]),
         "inside_s": tim["inside_s"],
         "grid_nodes": int(snr_map.snr_db.size),
         "grid_shape": list(snr_map.shape),

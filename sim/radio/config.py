@@ -112,6 +112,9 @@ class RadioConfig(_Model):
     penetration: bool = Field(
         True, description="paths through solids pay a slab penetration loss; when false such paths are dropped"
     )
+    diffraction: bool = Field(
+        True, description="knife-edge diffraction (ITU-R P.526) around vertical edges of walls, pillars and cars that block the direct path"
+    )
     max_reflection_order: int = Field(1, ge=0, le=1, description="reflection order (0 or 1; 0 disables reflections)")
     polarization: Literal["average", "te", "tm"] = Field(
         "average", description="Fresnel/slab polarisation: 'average' averages TE and TM powers"

@@ -22,7 +22,7 @@ from sim.radio.config import RadioConfig, RadioConfigError
 from sim.radio.scene import RadioScene
 from sim.radio.solver import PathSolver, check_points
 
-_CACHE_VERSION = "radio-map-v1"  # bump when the propagation model changes, to invalidate caches
+_CACHE_VERSION = "radio-map-v2"  # bump when the propagation model changes, to invalidate caches
 
 
 @dataclass(frozen=True, eq=False)
@@ -192,7 +192,7 @@ def map_cache_key(layout: Layout, config: RadioConfig, height_m: float | None = 
         "bounds": layout.bounds_m,
         "transmitter": config.transmitter.model_dump(mode="json"),
         "receiver": config.receiver.model_dump(mode="json", include={"antenna_gain_dbi", "bandwidth_hz", "noise_figure_db"}),
-        "model": config.model_dump(mode="json", include={"los", "reflection", "penetration", "max_reflection_order", "polarization", "penetration_cap_db", "map_resolution_m"}),
+        "model": config.model_dump(mode="json", include={"los", "reflection", "penetration", "diffraction", "max_reflection_order", "polarization", "penetration_cap_db", "map_resolution_m"}),
         "height_m": h,
     }
     return hashlib.sha256(json.dumps(payload, sort_keys=True, default=repr).encode()).hexdigest()
@@ -214,13 +214,15 @@ def compute_snr_map(layout: Layout, config: RadioConfig, height_m: float | None 
     paths = solver(
         scene, config.transmitter, config.receiver, pts, los=config.los,
         reflection=config.reflection and config.max_reflection_order >= 1, penetration=config.penetration,
+        diffraction=config.diffraction,
     )
     timings = dict(paths.timings_s)
     timings["total_s"] = time.perf_counter() - t0
     return SnrMap(
         paths.snr_db.reshape(ny, nx), paths.inside_solid.reshape(ny, nx), origin, config.map_resolution_m, h,
         tuple(config.transmitter.position_m), {k: v.reshape(ny, nx) for k, v in paths.gain_db_by_type.items()},
-        {"timings_s": timings, "n_reflection_paths": paths.n_reflection_paths, "key": map_cache_key(layout, config, h)},
+        {"timings_s": timings, "n_reflection_paths": paths.n_reflection_paths,
+         "n_diffraction_paths": paths.n_diffraction_paths, "key": map_cache_key(layout, config, h)},
     )
 
 
@@ -270,5 +272,6 @@ class SnrField:
         paths = PathSolver(c.polarization, c.penetration_cap_db)(
             self._scene, c.transmitter, c.receiver, check_points(points_m), los=c.los,
             reflection=c.reflection and c.max_reflection_order >= 1, penetration=c.penetration,
+            diffraction=c.diffraction,
         )
         return paths.snr_db, paths.inside_solid

@@ -283,7 +283,10 @@ class RadioScene:
         Each crossed box is a slab of its material and thickness d_eff = min(thickness_m, chord * cos),
         at the incidence angle of the more normal of its entry/exit faces; metal costs ``cap_db``."""
         k = len(np.asarray(start_m).reshape(-1, 3))
-        cr = self.crossings(start_m, end_m, method=method)
+        return self.loss_from_crossings(self.crossings(start_m, end_m, method=method), k, polarization, cap_db)
+
+    def loss_from_crossings(self, cr: _Crossings, k: int, polarization: str = "average", cap_db: float = 80.0) -> tuple[np.ndarray, np.ndarray]:
+        """(loss [k] dB, crossed [k] bool) of ``k`` segments from their crossings (see ``penetration_loss_db``)."""
         loss = np.zeros(k)
         crossed = np.zeros(k, dtype=bool)
         if cr.ray.size:

@@ -2,7 +2,9 @@
 
 Paths: the direct path (Friis + slab penetration per crossed solid) and first-order specular
 reflections by the image method off every box face (Fresnel half-space loss, each leg paying its own
-penetration). Path powers add incoherently. The result's properties derive from each other:
+penetration), optionally knife-edge diffraction around the vertical edges of boxes that block the
+direct ray (ITU-R P.526 single-edge J(nu), relative to free space over the direct distance; each leg
+pays its own penetration). Path powers add incoherently. The result's properties derive from each other:
 path gain per type [dB] -> total path gain -> received power [dBm] -> SNR [dB].
 """
 
@@ -26,8 +28,8 @@ _CHUNK = 16384  # receivers per reflection batch (bounds memory)
 class Paths:
     """Solver output for N receivers. NaN exactly where ``inside_solid`` is True.
 
-    ``gain_db_by_type``: 'los' [N] (direct path) and 'reflection' [N] (incoherent sum of first-order
-    reflections), each >= NO_PATH_DB outside solids; ``timings_s`` splits the solve time by path type."""
+    ``gain_db_by_type``: 'los' [N] (direct path), 'reflection' [N] (incoherent sum of first-order
+    reflections) and 'diffraction' [N] (knife-edge around vertical edges of blocking boxes), each >= NO_PATH_DB outside solids; ``timings_s`` splits the solve time by path type."""
 
     gain_db_by_type: dict[str, np.ndarray]
     inside_solid: np.ndarray  # [N] bool
@@ -35,6 +37,7 @@ class Paths:
     receiver: ReceiverConfig
     timings_s: dict[str, float] = field(default_factory=dict)
     n_reflection_paths: int = 0
+    n_diffraction_paths: int = 0
 
     @property
     def path_gain_db(self) -> np.ndarray:
@@ -122,6 +125,7 @@ class PathSolver:
         los: bool = True,
         reflection: bool = True,
         penetration: bool = True,
+        diffraction: bool = False,
     ) -> Paths:
         """Paths from ``transmitter`` to receivers at ``points_m`` # [N, 3]."""
         tx = check_transmitter(scene, transmitter)
@@ -134,11 +138,20 @@ class PathSolver:
         valid = np.nonzero(~inside)[0]
         gains: dict[str, np.ndarray] = {}
         t0 = time.perf_counter()
-        if los:
+        cr = None
+        if los or diffraction:
             g = np.full(n, np.nan)
-            g[valid] = self._direct(scene, tx, p[valid], penetration)
-            gains["los"] = g
+            g[valid], cr = self._direct(scene, tx, p[valid], penetration)
+            if los:
+                gains["los"] = g
         timings["los_s"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        n_diff = 0
+        if diffraction:
+            g = np.full(n, np.nan)
+            g[valid], n_diff = self._diffraction(scene, tx, p[valid], cr, penetration)
+            gains["diffraction"] = g
+        timings["diffraction_s"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         n_refl = 0
         if reflection:
@@ -151,17 +164,75 @@ class PathSolver:
             g[valid] = out
             gains["reflection"] = g
         timings["reflection_s"] = time.perf_counter() - t0
-        return Paths(gains, inside, transmitter, receiver, timings, n_refl)
+        return Paths(gains, inside, transmitter, receiver, timings, n_refl, n_diff)
 
     # ---- path types ----------------------------------------------------------------------------
-    def _direct(self, scene: RadioScene, tx: np.ndarray, rx: np.ndarray, penetration: bool) -> np.ndarray:
+    def _direct(self, scene: RadioScene, tx: np.ndarray, rx: np.ndarray, penetration: bool):
+        """Direct-path gain [n] dB and the crossings of the direct rays (for diffraction)."""
         d = np.linalg.norm(rx - tx, axis=1)
         g = -free_space_path_loss_db(np.maximum(d, 1e-3), scene.frequency_hz)
-        loss, crossed = scene.penetration_loss_db(
-            np.broadcast_to(tx, rx.shape), rx, self.polarization, self.penetration_cap_db, self.method
-        )
+        cr = scene.crossings(np.broadcast_to(tx, rx.shape), rx, method=self.method)
+        loss, crossed = scene.loss_from_crossings(cr, len(rx), self.polarization, self.penetration_cap_db)
         g = g - loss if penetration else np.where(crossed, NO_PATH_DB, g)
-        return np.maximum(g, NO_PATH_DB)
+        return np.maximum(g, NO_PATH_DB), cr
+
+    def _diffraction(self, scene: RadioScene, tx: np.ndarray, rx: np.ndarray, cr, penetration: bool) -> tuple[np.ndarray, int]:
+        """Knife-edge diffraction (ITU-R P.526 J(nu)) around the two outermost vertical edges (one on
+        each side of the direct ray, so the choice is reciprocal) of every box blocking a direct ray;
+        legs pay the penetration of the other solids. Incoherent sum [n] dB, number of paths."""
+        n = len(rx)
+        vertical = np.array([s.kind in ("wall", "outer_wall", "pillar", "car") and s.pitch_rad == 0.0 for s in scene.solids], dtype=bool)
+        if cr.ray.size == 0 or not vertical.any():
+            return np.full(n, NO_PATH_DB), 0
+        keep = vertical[cr.box]
+        ray0, box0 = cr.ray[keep], cr.box[keep]
+        if ray0.size == 0:
+            return np.full(n, NO_PATH_DB), 0
+        signs = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])  # [4, 2]
+        half, rot, cen = scene.half_sizes_m[box0], scene.rotations[box0], scene.centers_m[box0]
+        local = signs[None] * half[:, None, :2]  # [C, 4, 2]
+        cx = cen[:, None, 0] + rot[:, None, 0, 0] * local[..., 0] + rot[:, None, 0, 1] * local[..., 1]
+        cy = cen[:, None, 1] + rot[:, None, 1, 0] * local[..., 0] + rot[:, None, 1, 1] * local[..., 1]
+        r0 = rx[ray0]
+        dx, dy = r0[:, 0] - tx[0], r0[:, 1] - tx[1]
+        side = dx[:, None] * (cy - tx[1]) - dy[:, None] * (cx - tx[0])  # signed offset of each corner
+        pick = np.stack([side.argmax(axis=1), side.argmin(axis=1)], axis=1)  # [C, 2]
+        ray, box = np.repeat(ray0, 2), np.repeat(box0, 2)
+        cidx = np.repeat(np.arange(ray0.size), 2)
+        k_corner = pick.ravel()
+        ex, ey = cx[cidx, k_corner], cy[cidx, k_corner]
+        half, cen = scene.half_sizes_m[box], scene.centers_m[box]
+        r = rx[ray]
+        # Edge point on the shortest Tx-edge-Rx path: z interpolated by horizontal distances.
+        h1 = np.hypot(ex - tx[0], ey - tx[1])
+        h2 = np.hypot(r[:, 0] - ex, r[:, 1] - ey)
+        z = tx[2] + (r[:, 2] - tx[2]) * h1 / np.maximum(h1 + h2, 1e-12)
+        z = np.clip(z, cen[:, 2] - half[:, 2], cen[:, 2] + half[:, 2])
+        e = np.column_stack([ex, ey, z])
+        d1 = np.linalg.norm(e - tx, axis=1)
+        d2 = np.linalg.norm(r - e, axis=1)
+        direct = r - tx
+        dlen = np.linalg.norm(direct, axis=1)
+        clearance = np.linalg.norm(np.cross(e - tx, direct), axis=1) / np.maximum(dlen, 1e-12)
+        lam = 299_792_458.0 / scene.frequency_hz
+        nu = clearance * np.sqrt(2.0 / lam * (1.0 / np.maximum(d1, 1e-6) + 1.0 / np.maximum(d2, 1e-6)))
+        j_db = 6.9 + 20.0 * np.log10(np.sqrt((nu - 0.1) ** 2 + 1.0) + nu - 0.1)
+        g = -free_space_path_loss_db(np.maximum(dlen, 1e-3), scene.frequency_hz) - j_db
+        k = len(ray)
+        starts = np.concatenate([e, e])
+        ends = np.concatenate([np.broadcast_to(tx, e.shape), r])
+        legs = scene.crossings(starts, ends, method=self.method)
+        own = legs.box == np.concatenate([box, box])[legs.ray]  # the diffracting box itself is the edge
+        legs = type(legs)(legs.ray[~own], legs.box[~own], legs.chord_m[~own], legs.cos_theta[~own])
+        loss, crossed = scene.loss_from_crossings(legs, 2 * k, self.polarization, self.penetration_cap_db)
+        if penetration:
+            g -= np.minimum(loss[:k] + loss[k:], self.penetration_cap_db)
+        else:
+            g = np.where(crossed[:k] | crossed[k:], -np.inf, g)
+        power = np.bincount(ray, weights=10.0 ** (g / 10.0), minlength=n)
+        with np.errstate(divide="ignore"):
+            total = 10.0 * np.log10(power)
+        return np.maximum(total, NO_PATH_DB), k
 
     def _reflections(self, scene: RadioScene, tx: np.ndarray, rx: np.ndarray, penetration: bool) -> tuple[np.ndarray, int]:
         """Incoherent sum of first-order reflections at ``rx`` # [n, 3] -> ([n] dB, number of paths)."""
