@@ -406,3 +406,45 @@ def make_env(
     env_config = env_config or EnvConfig()
     world = build_world(layout, robot_config, start_pose, timestep_s=env_config.physics_timestep_s)
     return GarageEnv(world, env_config, seed=seed, snr_sensor=snr_sensor, transmitter_m=transmitter_m)
+
+
+def benchmark_env(
+    base: str = "legged", sim_seconds: float = 10.0, seed: int = 0, size_m: tuple[float, float] = (40.0, 30.0),
+    lidar: LidarConfig | None = None,
+) -> dict[str, Any]:
+    """Speed of the full loop (physics, controller, lidar, pose sensor, collisions) in a random
+    garage with piecewise-constant random commands: a JSON-able dict of wall times and real-time factor."""
+    import time
+
+    from sim.random_garage import random_garage
+    from sim.robot import RobotConfig
+
+    g = random_garage(seed, size_m)
+    cfg = EnvConfig(lidar=lidar or LidarConfig())
+    t0 = time.perf_counter()
+    env = make_env(g.layout, RobotConfig(base=base), cfg, g.start_pose, seed=seed)
+    env.reset()
+    build_s = time.perf_counter() - t0
+    rng = np.random.default_rng(seed)
+    spec = env.action_spec()
+    n = int(round(sim_seconds * cfg.control_rate_hz))
+    t0 = time.perf_counter()
+    a = np.zeros(3)
+    for k in range(n):
+        if k % int(cfg.control_rate_hz * 3) == 0:
+            a = rng.uniform(spec.minimum, spec.maximum) * 0.6
+        ts = env.step(a)
+        if ts.last():
+            break
+    loop_s = time.perf_counter() - t0
+    # Lidar alone: cost of one scan in this garage.
+    m, d = env.physics.model.ptr, env.physics.data.ptr
+    t1 = time.perf_counter()
+    for _ in range(20):
+        env.lidar.scan(d)
+    scan_s = (time.perf_counter() - t1) / 20
+    return {
+        "base": base, "ngeom": int(m.ngeom), "n_rays": env.lidar.n_rays, "build_s": build_s,
+        "sim_s": env.time_s, "wall_s": loop_s, "real_time_factor": env.time_s / loop_s if loop_s > 0 else float("inf"),
+        "lidar_scan_ms": 1e3 * scan_s, "status": env.status, "collisions": env.stats["collisions"],
+    }

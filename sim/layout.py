@@ -377,6 +377,16 @@ def check_layout(layout: Layout) -> None:
             if p.intersection(q).area > 1e-6:
                 c = tuple(round(v, 2) for v in s.center_m[:2])
                 raise LayoutError(f"{named['car'](s)}: car at {c} m intersects {o.name} ({named['wall'](o)})")
+    # Cars must not overlap each other (a spatial index keeps this cheap for hundreds of cars).
+    if len(cars) > 1:
+        from shapely import STRtree
+
+        tree = STRtree([p for _, p in cars])
+        for i, j in zip(*tree.query([p for _, p in cars], predicate="intersects"), strict=True):
+            if i < j and cars[i][1].intersection(cars[j][1]).area > 1e-6:
+                (a, _), (b, _) = cars[i], cars[j]
+                ca, cb = (tuple(round(v, 2) for v in x.center_m[:2]) for x in (a, b))
+                raise LayoutError(f"{named['car'](a)}: car at {ca} m overlaps car {b.name} at {cb} m")
 
 
 def _field_of_pillar(name: str) -> str:
