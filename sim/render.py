@@ -156,8 +156,11 @@ def _add_markers(scene, markers: Iterable[Marker]) -> int:
 
 
 class FrameRenderer:
-    """Renders ``cameras`` side by side from a physics object (any with ``.model``/``.data``
-    exposing ``.ptr``, or raw MjModel/MjData through ``render(model, data)``)."""
+    """Renders ``cameras`` side by side for a model (``MjModel`` or dm_control's wrapper).
+
+    Calls ``select_gl_backend()`` itself when ``MUJOCO_GL`` names no offscreen backend; raises
+    ``RenderUnavailable`` when no GL context can be made, ``ValueError`` for a bad size or camera.
+    """
 
     def __init__(self, model, width: int = 480, height: int = 360, cameras: Sequence[str] = ("follow", "topdown"),
                  max_markers: int = 5000):
@@ -175,7 +178,15 @@ class FrameRenderer:
             )
         self._model = model
         self.width, self.height = width, height
-        self._renderer = mujoco.Renderer(model, height, width, max_geom=model.ngeom * 4 + max_markers + 1000)
+        if os.environ.get("MUJOCO_GL", "").lower() not in BACKENDS:
+            select_gl_backend()  # the entry point did not choose: pick one now, before the first context
+        try:
+            self._renderer = mujoco.Renderer(model, height, width, max_geom=model.ngeom * 4 + max_markers + 1000)
+        except Exception as err:  # GL libraries missing or broken
+            raise RenderUnavailable(
+                f"creating an offscreen renderer with MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} failed: {err}. "
+                f"Install {_PACKAGES['egl']} (EGL) or {_PACKAGES['osmesa']} (OSMesa)."
+            ) from err
         self._cams: list = []
         for name in cameras:
             cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name)
