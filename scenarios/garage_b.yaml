@@ -7,7 +7,7 @@ seed: 2
 layout_file: layouts/paper_garage.yaml
 radio:
   kind: raytrace
-  transmitter: {position_m: [46.5, 26.0, 1.0], tx_power_dbm: 0.0, frequency_hz: 2.4e9}
+  transmitter: {position_m: [46.5, 26.0, 1.0], tx_power_dbm: 20.0, frequency_hz: 2.4e9}
   shadowing: {enabled: true, sigma_db: 4.0, decorrelation_m: 3.0, seed: 12}
   fading: {kind: gaussian, sigma_db: 1.0}
 robot:

@@ -8,7 +8,7 @@ seed: 3
 layout_file: layouts/corridor.yaml
 radio:
   kind: raytrace
-  transmitter: {position_m: [2.0, 24.5, 1.0], tx_power_dbm: 0.0, frequency_hz: 2.4e9}
+  transmitter: {position_m: [2.0, 24.5, 1.0], tx_power_dbm: 20.0, frequency_hz: 2.4e9}
   shadowing: {enabled: true, sigma_db: 4.0, decorrelation_m: 3.0, seed: 13}
   fading: {kind: gaussian, sigma_db: 1.0}
 robot:

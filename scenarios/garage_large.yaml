@@ -8,7 +8,7 @@ seed: 5
 layout_file: layouts/large_garage.yaml
 radio:
   kind: raytrace
-  transmitter: {position_m: [112.0, 72.0, 1.0], tx_power_dbm: 10.0, frequency_hz: 2.4e9}
+  transmitter: {position_m: [112.0, 72.0, 1.0], tx_power_dbm: 20.0, frequency_hz: 2.4e9}
   shadowing: {enabled: true, sigma_db: 4.0, decorrelation_m: 3.0, seed: 15}
   fading: {kind: gaussian, sigma_db: 1.0}
   map_resolution_m: 0.5

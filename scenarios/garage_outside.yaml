@@ -7,7 +7,7 @@ seed: 4
 layout_file: layouts/outside.yaml
 radio:
   kind: raytrace
-  transmitter: {position_m: [34.0, 45.0, 1.0], tx_power_dbm: 0.0, frequency_hz: 2.4e9}
+  transmitter: {position_m: [34.0, 45.0, 1.0], tx_power_dbm: 20.0, frequency_hz: 2.4e9}
   shadowing: {enabled: true, sigma_db: 4.0, decorrelation_m: 3.0, seed: 14}
   fading: {kind: gaussian, sigma_db: 1.0}
 robot:

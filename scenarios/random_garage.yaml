@@ -8,7 +8,7 @@ layout:
   random: {seed: 0, size_m: [40.0, 30.0]}
 radio:
   kind: raytrace
-  transmitter: {position_m: [35.0, 25.0, 1.0], tx_power_dbm: 0.0, frequency_hz: 2.4e9}
+  transmitter: {position_m: [35.0, 25.0, 1.0], tx_power_dbm: 20.0, frequency_hz: 2.4e9}
   shadowing: {enabled: true, sigma_db: 4.0, decorrelation_m: 3.0, seed: 16}
   fading: {kind: gaussian, sigma_db: 1.0}
 robot:
