@@ -1,0 +1,90 @@
+"""Closed loop: the Seeker finds a transmitter (kinematic robot; then the real simulator), and the
+path follower drives the real simulator's bases to waypoints."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from _standin import TinyGP, make_obs, step_kinematic
+
+from seeker.agent import Seeker, SeekerConfig
+from seeker.planner import FollowerConfig, PathFollower, VelocityLimits
+from sim.geometry import occupancy_grid
+from sim.layout import Layout
+
+
+def test_kinematic_closed_loop_finds_the_transmitter_behind_a_wall():
+    lay = Layout(
+        footprint=dict(size_x_m=20.0, size_y_m=12.0),
+        walls=[dict(start_m=(10.0, 0.3), end_m=(10.0, 8.0))],
+        pillars=[dict(origin_m=(5.0, 4.0), spacing_m=(1.0, 1.0), count=(1, 1))],
+    )
+    truth = occupancy_grid(lay, 0.05)
+    tx = np.array([16.0, 3.0])
+
+    def snr(p):  # free-space-like decay, 10 dB extra loss west of the wall
+        return 35.0 - 20.0 * np.log10(max(np.linalg.norm(p - tx), 0.5)) - (10.0 if p[0] < 10.0 else 0.0)
+
+    ag = Seeker(SeekerConfig(planner_params=dict(latency="zero", time_budget_s=150.0)),
+                dict(forward_m_s=1.0, backward_m_s=0.5, lateral_m_s=0.4, yaw_rad_s=0.8), seed=0, model=TinyGP())
+    pose, dt = np.array([2.0, 2.0, 0.0]), 0.1
+    ag.reset(make_obs(pose, 0.0, truth, snr))
+    bumps, t_found = 0, None
+    for k in range(1, 1500):
+        cmd = ag.act(make_obs(pose, k * dt, truth, snr))
+        pose, bump = step_kinematic(pose, cmd, dt, truth)
+        bumps += bump
+        if np.linalg.norm(pose[:2] - tx) < 2.0:
+            t_found = k * dt
+            break
+    assert t_found is not None, f"not found; ended at {pose}"
+    assert bumps < 20  # refused moves (into obstacles): a few steps at most
+
+
+def _real_follow(base: str, waypoints, t_max_s: float):
+    from sim.env import EnvConfig, make_env
+    from sim.robot import RobotConfig
+    from sim.sensors import ConstantSnr
+
+    lay = Layout(footprint=dict(size_x_m=12.0, size_y_m=10.0))
+    rc = RobotConfig(base=base)
+    env = make_env(lay, rc, EnvConfig(time_limit_s=t_max_s + 5), start_pose=(2.0, 2.0, 0.0), seed=0, snr_sensor=ConstantSnr())
+    lim = VelocityLimits(**rc.limits.model_dump())
+    f = PathFollower(FollowerConfig(), lim)
+    f.set_path(np.asarray(waypoints, dtype=float))
+    ts = env.reset()
+    visited = np.zeros(len(waypoints), dtype=bool)
+    while float(ts.observation["time_s"]) < t_max_s and not ts.last():
+        pose = ts.observation["pose"]
+        visited |= np.linalg.norm(np.asarray(waypoints) - pose[:2], axis=1) < 0.6
+        cmd, reached = f.command(pose)
+        if reached:
+            return True, visited, ts.observation["pose_true"]
+        ts = env.step(cmd)
+    return False, visited, ts.observation["pose_true"]
+
+
+def test_follower_drives_the_planar_base_to_waypoints():
+    wps = [[2.0, 2.0], [6.0, 2.0], [6.0, 6.0], [3.0, 7.0]]
+    reached, visited, pose = _real_follow("planar", wps, 40.0)
+    assert reached and visited.all()
+    assert np.linalg.norm(pose[:2] - wps[-1]) < 0.6
+
+
+@pytest.mark.slow
+def test_follower_drives_the_legged_base_to_waypoints():
+    wps = [[2.0, 2.0], [5.0, 2.0], [5.0, 4.5]]
+    reached, visited, pose = _real_follow("legged", wps, 30.0)
+    assert reached and visited.all()
+    assert np.linalg.norm(pose[:2] - wps[-1]) < 0.7
+
+
+def test_planar_closed_loop_finds_the_transmitter_in_the_open_room(tmp_path):
+    from scenarios.loader import load_scenario
+    from scenarios.runner import run_scenario
+
+    sc = load_scenario("scenarios/open_room.yaml", ["mission.time_budget_s=45", "mission.stop_at_source=true"])
+    summary = run_scenario(sc, tmp_path / "run", quiet=True)
+    assert summary["status"] == "reached", summary
+    assert summary["time_to_source_s"] < 45.0
+    assert summary["collisions"] == 0
