@@ -34,7 +34,6 @@ HIDDEN_GEOM_GROUP = 3  # ceiling and floor slab: not drawn by default visual opt
 ARENA_CONTYPE = getattr(C, "ARENA_CONTYPE", 1)  # robot geoms: contype 2, conaffinity 1 (models/spot.xml)
 ARENA_CONAFFINITY = getattr(C, "ARENA_CONAFFINITY", 1)
 DEFAULT_ROBOT_RADIUS_M = 0.6  # clearance disc for start poses when the robot config names none
-_TOPDOWN_FOVY_DEG = 45.0
 
 
 class StartPoseError(ValueError):
@@ -122,10 +121,11 @@ def arena_spec(layout: Layout, timestep_s: float = PHYSICS_TIMESTEP_S) -> mujoco
 
     cam = wb.add_camera()
     cam.name = C.TOPDOWN_CAMERA
-    cam.fovy = _TOPDOWN_FOVY_DEG
-    # High enough that the larger footprint side fits a 4:3 (or wider) frame.
-    half_view = max(fy / 2, fx / 2 / (4 / 3)) * 1.05
-    cam.pos = [fx / 2, fy / 2, h + half_view / math.tan(math.radians(_TOPDOWN_FOVY_DEG / 2))]
+    # Orthographic, so the image is a true map (no tall-wall perspective); for an orthographic
+    # camera fovy is the visible height [m]. It fits the footprint in any frame of aspect >= 4:3.
+    cam.proj = mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC
+    cam.fovy = max(fy, fx / (4 / 3)) * 1.05
+    cam.pos = [fx / 2, fy / 2, h + 20.0]
     cam.quat = [1.0, 0.0, 0.0, 0.0]  # looks down -z with image x along world x
     return spec
 

@@ -152,9 +152,11 @@ def test_ramp_top_surface(arena):
 def test_topdown_camera_sees_the_footprint(arena):
     layout, model, data = arena
     cam = model.camera(C.TOPDOWN_CAMERA)
-    pos, fovy = data.cam_xpos[cam.id], math.radians(model.cam_fovy[cam.id])
+    assert model.cam_projection[cam.id] == mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC
+    pos = data.cam_xpos[cam.id]
     np.testing.assert_allclose(data.cam_xmat[cam.id].reshape(3, 3), np.eye(3), atol=1e-9)  # looks down -z
-    half_h = (pos[2]) * math.tan(fovy / 2)  # visible half height on the floor
+    assert pos[2] > layout.footprint.ceiling_height_m + layout.footprint.slab_thickness_m
+    half_h = model.cam_fovy[cam.id] / 2  # orthographic: fovy is the visible height [m]
     fx, fy = layout.footprint.size_x_m, layout.footprint.size_y_m
     assert abs(pos[0] - fx / 2) < 1e-9 and abs(pos[1] - fy / 2) < 1e-9
     assert half_h >= fy / 2 and half_h * 4 / 3 >= fx / 2
