@@ -9,6 +9,8 @@ from __future__ import annotations
 # --- Robot bodies -----------------------------------------------------------------------
 ROOT_BODY = "spot"  # the free-floating (legged) or planar-jointed (planar) torso body
 TORSO_GEOM = "torso"
+BUMPER_GEOM = "bumper"  # invisible box over the legs' footprint; collides with the arena like the torso
+BODY_COLLISION_GEOMS = (TORSO_GEOM, BUMPER_GEOM)  # robot geoms (besides the feet) that touch the arena
 LEGS = ("fl", "fr", "hl", "hr")  # front-left, front-right, hind-left, hind-right
 JOINT_KINDS = ("hx", "hy", "kn")  # hip abduction, hip flexion, knee
 # Joint and actuator names: f"{leg}_{kind}", e.g. "fl_hx"; 12 in the order LEGS x JOINT_KINDS.
@@ -23,6 +25,17 @@ SHANK_BODIES = tuple(f"{leg}_shank" for leg in LEGS)  # body carrying the knee j
 FREE_JOINT = "root"
 PLANAR_JOINTS = ("root_x", "root_y", "root_yaw")
 PLANAR_ACTUATORS = ("vel_x", "vel_y", "vel_yaw")
+
+# --- Contact bits ---------------------------------------------------------------------------
+# MuJoCo collides geoms a, b when (contype_a & conaffinity_b) or (contype_b & conaffinity_a).
+# Arena geoms (floor, walls, pillars, cars): contype=1, conaffinity=1 (bit 0) -> collide with all.
+# Robot geoms that collide (torso, bumper, feet): contype=2, conaffinity=1 -> they touch the arena
+# (2&1 = 0 but 1&1 = 1) and never each other (2&1 = 0 both ways). Visual robot geoms: 0/0.
+# In the planar base the feet are set to 0/0 (the body is carried, the legs only look).
+ARENA_CONTYPE = 1
+ARENA_CONAFFINITY = 1
+ROBOT_CONTYPE = 2
+ROBOT_CONAFFINITY = 1
 
 # --- Sites --------------------------------------------------------------------------------
 IMU_SITE = "imu"

@@ -1,0 +1,318 @@
+"""Trot gait for the Spot-like walker: leg kinematics (analytic IK/FK/Jacobian) and a Raibert trot.
+
+No learned weights. The gait works in the torso frame (x forward, y left, z up) and produces
+12 joint position targets (order ``constants.JOINTS``) for the model's position actuators.
+Everything is vectorised over the four legs (order ``constants.LEGS``).
+
+Leg model (per leg, in the hip frame: origin at the hx joint, axes of the torso):
+``p = Rx(q_hx) @ (x', d, z')`` with ``x' = -l1 sin(q_hy) - l2 sin(q_hy + q_kn)``,
+``z' = -l1 cos(q_hy) - l2 cos(q_hy + q_kn)``; ``d`` is the signed lateral offset of the hy
+joint (+ for left legs). ``q_hy > 0`` swings the thigh back, ``q_kn < 0`` bends the knee back.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from sim import constants as C
+
+GRAVITY_M_S2 = 9.81
+
+
+class GaitConfig(BaseModel):
+    """Trot gait parameters. Defaults: the notes' setting (shared/notes/legged-gait.md) retuned on this model
+    for random-command robustness (duty 0.6, attitude gain 1, step clip 0.3 m, reach 0.78, small integral)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    period_s: float = Field(0.5, gt=0.1, le=2.0, description="full gait cycle period [s]")
+    duty: float = Field(0.6, ge=0.4, lt=0.9, description="fraction of the cycle a foot is in stance")
+    clearance_m: float = Field(0.10, ge=0.0, le=0.25, description="swing foot lift height [m]")
+    swing_reach_fraction: float = Field(
+        0.78, gt=0.3, le=1.0, description="fraction of swing at which the foot reaches its horizontal target"
+    )
+    standing_height_m: float = Field(0.48, ge=0.35, le=0.6, description="commanded torso height above the floor [m]")
+    raibert_gain_s: float = Field(
+        0.25, ge=0.0, le=0.6, description="landing-point velocity-error gain k in k (v_meas - v_cmd) [s]"
+    )
+    max_step_offset_m: float = Field(
+        0.30, gt=0.0, le=0.4, description="clip of the landing point's offset from the nominal foot [m]"
+    )
+    velocity_filter_tau_s: float = Field(0.05, ge=0.0, le=0.5, description="low-pass time constant of measured velocity [s]")
+    linear_accel_m_s2: float = Field(1.5, gt=0.0, description="command ramp for vx and vy [m/s^2]")
+    yaw_accel_rad_s2: float = Field(3.0, gt=0.0, description="command ramp for the yaw rate [rad/s^2]")
+    attitude_gain: float = Field(
+        1.0, ge=0.0, le=2.0, description="leg-length correction per rad of roll/pitch, times the foot's lever [-]"
+    )
+    gravity_feedforward: bool = Field(True, description="add -J^T F / kp to stance legs (F = m g shared by the stance legs)")
+    com_centering: float = Field(
+        1.0, ge=0.0, le=2.0, description="fraction of the centre of mass's x offset by which the nominal feet shift [-]"
+    )
+    velocity_integral_gain: float = Field(
+        0.5, ge=0.0, le=5.0, description="integral gain on the (ramped command - measured) velocity, added to the stance feet speed [1/s]"
+    )
+    velocity_integral_max_m_s: float = Field(0.1, ge=0.0, le=0.5, description="clamp of the integral correction [m/s]")
+    stop_speed_m_s: float = Field(
+        0.02, ge=0.0, description="below this ramped command (and |yaw| below this in rad/s) the trot stops at the next stance switch"
+    )
+
+
+@dataclass(frozen=True)
+class LegGeometry:
+    """Kinematic constants of the four legs, read from a compiled model (so IK matches the MJCF)."""
+
+    hip_offset_m: np.ndarray  # [4, 3] hx joint origin in the torso frame
+    lateral_m: np.ndarray  # [4] signed offset d of the hy joint along y (+ left)
+    thigh_m: float  # l1
+    shank_m: float  # l2 (hy-to-foot-centre along the shank)
+    foot_radius_m: float
+    kp: np.ndarray  # [12] position gains of the leg actuators
+    total_mass_kg: float
+    com_offset_m: np.ndarray  # [3] whole-robot centre of mass in the torso frame, home pose
+
+    @classmethod
+    def from_model(cls, model: mujoco.MjModel) -> LegGeometry:
+        """Read hip offsets, link lengths, foot radius and gains; raises ValueError if a name is missing."""
+
+        def _id(kind, name):
+            i = mujoco.mj_name2id(model, kind, name)
+            if i < 0:
+                raise ValueError(f"model has no {kind.name} named {name!r}")
+            return i
+
+        B = mujoco.mjtObj.mjOBJ_BODY
+        hip = np.array([model.body_pos[_id(B, n)] for n in C.HIP_BODIES])  # [4, 3]
+        thigh = np.array([model.body_pos[_id(B, n)] for n in C.THIGH_BODIES])  # [4, 3]
+        shank = np.array([model.body_pos[_id(B, n)] for n in C.SHANK_BODIES])  # [4, 3]
+        foot_site = np.array([model.site_pos[_id(mujoco.mjtObj.mjOBJ_SITE, n)] for n in C.FOOT_SITES])
+        foot_geom = _id(mujoco.mjtObj.mjOBJ_GEOM, C.FOOT_GEOMS[0])
+        act = [_id(mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in C.ACTUATORS]
+        root = _id(B, C.ROOT_BODY)
+        # The legs put the centre of mass behind the torso origin; the gait centres the feet on it.
+        data = mujoco.MjData(model)
+        key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, C.HOME_KEYFRAME)
+        if key >= 0:
+            mujoco.mj_resetDataKeyframe(model, data, key)
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        com_body = data.xmat[root].reshape(3, 3).T @ (data.subtree_com[root] - data.xpos[root])
+        return cls(
+            hip_offset_m=hip,
+            lateral_m=thigh[:, 1].copy(),
+            thigh_m=float(-shank[0, 2]),
+            shank_m=float(-foot_site[0, 2]),
+            foot_radius_m=float(model.geom_size[foot_geom, 0]),
+            kp=np.array([model.actuator_gainprm[a, 0] for a in act]),
+            total_mass_kg=float(model.body_subtreemass[root]),
+            com_offset_m=com_body,
+        )
+
+
+def leg_fk(geom: LegGeometry, q: np.ndarray) -> np.ndarray:
+    """Foot centres in the torso frame [4, 3] from joint angles ``q`` [4, 3] (hx, hy, kn) [rad]."""
+    l1, l2 = geom.thigh_m, geom.shank_m
+    q1, q2, q3 = q[:, 0], q[:, 1], q[:, 2]
+    xp = -l1 * np.sin(q2) - l2 * np.sin(q2 + q3)
+    zp = -l1 * np.cos(q2) - l2 * np.cos(q2 + q3)
+    d = geom.lateral_m
+    c1, s1 = np.cos(q1), np.sin(q1)
+    return geom.hip_offset_m + np.stack([xp, d * c1 - zp * s1, d * s1 + zp * c1], axis=1)
+
+
+def leg_ik(geom: LegGeometry, foot_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Joint angles [4, 3] placing the foot centres at ``foot_m`` [4, 3] (torso frame).
+
+    Knee-backward branch. Unreachable targets are clamped to the workspace boundary (the
+    second return value [4] bool flags them) rather than producing NaN.
+    """
+    l1, l2 = geom.thigh_m, geom.shank_m
+    p = foot_m - geom.hip_offset_m  # [4, 3]
+    d = geom.lateral_m
+    ryz2 = p[:, 1] ** 2 + p[:, 2] ** 2
+    zp2 = ryz2 - d * d
+    clamped = zp2 < 1e-6
+    zp = -np.sqrt(np.maximum(zp2, 1e-6))
+    q1 = np.arctan2(p[:, 2], p[:, 1]) - np.arctan2(zp, d)
+    q1 = (q1 + np.pi) % (2 * np.pi) - np.pi
+    xp = p[:, 0]
+    r2 = xp * xp + zp * zp
+    c3 = (r2 - l1 * l1 - l2 * l2) / (2 * l1 * l2)
+    clamped |= (c3 < -1.0) | (c3 > 1.0)
+    q3 = -np.arccos(np.clip(c3, -1.0, 1.0))
+    q2 = np.arctan2(-xp, -zp) - np.arctan2(l2 * np.sin(q3), l1 + l2 * np.cos(q3))
+    return np.stack([q1, q2, q3], axis=1), clamped
+
+
+def leg_jacobian(geom: LegGeometry, q: np.ndarray) -> np.ndarray:
+    """d(foot position, torso frame)/d(hx, hy, kn): [4, 3 (xyz), 3 (joints)]."""
+    l1, l2 = geom.thigh_m, geom.shank_m
+    q1, q2, q3 = q[:, 0], q[:, 1], q[:, 2]
+    s2, c2 = np.sin(q2), np.cos(q2)
+    s23, c23 = np.sin(q2 + q3), np.cos(q2 + q3)
+    xp = -l1 * s2 - l2 * s23
+    zp = -l1 * c2 - l2 * c23
+    d = geom.lateral_m
+    c1, s1 = np.cos(q1), np.sin(q1)
+    py = d * c1 - zp * s1
+    pz = d * s1 + zp * c1
+    J = np.zeros((q.shape[0], 3, 3))
+    J[:, 1, 0] = -pz
+    J[:, 2, 0] = py
+    # d/dq2 of (x', z') = (z', -x'), rotated by Rx(q1): (a, 0, b) -> (a, -b s1, b c1)
+    J[:, 0, 1] = zp
+    J[:, 1, 1] = xp * s1
+    J[:, 2, 1] = -xp * c1
+    a3, b3 = -l2 * c23, l2 * s23
+    J[:, 0, 2] = a3
+    J[:, 1, 2] = -b3 * s1
+    J[:, 2, 2] = b3 * c1
+    return J
+
+
+# Diagonal pairs (fl, hr) and (fr, hl) half a cycle apart.
+_LEG_PHASE_OFFSET = np.array([0.0, 0.5, 0.5, 0.0])  # [4], order constants.LEGS
+
+
+class TrotGait:
+    """Diagonal trot with Raibert foot placement, 1-cos swing lift and gravity feed-forward.
+
+    ``update`` takes the body state in the heading frame and the body-frame command and returns
+    the 12 joint targets (a view of an internal buffer: copy it to keep it). When the ramped
+    command is zero the trot finishes its swing and stops with all four feet in stance.
+    """
+
+    def __init__(self, config: GaitConfig, geometry: LegGeometry):
+        self.config = config
+        self.geom = geometry
+        g = geometry
+        self._nominal = g.hip_offset_m.copy()  # [4, 3] nominal foot centres, under the hy joints
+        self._nominal[:, 1] += g.lateral_m
+        self._nominal[:, 0] += g.com_offset_m[0] * config.com_centering
+        self._nominal[:, 2] = g.foot_radius_m - config.standing_height_m
+        self._kp = g.kp.reshape(4, 3)
+        self._targets = np.zeros(12)
+        self._feet = np.zeros((4, 3))  # [4, 3] current foot targets, torso frame
+        self._lift = np.zeros((4, 3))  # [4, 3] foot target at lift-off
+        self.reset()
+
+    @property
+    def nominal_feet_m(self) -> np.ndarray:
+        """Nominal foot centres in the torso frame [4, 3] (standing pose)."""
+        return self._nominal.copy()
+
+    def reset(self) -> None:
+        """Stand: all feet at the nominal pose, gait stopped, ramps and filters at zero."""
+        self._feet[:] = self._nominal
+        self._lift[:] = self._nominal
+        self._stance = np.ones(4, dtype=bool)
+        self._phase = 0.0
+        self._running = False
+        self._cmd = np.zeros(3)  # ramped command (vx, vy, yaw rate)
+        self._v_filt = np.zeros(2)
+        self._filter_init = False
+        self._v_int = np.zeros(2)  # integral velocity correction [m/s]
+
+    @property
+    def running(self) -> bool:
+        """True while the legs are stepping."""
+        return self._running
+
+    @property
+    def ramped_command(self) -> np.ndarray:
+        """The command after the acceleration ramps [3] (vx m/s, vy m/s, yaw rad/s)."""
+        return self._cmd.copy()
+
+    def update(
+        self,
+        dt_s: float,
+        command: np.ndarray,  # [3] body-frame (vx, vy, yaw rate), already within limits
+        velocity_xy_m_s: np.ndarray,  # [2] measured heading-frame velocity
+        roll_pitch_rad: np.ndarray,  # [2]
+        gravity_body: np.ndarray,  # [3] unit "up" vector in the torso frame
+    ) -> np.ndarray:
+        """Advance the gait by ``dt_s`` and return the 12 joint targets [rad] (internal buffer)."""
+        cfg = self.config
+        # Command ramps: bounded accelerations keep the body from pitching on steps.
+        a = np.array([cfg.linear_accel_m_s2, cfg.linear_accel_m_s2, cfg.yaw_accel_rad_s2]) * dt_s
+        self._cmd += np.clip(command - self._cmd, -a, a)
+        vx, vy, wz = self._cmd
+        # Measured velocity, low-passed: the trot's own oscillation would otherwise drive placement.
+        if not self._filter_init:
+            self._v_filt[:] = velocity_xy_m_s
+            self._filter_init = True
+        alpha = dt_s / (cfg.velocity_filter_tau_s + dt_s)
+        self._v_filt += alpha * (velocity_xy_m_s - self._v_filt)
+
+        moving = (abs(vx) > cfg.stop_speed_m_s or abs(vy) > cfg.stop_speed_m_s
+                  or abs(wz) > cfg.stop_speed_m_s or np.any(np.abs(command) > cfg.stop_speed_m_s))
+        if moving:
+            self._running = True
+        if self._running:
+            new_phase = self._phase + dt_s / cfg.period_s
+            # Stop only at a half-cycle boundary, where one pair has just landed.
+            if not moving and math.floor(new_phase * 2.0) != math.floor(self._phase * 2.0):
+                self._phase = math.floor(new_phase * 2.0) / 2.0 % 1.0
+                self._running = False
+            else:
+                self._phase = new_phase % 1.0
+        if self._running and cfg.velocity_integral_gain > 0.0:
+            # Cancels the small steady speed bias of the trot; clamped so it cannot wind up.
+            self._v_int += cfg.velocity_integral_gain * dt_s * (self._cmd[:2] - self._v_filt)
+            np.clip(self._v_int, -cfg.velocity_integral_max_m_s, cfg.velocity_integral_max_m_s, out=self._v_int)
+        elif not self._running:
+            self._v_int[:] = 0.0
+        vx_st = vx + self._v_int[0]
+        vy_st = vy + self._v_int[1]
+        leg_phase = (self._phase + _LEG_PHASE_OFFSET) % 1.0  # [4]
+        stance = (leg_phase < cfg.duty) | (not self._running)  # [4]
+        lift_off = self._stance & ~stance
+        self._lift[lift_off] = self._feet[lift_off]
+        self._stance = stance
+
+        feet = self._feet
+        # Stance feet slide backward in the torso frame at v + omega x r.
+        vel_feet_x = vx_st - wz * feet[:, 1]
+        vel_feet_y = vy_st + wz * feet[:, 0]
+        feet[stance, 0] -= vel_feet_x[stance] * dt_s
+        feet[stance, 1] -= vel_feet_y[stance] * dt_s
+        feet[stance, 2] = self._nominal[stance, 2]
+
+        swing = ~stance
+        if np.any(swing):
+            t_st = cfg.duty * cfg.period_s
+            nom = self._nominal
+            off_x = (vx_st - wz * nom[:, 1]) * t_st / 2 + cfg.raibert_gain_s * (self._v_filt[0] - vx)
+            off_y = (vy_st + wz * nom[:, 0]) * t_st / 2 + cfg.raibert_gain_s * (self._v_filt[1] - vy)
+            norm = np.hypot(off_x, off_y)
+            scale = np.minimum(1.0, cfg.max_step_offset_m / np.maximum(norm, 1e-9))
+            land_x = nom[:, 0] + off_x * scale
+            land_y = nom[:, 1] + off_y * scale
+            s = (leg_phase - cfg.duty) / (1.0 - cfg.duty)  # [4] swing progress
+            h = np.minimum(1.0, s / cfg.swing_reach_fraction)
+            w = 0.5 * (1.0 - np.cos(np.pi * h))
+            lift = self._lift
+            feet[swing, 0] = (lift[:, 0] + (land_x - lift[:, 0]) * w)[swing]
+            feet[swing, 1] = (lift[:, 1] + (land_y - lift[:, 1]) * w)[swing]
+            feet[swing, 2] = (nom[:, 2] + cfg.clearance_m * 0.5 * (1.0 - np.cos(2.0 * np.pi * s)))[swing]
+
+        # Leg-length correction for roll and pitch (body frame, keeps the restoring stiffness).
+        roll, pitch = roll_pitch_rad
+        target = feet.copy()
+        target[:, 2] += cfg.attitude_gain * (roll * feet[:, 1] - pitch * feet[:, 0])
+        q, _ = leg_ik(self.geom, target)
+        if cfg.gravity_feedforward:
+            # Shared by the scheduled stance legs (gating it on measured contact fell within seconds).
+            loaded = stance
+            n_stance = int(np.count_nonzero(loaded))
+            if n_stance:
+                f = gravity_body * (self.geom.total_mass_kg * GRAVITY_M_S2 / n_stance)  # [3]
+                J = leg_jacobian(self.geom, q)  # [4, 3, 3]
+                tau = -np.einsum("lij,i->lj", J, f)  # [4, 3]
+                q += np.where(loaded[:, None], tau / self._kp, 0.0)
+        self._targets[:] = q.reshape(12)
+        return self._targets

@@ -1,0 +1,255 @@
+"""``SpotPhysics``: dm_control Physics with named getters for the walker, in both base modes.
+
+Controllers, sensors and tasks read the robot through these getters and never index ``qpos``.
+Build it from a compiled model (``SpotPhysics.from_model(spec.compile())``, a raw
+``mujoco.MjModel`` is accepted) or from XML (``SpotPhysics.from_xml_string(spec.to_xml())``).
+
+Frames: world (x east, y north, z up); torso (x forward, y left, z up); heading (the torso's yaw
+only, used for base velocities and commands).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import mujoco
+import numpy as np
+from dm_control.mujoco import Physics, wrapper
+
+from sim import constants as C
+
+if TYPE_CHECKING:
+    from sim.robot import RobotConfig
+
+FOOT_CONTACT_THRESHOLD_N = 1.0  # touch-sensor normal force above which a foot counts as in contact
+
+
+def _need(model, kind: mujoco.mjtObj, name: str) -> int:
+    i = mujoco.mj_name2id(model, kind, name)
+    if i < 0:
+        raise ValueError(f"model has no {kind.name.removeprefix('mjOBJ_').lower()} named {name!r}")
+    return i
+
+
+class SpotPhysics(Physics):
+    """Physics of a world holding one Spot-like walker (legged: free joint; planar: x/y/yaw joints)."""
+
+    @classmethod
+    def from_model(cls, model) -> SpotPhysics:
+        """Build from a ``mujoco.MjModel`` or a dm_control ``wrapper.MjModel``."""
+        if not isinstance(model, wrapper.MjModel):
+            model = wrapper.MjModel(model)
+        return cls(wrapper.MjData(model))
+
+    def _reload_from_data(self, data):
+        super()._reload_from_data(data)
+        self._index_robot()
+
+    def _index_robot(self) -> None:
+        m = self.model.ptr
+        J, B, S, A, G = (mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_SITE,
+                         mujoco.mjtObj.mjOBJ_ACTUATOR, mujoco.mjtObj.mjOBJ_GEOM)
+        self._root = _need(m, B, C.ROOT_BODY)
+        free = mujoco.mj_name2id(m, J, C.FREE_JOINT)
+        if free >= 0:
+            self._mode = "legged"
+            self._free_qadr = int(m.jnt_qposadr[free])
+            self._free_vadr = int(m.jnt_dofadr[free])
+        else:
+            self._mode = "planar"
+            pj = [_need(m, J, n) for n in C.PLANAR_JOINTS]
+            self._planar_qadr = np.array([m.jnt_qposadr[j] for j in pj])
+            self._planar_vadr = np.array([m.jnt_dofadr[j] for j in pj])
+            self._planar_act = np.array([_need(m, A, n) for n in C.PLANAR_ACTUATORS])
+        joints = [_need(m, J, n) for n in C.JOINTS]
+        self._joint_qadr = np.array([m.jnt_qposadr[j] for j in joints])  # [12]
+        self._joint_vadr = np.array([m.jnt_dofadr[j] for j in joints])  # [12]
+        self._leg_act = np.array([_need(m, A, n) for n in C.ACTUATORS])  # [12]
+        self._foot_site = np.array([_need(m, S, n) for n in C.FOOT_SITES])  # [4]
+        self._foot_geom = np.array([_need(m, G, n) for n in C.FOOT_GEOMS])  # [4]
+        self._imu = _need(m, S, C.IMU_SITE)
+        self._lidar = _need(m, S, C.LIDAR_SITE)
+        self._antenna = _need(m, S, C.ANTENNA_SITE)
+
+        def sensor_slice(name):
+            i = _need(m, mujoco.mjtObj.mjOBJ_SENSOR, name)
+            a = int(m.sensor_adr[i])
+            return slice(a, a + int(m.sensor_dim[i]))
+
+        self._gyro = sensor_slice(C.GYRO_SENSOR)
+        self._accel = sensor_slice(C.ACCEL_SENSOR)
+        self._quat_sensor = sensor_slice(C.ORIENTATION_SENSOR)
+        self._touch = np.array([sensor_slice(n).start for n in C.FOOT_TOUCH_SENSORS])  # [4]
+        self._home_key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, C.HOME_KEYFRAME)
+
+    # --- identification -----------------------------------------------------------------------
+    @property
+    def base_mode(self) -> str:
+        """``"legged"`` (free joint) or ``"planar"`` (slide x, slide y, hinge yaw)."""
+        return self._mode
+
+    @property
+    def leg_actuator_ids(self) -> np.ndarray:
+        """Actuator ids of the 12 leg position actuators [12], order ``constants.ACTUATORS``."""
+        return self._leg_act.copy()
+
+    @property
+    def planar_actuator_ids(self) -> np.ndarray:
+        """Actuator ids of (vel_x, vel_y, vel_yaw) [3]; raises ValueError in legged mode."""
+        if self._mode != "planar":
+            raise ValueError("planar_actuator_ids: the model is in legged mode")
+        return self._planar_act.copy()
+
+    # --- base state -----------------------------------------------------------------------------
+    def base_position(self) -> np.ndarray:
+        """Torso origin in the world [3] m."""
+        d = self.data
+        if self._mode == "legged":
+            return d.qpos[self._free_qadr:self._free_qadr + 3].copy()
+        return d.xpos[self._root].copy()
+
+    def base_rotation(self) -> np.ndarray:
+        """Torso-to-world rotation matrix [3, 3]."""
+        if self._mode == "legged":
+            r = np.empty(9)
+            mujoco.mju_quat2Mat(r, self.data.qpos[self._free_qadr + 3:self._free_qadr + 7])
+            return r.reshape(3, 3)
+        return self.data.xmat[self._root].reshape(3, 3).copy()
+
+    def base_quat(self) -> np.ndarray:
+        """Torso orientation, unit quaternion wxyz [4]."""
+        if self._mode == "legged":
+            q = self.data.qpos[self._free_qadr + 3:self._free_qadr + 7].copy()
+            return q / np.linalg.norm(q)
+        return self.data.xquat[self._root].copy()
+
+    def base_yaw(self) -> float:
+        """Heading [rad] in (-pi, pi]: the torso x axis projected on the floor."""
+        if self._mode == "planar":
+            yaw = float(self.data.qpos[self._planar_qadr[2]])
+            return math.atan2(math.sin(yaw), math.cos(yaw))
+        w, x, y, z = self.data.qpos[self._free_qadr + 3:self._free_qadr + 7]
+        return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+    def base_pose(self) -> np.ndarray:
+        """(x [m], y [m], yaw [rad]) in the world [3]."""
+        p = self.base_position()
+        return np.array([p[0], p[1], self.base_yaw()])
+
+    def roll_pitch(self) -> np.ndarray:
+        """(roll, pitch) [2] rad, ZYX Euler angles of the torso."""
+        R = self.base_rotation()
+        pitch = -math.asin(max(-1.0, min(1.0, R[2, 0])))
+        roll = math.atan2(R[2, 1], R[2, 2])
+        return np.array([roll, pitch])
+
+    def base_velocity(self) -> np.ndarray:
+        """Heading-frame (vx [m/s], vy [m/s], yaw rate [rad/s]) [3] of the torso origin."""
+        d = self.data
+        if self._mode == "legged":
+            a = self._free_vadr
+            vw = d.qvel[a:a + 3]  # world-frame linear velocity of the free joint
+            w_world = self.base_rotation() @ d.qvel[a + 3:a + 6]  # angular velocity is local
+            yaw_rate = w_world[2]
+        else:
+            vw = d.qvel[self._planar_vadr[:2]]
+            yaw_rate = d.qvel[self._planar_vadr[2]]
+        c, s = math.cos(self.base_yaw()), math.sin(self.base_yaw())
+        return np.array([c * vw[0] + s * vw[1], -s * vw[0] + c * vw[1], float(yaw_rate)])
+
+    def torso_height(self) -> float:
+        """Torso origin height above z = 0 [m]."""
+        return float(self.base_position()[2])
+
+    def torso_tilt_rad(self) -> float:
+        """Angle between the torso z axis and the world vertical [rad]."""
+        R = self.base_rotation()
+        return math.acos(max(-1.0, min(1.0, R[2, 2])))
+
+    def up_in_body(self) -> np.ndarray:
+        """World "up" unit vector expressed in the torso frame [3]."""
+        return self.base_rotation()[2].copy()
+
+    # --- legs ------------------------------------------------------------------------------------
+    def joint_angles(self) -> np.ndarray:
+        """Leg joint angles [12] rad, order ``constants.JOINTS``."""
+        return self.data.qpos[self._joint_qadr].copy()
+
+    def joint_velocities(self) -> np.ndarray:
+        """Leg joint velocities [12] rad/s, order ``constants.JOINTS``."""
+        return self.data.qvel[self._joint_vadr].copy()
+
+    def foot_positions(self) -> np.ndarray:
+        """Foot centres in the world [4, 3] m (as of the last kinematics pass)."""
+        return self.data.site_xpos[self._foot_site].copy()
+
+    def foot_forces_n(self) -> np.ndarray:
+        """Touch-sensor normal forces per foot [4] N."""
+        return self.data.sensordata[self._touch].copy()
+
+    def foot_contacts(self) -> np.ndarray:
+        """Per-foot contact flags [4] bool (touch force above ``FOOT_CONTACT_THRESHOLD_N``)."""
+        return self.data.sensordata[self._touch] > FOOT_CONTACT_THRESHOLD_N
+
+    # --- sensors and sites -------------------------------------------------------------------------
+    def imu_gyro(self) -> np.ndarray:
+        """Gyro reading, torso frame [3] rad/s."""
+        return self.data.sensordata[self._gyro].copy()
+
+    def imu_accel(self) -> np.ndarray:
+        """Accelerometer reading (specific force), torso frame [3] m/s^2."""
+        return self.data.sensordata[self._accel].copy()
+
+    def imu_quat(self) -> np.ndarray:
+        """IMU orientation sensor, wxyz [4]."""
+        return self.data.sensordata[self._quat_sensor].copy()
+
+    def antenna_position(self) -> np.ndarray:
+        """Radio antenna site in the world [3] m."""
+        return self.data.site_xpos[self._antenna].copy()
+
+    def lidar_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lidar site (position [3] m, rotation [3, 3] site-to-world)."""
+        return self.data.site_xpos[self._lidar].copy(), self.data.site_xmat[self._lidar].reshape(3, 3).copy()
+
+    def lidar_site_id(self) -> int:
+        """MuJoCo id of the lidar site."""
+        return int(self._lidar)
+
+    @property
+    def root_body_id(self) -> int:
+        """MuJoCo id of the torso body."""
+        return int(self._root)
+
+    # --- state helpers ---------------------------------------------------------------------------
+    def fallen(self, config: RobotConfig) -> bool:
+        """True when the torso is below ``config.fall_min_height_m`` or tilted beyond ``config.fall_max_tilt_rad``."""
+        return self.torso_height() < config.fall_min_height_m or self.torso_tilt_rad() > config.fall_max_tilt_rad
+
+    def reset_home(self, x_m: float | None = None, y_m: float | None = None, yaw_rad: float | None = None) -> None:
+        """Reset to the ``home`` keyframe, optionally moving the base to (x, y, yaw); runs mj_forward.
+
+        Raises ValueError for a non-finite pose value (state unchanged).
+        """
+        for name, v in (("x_m", x_m), ("y_m", y_m), ("yaw_rad", yaw_rad)):
+            if v is not None and not math.isfinite(v):
+                raise ValueError(f"reset_home: {name} must be finite, got {v!r}")
+        m, d = self.model.ptr, self.data.ptr
+        if self._home_key >= 0:
+            mujoco.mj_resetDataKeyframe(m, d, self._home_key)
+        else:
+            mujoco.mj_resetData(m, d)
+        if self._mode == "legged":
+            a = self._free_qadr
+            if x_m is not None:
+                d.qpos[a] = x_m
+            if y_m is not None:
+                d.qpos[a + 1] = y_m
+            if yaw_rad is not None:
+                d.qpos[a + 3:a + 7] = [math.cos(yaw_rad / 2), 0.0, 0.0, math.sin(yaw_rad / 2)]
+        else:
+            for i, v in enumerate((x_m, y_m, yaw_rad)):
+                if v is not None:
+                    d.qpos[self._planar_qadr[i]] = v
+        mujoco.mj_forward(m, d)

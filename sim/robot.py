@@ -1,0 +1,300 @@
+"""The Spot-like walker: configuration, MjSpec construction (legged or planar base), controllers.
+
+- ``RobotConfig``: base mode, velocity limits, gait, planar gains, fall thresholds.
+- ``robot_spec(config)``: the walker as an ``mujoco.MjSpec`` (no floor);
+  ``attach_robot(arena_spec, config, start_pose)`` puts it into an arena spec;
+  ``flat_ground_spec()`` is a floor-only arena for tests and benchmarks.
+- ``BaseController`` protocol with ``LeggedController`` (trot, ``sim.gait``) and
+  ``PlanarController`` (velocity actuators); ``make_controller(config)``.
+
+Controllers take body-frame commands ``[vx m/s, vy m/s, yaw_rate rad/s]``, clip them to the
+limits and write ``physics.data.ctrl``; the caller steps physics between ``apply`` calls, every
+``control_period_s``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal, Protocol, runtime_checkable
+
+import mujoco
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from models import SPOT_XML
+from sim import constants as C
+from sim.gait import GaitConfig, LegGeometry, TrotGait
+from sim.physics import SpotPhysics
+
+SPOT_MAX_SPEED_M_S = 1.6  # Boston Dynamics spec sheet
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class VelocityLimits(_Frozen):
+    """Body-frame command limits; ``clip`` maps a command into them."""
+
+    forward_m_s: float = Field(1.0, gt=0.0, le=SPOT_MAX_SPEED_M_S, description="max forward speed [m/s]")
+    backward_m_s: float = Field(0.5, gt=0.0, le=SPOT_MAX_SPEED_M_S, description="max backward speed [m/s]")
+    lateral_m_s: float = Field(0.4, gt=0.0, le=SPOT_MAX_SPEED_M_S, description="max sideways speed [m/s]")
+    yaw_rad_s: float = Field(0.8, gt=0.0, le=2.0, description="max yaw rate [rad/s]")
+
+    def clip(self, command) -> tuple[np.ndarray, bool]:
+        """Clip ``command`` [3] (vx, vy, yaw rate) to the limits: (clipped [3], was_clipped).
+
+        Raises ValueError for a wrong shape or a non-finite value.
+        """
+        cmd = np.asarray(command, dtype=float)
+        if cmd.shape != (3,):
+            raise ValueError(f"command must have shape (3,) (vx, vy, yaw_rate), got shape {cmd.shape}")
+        if not np.all(np.isfinite(cmd)):
+            raise ValueError(f"command must be finite, got {cmd.tolist()}")
+        lo = np.array([-self.backward_m_s, -self.lateral_m_s, -self.yaw_rad_s])
+        hi = np.array([self.forward_m_s, self.lateral_m_s, self.yaw_rad_s])
+        out = np.clip(cmd, lo, hi)
+        return out, bool(np.any(out != cmd))
+
+
+class PlanarConfig(_Frozen):
+    """Gains of the planar base's velocity actuators (world-frame x, y and yaw)."""
+
+    linear_kv: float = Field(1000.0, gt=0.0, description="velocity gain of the x/y actuators [N s/m]")
+    linear_force_n: float = Field(1500.0, gt=0.0, description="force limit of the x/y actuators [N]")
+    yaw_kv: float = Field(200.0, gt=0.0, description="velocity gain of the yaw actuator [N m s/rad]")
+    yaw_torque_n_m: float = Field(300.0, gt=0.0, description="torque limit of the yaw actuator [N m]")
+    linear_accel_m_s2: float = Field(1.5, gt=0.0, description="command ramp for vx and vy [m/s^2]")
+    yaw_accel_rad_s2: float = Field(3.0, gt=0.0, description="command ramp for the yaw rate [rad/s^2]")
+
+
+class RobotConfig(_Frozen):
+    """Everything about the walker a scenario can set."""
+
+    base: Literal["legged", "planar"] = Field(
+        "legged", description="legged: free joint and trot gait; planar: x/y/yaw joints on velocity actuators"
+    )
+    limits: VelocityLimits = Field(default_factory=VelocityLimits, description="body-frame command limits")
+    gait: GaitConfig = Field(default_factory=GaitConfig, description="trot gait parameters (legged base)")
+    planar: PlanarConfig = Field(default_factory=PlanarConfig, description="planar base actuator gains")
+    control_rate_hz: float = Field(50.0, ge=10.0, le=500.0, description="base controller rate [Hz]")
+    fall_min_height_m: float = Field(0.25, gt=0.0, description="the robot has fallen when the torso is lower [m]")
+    fall_max_tilt_rad: float = Field(0.8, gt=0.0, le=math.pi, description="... or tilted more than this [rad]")
+    clearance_radius_m: float = Field(0.6, gt=0.0, description="disc that must be free at the start pose [m]")
+
+    @model_validator(mode="after")
+    def _check_height(self) -> RobotConfig:
+        if self.fall_min_height_m >= self.gait.standing_height_m:
+            raise ValueError(
+                f"fall_min_height_m ({self.fall_min_height_m}) must be below gait.standing_height_m "
+                f"({self.gait.standing_height_m})"
+            )
+        return self
+
+    @property
+    def control_period_s(self) -> float:
+        return 1.0 / self.control_rate_hz
+
+
+# --- model construction ----------------------------------------------------------------------------
+
+
+def _yaw_quat(yaw: float) -> list[float]:
+    return [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+
+
+def robot_spec(config: RobotConfig | None = None, start_pose_xy_yaw=(0.0, 0.0, 0.0)) -> mujoco.MjSpec:
+    """The walker alone as an ``MjSpec`` (no floor), its ``home`` keyframe at ``start_pose_xy_yaw``.
+
+    Legged: free joint ``constants.FREE_JOINT``. Planar: slide x, slide y, hinge yaw joints
+    (``constants.PLANAR_JOINTS``) with velocity actuators (``constants.PLANAR_ACTUATORS``), the
+    torso at standing height, the legs held at home and the feet not colliding (the torso and the
+    bumper still do). Raises ValueError for a non-finite pose.
+    """
+    config = config or RobotConfig()
+    x, y, yaw = _check_pose(start_pose_xy_yaw)
+    spec = mujoco.MjSpec.from_file(str(SPOT_XML))
+    body = spec.body(C.ROOT_BODY)
+    key = spec.key(C.HOME_KEYFRAME)
+    key_qpos = [float(v) for v in key.qpos]
+    legs_q = key_qpos[7:]
+    legs_ctrl = [float(v) for v in key.ctrl]
+    h = key_qpos[2]
+    if config.base == "legged":
+        body.pos = [x, y, h]
+        body.quat = _yaw_quat(yaw)
+        key.qpos = [x, y, h, *_yaw_quat(yaw), *legs_q]
+        key.ctrl = legs_ctrl
+        return spec
+    spec.delete(spec.joint(C.FREE_JOINT))
+    body.pos = [0.0, 0.0, config.gait.standing_height_m]
+    body.quat = [1.0, 0.0, 0.0, 0.0]
+    axes = ([1, 0, 0], [0, 1, 0], [0, 0, 1])
+    types = (mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_HINGE)
+    # The torso has no other joint, so these come first in qpos (x, y, yaw, then the legs).
+    for name, ax, jt in zip(C.PLANAR_JOINTS, axes, types, strict=True):
+        body.add_joint(name=name, type=jt, axis=ax)
+    pc = config.planar
+    gains = ((pc.linear_kv, pc.linear_force_n), (pc.linear_kv, pc.linear_force_n), (pc.yaw_kv, pc.yaw_torque_n_m))
+    for aname, jname, (kv, fmax) in zip(C.PLANAR_ACTUATORS, C.PLANAR_JOINTS, gains, strict=True):
+        a = spec.add_actuator(name=aname, target=jname, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        a.set_to_velocity(kv=kv)
+        a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        a.forcerange = [-fmax, fmax]
+    for g in C.FOOT_GEOMS:
+        spec.geom(g).contype = 0
+        spec.geom(g).conaffinity = 0
+    key.qpos = [x, y, yaw, *legs_q]
+    key.ctrl = [*legs_ctrl, 0.0, 0.0, 0.0]
+    return spec
+
+
+def _check_pose(pose) -> tuple[float, float, float]:
+    try:
+        x, y, yaw = (float(v) for v in pose)
+    except (TypeError, ValueError):
+        raise ValueError(f"start_pose_xy_yaw must be (x_m, y_m, yaw_rad), got {pose!r}") from None
+    if not all(math.isfinite(v) for v in (x, y, yaw)):
+        raise ValueError(f"start_pose_xy_yaw must be finite, got {pose!r}")
+    return x, y, yaw
+
+
+def attach_robot(arena_spec: mujoco.MjSpec, config: RobotConfig | None, start_pose_xy_yaw) -> mujoco.MjSpec:
+    """Attach the walker to ``arena_spec``'s world body at (x [m], y [m], yaw [rad]); returns the arena spec.
+
+    The ``home`` keyframe of the result holds the robot at the start pose, standing.
+    """
+    config = config or RobotConfig()
+    robot = robot_spec(config, start_pose_xy_yaw)
+    frame = arena_spec.worldbody.add_frame()
+    arena_spec.attach(robot, frame=frame, prefix="")
+    return arena_spec
+
+
+def flat_ground_spec(size_m: float = 50.0, timestep_s: float = 0.002) -> mujoco.MjSpec:
+    """A floor-only arena (plane ``constants.FLOOR_GEOM`` at z = 0, friction 1), for tests and benchmarks."""
+    spec = mujoco.MjSpec()
+    spec.option.timestep = timestep_s
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.worldbody.add_light(pos=[0, 0, 5], dir=[0, 0, -1])
+    g = spec.worldbody.add_geom(name=C.FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[size_m, size_m, 0.1])
+    g.contype, g.conaffinity = C.ARENA_CONTYPE, C.ARENA_CONAFFINITY
+    g.friction = [1.0, 0.005, 0.0001]
+    return spec
+
+
+def build_physics(arena_spec: mujoco.MjSpec | None, config: RobotConfig | None = None,
+                  start_pose_xy_yaw=(0.0, 0.0, 0.0)) -> SpotPhysics:
+    """Compile ``arena_spec`` (default: ``flat_ground_spec()``) with the walker and reset it to home."""
+    config = config or RobotConfig()
+    spec = attach_robot(arena_spec if arena_spec is not None else flat_ground_spec(), config, start_pose_xy_yaw)
+    physics = SpotPhysics.from_model(spec.compile())
+    physics.reset_home()
+    return physics
+
+
+# --- controllers -------------------------------------------------------------------------------------
+
+
+@runtime_checkable
+class BaseController(Protocol):
+    """Turns a body-frame velocity command into actuator controls, once per ``control_period_s``."""
+
+    control_period_s: float
+    clipped_count: int  # number of apply() calls whose command was clipped to the limits
+
+    def reset(self, physics: SpotPhysics) -> None:
+        """Forget ramps and gait state; the robot is standing at home."""
+
+    def apply(self, physics: SpotPhysics, command_body) -> np.ndarray:
+        """Clip ``command_body`` [3], write ``physics.data.ctrl``; returns the clipped command [3].
+
+        Raises ValueError for a non-finite or malformed command (ctrl unchanged).
+        """
+
+
+class LeggedController:
+    """Trot gait (``sim.gait.TrotGait``) on the legged base."""
+
+    def __init__(self, config: RobotConfig):
+        if config.base != "legged":
+            raise ValueError(f"LeggedController needs config.base == 'legged', got {config.base!r}")
+        self.config = config
+        self.control_period_s = config.control_period_s
+        self.clipped_count = 0
+        self._gait: TrotGait | None = None
+        self._model_ptr = None
+
+    @property
+    def gait(self) -> TrotGait:
+        if self._gait is None:
+            raise RuntimeError("LeggedController: call reset(physics) first")
+        return self._gait
+
+    def reset(self, physics: SpotPhysics) -> None:
+        if physics.base_mode != "legged":
+            raise ValueError("LeggedController.reset: physics is in planar mode")
+        model = physics.model.ptr
+        if self._gait is None or self._model_ptr is not model:
+            self._gait = TrotGait(self.config.gait, LegGeometry.from_model(model))
+            self._act = physics.leg_actuator_ids
+            self._model_ptr = model
+        self._gait.reset()
+        self.clipped_count = 0
+
+    def apply(self, physics: SpotPhysics, command_body) -> np.ndarray:
+        cmd, clipped = self.config.limits.clip(command_body)
+        gait = self.gait
+        self.clipped_count += int(clipped)
+        v = physics.base_velocity()
+        targets = gait.update(self.control_period_s, cmd, v[:2], physics.roll_pitch(), physics.up_in_body())
+        physics.data.ctrl[self._act] = targets
+        return cmd
+
+
+class PlanarController:
+    """World-frame velocity actuators from the ramped body-frame command; legs held at home."""
+
+    def __init__(self, config: RobotConfig):
+        if config.base != "planar":
+            raise ValueError(f"PlanarController needs config.base == 'planar', got {config.base!r}")
+        self.config = config
+        self.control_period_s = config.control_period_s
+        self.clipped_count = 0
+        self._cmd = np.zeros(3)
+        self._home = None
+        self._act = None
+
+    def reset(self, physics: SpotPhysics) -> None:
+        if physics.base_mode != "planar":
+            raise ValueError("PlanarController.reset: physics is in legged mode")
+        self._act = physics.planar_actuator_ids
+        self._leg_act = physics.leg_actuator_ids
+        m = physics.model.ptr
+        key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, C.HOME_KEYFRAME)
+        self._home = m.key_ctrl[key, self._leg_act].copy() if key >= 0 else physics.joint_angles()
+        self._cmd[:] = 0.0
+        self.clipped_count = 0
+
+    def apply(self, physics: SpotPhysics, command_body) -> np.ndarray:
+        cmd, clipped = self.config.limits.clip(command_body)
+        if self._act is None:
+            raise RuntimeError("PlanarController: call reset(physics) first")
+        self.clipped_count += int(clipped)
+        pc = self.config.planar
+        dt = self.control_period_s
+        a = np.array([pc.linear_accel_m_s2, pc.linear_accel_m_s2, pc.yaw_accel_rad_s2]) * dt
+        self._cmd += np.clip(cmd - self._cmd, -a, a)
+        yaw = physics.base_yaw()
+        c, s = math.cos(yaw), math.sin(yaw)
+        vx, vy, wz = self._cmd
+        ctrl = physics.data.ctrl
+        ctrl[self._act] = (c * vx - s * vy, s * vx + c * vy, wz)
+        ctrl[self._leg_act] = self._home
+        return cmd
+
+
+def make_controller(config: RobotConfig | None = None) -> LeggedController | PlanarController:
+    """The controller for ``config.base``; call its ``reset(physics)`` before ``apply``."""
+    config = config or RobotConfig()
+    return LeggedController(config) if config.base == "legged" else PlanarController(config)
