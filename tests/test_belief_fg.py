@@ -135,7 +135,7 @@ def test_global_chain_equals_dense_and_isam2():
 
 def test_global_query_outside_roadmap_equals_dense_extension():
     rng = np.random.default_rng(2)
-    cfg = FactorGraphConfig(query_k_global=3)
+    cfg = FactorGraphConfig(query_k_global=3, kdtree_tail=8)
     pos, vals = stream(rng, 120, step=0.5)
     m = fed_model(cfg, pos, vals)
     nodes, unary, links = global_factors(cfg, pos, vals)
@@ -163,7 +163,7 @@ def test_global_query_outside_roadmap_equals_dense_extension():
 @pytest.fixture(scope="module")
 def local_setup():
     rng = np.random.default_rng(3)
-    cfg = FactorGraphConfig(k_global=40)
+    cfg = FactorGraphConfig(k_global=40, kdtree_tail=16)  # exercise KD-tree + brute-force tail
     pos, vals = stream(rng, 200, step=0.45, start=(3.0, 3.0))
     m = fed_model(cfg, pos, vals)
     nodes, unary, links = global_factors(cfg, pos, vals)

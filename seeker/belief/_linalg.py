@@ -50,68 +50,66 @@ def chain_smooth(f: np.ndarray, p: np.ndarray, p_pred: np.ndarray):
 
 
 class BlockTridiagonal:
-    """Exact Gaussian posterior from an SPD information matrix that is block tridiagonal in the
-    given ordering (bandwidth <= block size): ``Lambda x = eta``.
+    """Exact Gaussian posterior of ``Lambda x = eta`` for an SPD block-tridiagonal information
+    matrix, by block LDL^T: ``diag`` [m, b, b] diagonal blocks, ``lower`` [m-1, b, b] with
+    ``lower[k] = Lambda[block k+1, block k]``, ``eta`` [m*b].
 
-    ``lam`` [n, n] dense (already permuted), ``eta`` [n]. Cost O(n b^2) for mean and all variances.
+    Cost O(n b^2) for the mean and every variance (block selected inversion). Only small dense
+    kernels are used, so it does not depend on multithreaded LAPACK (banded pbtrf is
+    pathologically slow when OpenBLAS threads contend on a loaded machine).
     """
 
-    def __init__(self, lam: np.ndarray, eta: np.ndarray, block: int):
-        n = len(eta)
-        self.n = n
-        self.bounds = [(k, min(k + block, n)) for k in range(0, n, block)]
-        m = len(self.bounds)
+    def __init__(self, diag: np.ndarray, lower: np.ndarray, eta: np.ndarray):
+        m, b, _ = diag.shape
+        self.n = m * b
+        self.bounds = [(k * b, (k + 1) * b) for k in range(m)]
         self.sinv: list[np.ndarray] = []  # S_k^-1, S_k the block Schur complements
-        self.lower: list[np.ndarray | None] = [None]  # B_k = Lambda[blk k, blk k-1]
-        s_prev_inv = None
-        for k, (a0, a1) in enumerate(self.bounds):
-            s_k = lam[a0:a1, a0:a1].copy()
-            if k > 0:
-                b0, b1 = self.bounds[k - 1]
-                b_k = lam[a0:a1, b0:b1]
-                self.lower.append(b_k)
-                s_k -= b_k @ s_prev_inv @ b_k.T
+        self.gain: list[np.ndarray] = []  # G_k = S_k^-1 B_{k+1}^T
+        for k in range(m):
+            s_k = diag[k] - lower[k - 1] @ self.gain[k - 1] if k > 0 else diag[k]
             s_inv = np.linalg.inv(s_k)
             s_inv = 0.5 * (s_inv + s_inv.T)
             self.sinv.append(s_inv)
-            s_prev_inv = s_inv
+            if k + 1 < m:
+                self.gain.append(s_inv @ lower[k].T)
         self.mean = self.solve(eta[:, None])[:, 0]
-        # Block selected inversion: Sigma_kk = S_k^-1 + G_k Sigma_{k+1,k+1} G_k^T, G_k = S_k^-1 B_{k+1}^T.
-        var = np.empty(n)
+        # Block selected inversion: Sigma_kk = S_k^-1 + G_k Sigma_{k+1,k+1} G_k^T.
+        var = np.empty(self.n)
         sig = self.sinv[-1]
-        a0, a1 = self.bounds[-1]
-        var[a0:a1] = np.diag(sig)
+        var[(m - 1) * b :] = np.diag(sig)
         for k in range(m - 2, -1, -1):
-            g = self.sinv[k] @ self.lower[k + 1].T
+            g = self.gain[k]
             sig = self.sinv[k] + g @ sig @ g.T
-            a0, a1 = self.bounds[k]
-            var[a0:a1] = np.diag(sig)
+            var[k * b : (k + 1) * b] = np.diag(sig)
         self.var = var
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
-        """``Lambda^-1 rhs`` for ``rhs`` [n, h] by block forward / backward substitution."""
-        z = []
+        """``Lambda^-1 rhs`` for ``rhs`` [n, h] by block forward / backward substitution
+        (L z = rhs with L_{k,k-1} = G_{k-1}^T; then x_k = S_k^-1 z_k - G_k x_{k+1})."""
+        m = len(self.bounds)
+        z: list[np.ndarray | None] = [None] * m
         prev = None
         for k, (a0, a1) in enumerate(self.bounds):
             zk = rhs[a0:a1]
-            if k > 0:
-                zk = zk - self.lower[k] @ (self.sinv[k - 1] @ prev)
-            z.append(zk)
+            if prev is not None:
+                zk = zk - self.gain[k - 1].T @ prev
+            elif not zk.any():
+                continue  # leading zero blocks stay zero in the forward pass
+            z[k] = zk
             prev = zk
         out = np.empty((self.n, rhs.shape[1]))
         x_next = None
-        for k in range(len(self.bounds) - 1, -1, -1):
+        for k in range(m - 1, -1, -1):
             a0, a1 = self.bounds[k]
-            rk = z[k]
+            xk = self.sinv[k] @ z[k] if z[k] is not None else np.zeros((a1 - a0, rhs.shape[1]))
             if x_next is not None:
-                rk = rk - self.lower[k + 1].T @ x_next
-            x_next = self.sinv[k] @ rk
-            out[a0:a1] = x_next
+                xk = xk - self.gain[k] @ x_next
+            out[a0:a1] = xk
+            x_next = xk
         return out
 
     def columns(self, idx: np.ndarray) -> np.ndarray:
-        """Covariance columns ``Sigma[:, idx]`` [n, len(idx)]; only blocks from the first
-        nonzero one on are touched in the forward pass."""
+        """Covariance columns ``Sigma[:, idx]`` [n, len(idx)]."""
         e = np.zeros((self.n, len(idx)))
         e[idx, np.arange(len(idx))] = 1.0
         return self.solve(e)

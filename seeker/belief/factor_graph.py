@@ -414,25 +414,35 @@ class FactorGraphModel:
             gi = np.zeros(0, dtype=int)
             g_local, g_var, g_mean = np.zeros(0, dtype=int), np.zeros(0), np.zeros(0)
         perm, inv, bw = self._ordering(rm, nodes, edges)
-        block = max(bw, 16)
-        lam = np.zeros((n, n))
-        diag = np.full(n, 1.0 / c.local_prior_var)
-        eta = np.full(n, c.prior_mean / c.local_prior_var)
-        np.add.at(diag, g_local, 1.0 / g_var)
-        np.add.at(eta, g_local, g_mean / g_var)
+        # Block-tridiagonal storage in the banded ordering (block >= bandwidth), padded to
+        # m * block unknowns; padding values are decoupled (Lambda = 1, eta = 0).
+        block = min(max(bw, 16), n)
+        nb = -(-n // block)
+        diag_b = np.zeros((nb, block, block))
+        lower_b = np.zeros((max(nb - 1, 0), block, block))
+        dvals = np.full(n, 1.0 / c.local_prior_var)
+        eta = np.zeros(nb * block)
+        eta[inv] = c.prior_mean / c.local_prior_var
+        np.add.at(dvals, g_local, 1.0 / g_var)
+        np.add.at(eta, inv[g_local], g_mean / g_var)
         if len(edges):
             wl = 1.0 / link_var
-            np.add.at(diag, edges[:, 0], wl)
-            np.add.at(diag, edges[:, 1], wl)
-            pi, pj = inv[edges[:, 0]], inv[edges[:, 1]]
-            np.add.at(lam, (pi, pj), -wl)
-            np.add.at(lam, (pj, pi), -wl)
-        lam[inv, inv] += diag
-        solver = BlockTridiagonal(lam, eta[perm], block)
-        mean = np.empty(n)
-        var = np.empty(n)
-        mean[perm] = solver.mean
-        var[perm] = solver.var
+            np.add.at(dvals, edges[:, 0], wl)
+            np.add.at(dvals, edges[:, 1], wl)
+            pa, pb = inv[edges[:, 0]], inv[edges[:, 1]]
+            hi, lo = np.maximum(pa, pb), np.minimum(pa, pb)
+            kh, kl = hi // block, lo // block
+            same = kh == kl
+            np.add.at(diag_b, (kh[same], hi[same] % block, lo[same] % block), -wl[same])
+            np.add.at(diag_b, (kh[same], lo[same] % block, hi[same] % block), -wl[same])
+            np.add.at(lower_b, (kl[~same], hi[~same] % block, lo[~same] % block), -wl[~same])
+        pd = np.ones(nb * block)
+        pd[inv] = dvals
+        r = np.arange(nb * block)
+        diag_b[r // block, r % block, r % block] += pd
+        solver = BlockTridiagonal(diag_b, lower_b, eta)
+        mean = solver.mean[inv]
+        var = solver.var[inv]
         if len(nodes) == len(rm.positions_m):
             full_map = None
             full_tree = node_tree
@@ -497,7 +507,9 @@ class FactorGraphModel:
         cols_perm = loc.solver.columns(loc.inv[idx])  # [n, H] in ordering
         cols = cols_perm[loc.inv]  # [n, H] in graph order
         k_mat = cols[idx] + self.config.meas_var * np.eye(len(idx))  # Sigma_SS + R
-        gain = np.linalg.solve(k_mat, cols.T).T  # [n, H] Sigma_S K^-1
+        # K is H x H SPD and well conditioned (>= meas_var on the diagonal): invert it once
+        # rather than solve against n right-hand sides.
+        gain = cols @ np.linalg.inv(k_mat)  # [n, H] Sigma_S K^-1
         mean = loc.mean + gain @ (vals - loc.mean[idx])
         var = loc.var - np.sum(gain * cols, axis=1)
         out = self._finish(mean, var)

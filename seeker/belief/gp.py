@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 from scipy.linalg import cho_solve, cholesky, solve_triangular
+from scipy.spatial.distance import cdist
 
 from seeker.belief.base import BeliefInputError, LocalRoadmap, ModelStats, Prediction
 from seeker.belief.config import GPConfig
@@ -41,7 +42,7 @@ class GPModel:
     # ------------------------------------------------------------------ training data
     def kernel(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Kernel matrix [len(a), len(b)] between point sets a [A, 2] and b [B, 2]."""
-        d2 = np.sum((a[:, None, :] - b[None, :, :]) ** 2, axis=2)
+        d2 = cdist(a, b, "sqeuclidean")
         return self.config.signal_var * np.exp(-0.5 * d2 / self.config.length_scale_m**2)
 
     @property
