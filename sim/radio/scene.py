@@ -231,7 +231,9 @@ class RadioScene:
             hit_tri.append(prim[hit].astype(np.int64))
             hit_t.append(th)
             travel[ah] = th + _EPS_M
-            active = ah[travel[ah] < t_end[ah]]
+            # A metal box costs the whole cap: nothing further along the segment can matter.
+            opaque = self.conductor[prim[hit] // 12]
+            active = ah[(travel[ah] < t_end[ah]) & ~opaque]
         if not hit_ray:
             e = np.zeros(0)
             return _Crossings(e.astype(np.int64), e.astype(np.int64), e, e)
