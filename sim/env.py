@@ -32,7 +32,12 @@ STATUS_NOT_STARTED = "not_started"
 STATUS_RUNNING = "running"
 STATUS_FALLEN = "fallen"
 STATUS_TIME_LIMIT = "time_limit"
-STATUS_PHYSICS_ERROR = "physics_error"  # MuJoCo reported an unstable simulation (bad qacc)
+STATUS_PHYSICS_ERROR = "physics_error"  # MuJoCo found a NaN/huge state (bad qpos/qvel/qacc) and reset it
+_BAD_STATE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
+
+
+def _bad_state_count(data) -> int:
+    return sum(int(data.warning[w].number) for w in _BAD_STATE_WARNINGS)
 
 
 class EnvConfig(BaseModel):
@@ -196,7 +201,7 @@ class GarageEnv(dm_env.Environment):
         self.stats: dict[str, Any] = {}
         self._episode = 0
         self._need_reset = True
-        self._bad_qacc = 0
+        self._bad_state = 0
 
     # ---- properties ---------------------------------------------------------------------------
     @property
@@ -266,7 +271,7 @@ class GarageEnv(dm_env.Environment):
         self._ctrl_i = self._lidar_i = self._snr_i = 0
         self._next_ctrl = self._next_lidar = self._next_snr = 0
         self._command = np.zeros(3)
-        self._bad_qacc = int(self._physics.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
+        self._bad_state = _bad_state_count(self._physics.data)
         self.events = [(0.0, "reset", {"episode": self._episode, "start_pose": tuple(self._world.start_pose)})]
         self.status = STATUS_RUNNING
         self.stats = {
@@ -317,8 +322,8 @@ class GarageEnv(dm_env.Environment):
         self._update_transmitter_stats()
         mujoco.mj_forward(m, d)  # observation quantities consistent with qpos at time_s
         obs = self._observation()
-        bad = int(d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
-        status = STATUS_PHYSICS_ERROR if bad > self._bad_qacc else self.task.termination(self._physics, self.time_s)
+        bad = _bad_state_count(d) > self._bad_state
+        status = STATUS_PHYSICS_ERROR if bad else self.task.termination(self._physics, self.time_s)
         if status is None:
             return dm_env.transition(self._reward(), obs)
         self.status = status

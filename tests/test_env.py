@@ -223,3 +223,13 @@ def test_bad_configs_and_start_pose():
         _env(seed=-1)
     with pytest.raises(ValueError, match="transmitter_m"):
         make_env(ROOM, PLANAR, EnvConfig(), start_pose=(4.0, 4.0, 0.0), transmitter_m=[1.0, np.nan, 0.0])
+
+
+def test_nan_state_ends_with_physics_error():
+    """MuJoCo silently resets a NaN state; the env must not: it ends the episode and says why."""
+    env = _env()
+    env.reset()
+    env.physics.data.qvel[0] = np.nan
+    ts = env.step([0.0, 0.0, 0.0])
+    assert ts.last() and ts.discount == 0.0
+    assert env.status == "physics_error" and env.events[-1][1] == "physics_error"

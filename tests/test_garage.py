@@ -300,3 +300,13 @@ def test_random_garage_builds_in_mujoco_and_free_pose():
     for _ in range(5):
         x, y, _ = find_free_pose(g.layout, rng, radius_m=0.6)
         assert g.layout.is_free(x, y, 0.6)
+
+
+def test_closed_bays_have_doors_and_are_reachable():
+    """Two bays: four interior walls with a door each; the room interiors (corner cells) are in the
+    free space reached from the start."""
+    for seed in (2, 3):
+        g = random_garage(seed, n_bays=2, n_partitions=0)
+        doors = [w for w in g.layout.walls if w.openings]
+        assert len(doors) >= 4 and all(o.width_m >= 1.2 for w in doors for o in w.openings)
+        assert _bfs_connected(g.layout, g.start_pose[:2], 0.35)
