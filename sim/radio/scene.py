@@ -156,17 +156,22 @@ class RadioScene:
             self._embree = (scene, tri_normal)
         return self._embree
 
-    def crossings(self, start_m: np.ndarray, end_m: np.ndarray, method: str = "embree") -> _Crossings:
-        """Boxes crossed by segments ``start_m`` -> ``end_m`` # [K, 3] each; ``method`` 'embree' or 'numpy'."""
+    def crossings(self, start_m: np.ndarray, end_m: np.ndarray, method: str = "embree", ignore_box: np.ndarray | None = None, stop_at_metal: bool = True) -> _Crossings:
+        """Boxes crossed by segments ``start_m`` -> ``end_m`` # [K, 3] each; ``method`` 'embree' or 'numpy';
+        ``ignore_box`` [K] int: a box index per segment to pass through unseen (-1: none);
+        ``stop_at_metal``: embree stops a segment at its first metal box (its loss is the cap anyway)."""
         a = np.asarray(start_m, dtype=float).reshape(-1, 3)
         b = np.asarray(end_m, dtype=float).reshape(-1, 3)
         if self.n_boxes == 0 or len(a) == 0:
             e = np.zeros(0)
             return _Crossings(e.astype(np.int64), e.astype(np.int64), e, e)
+        ign = np.full(len(a), -1, dtype=np.int64) if ignore_box is None else np.asarray(ignore_box, dtype=np.int64).reshape(len(a))
         if method == "embree":
-            return self._crossings_embree(a, b)
+            return self._crossings_embree(a, b, ign, stop_at_metal)
         if method == "numpy":
-            return self._crossings_numpy(a, b)
+            cr = self._crossings_numpy(a, b)
+            keep = cr.box != ign[cr.ray]
+            return _Crossings(cr.ray[keep], cr.box[keep], cr.chord_m[keep], cr.cos_theta[keep])
         raise ValueError(f"method must be 'embree' or 'numpy', got {method!r}")
 
     def _crossings_numpy(self, a: np.ndarray, b: np.ndarray) -> _Crossings:
@@ -206,7 +211,7 @@ class RadioScene:
             return _Crossings(e.astype(np.int64), e.astype(np.int64), e, e)
         return _Crossings(np.concatenate(rays), np.concatenate(boxes), np.concatenate(chords), np.concatenate(coss))
 
-    def _crossings_embree(self, a: np.ndarray, b: np.ndarray) -> _Crossings:
+    def _crossings_embree(self, a: np.ndarray, b: np.ndarray, ignore: np.ndarray, stop_at_metal: bool) -> _Crossings:
         """Multi-hit embree casting: step past each hit until the segment end, then pair hits per box."""
         scene, tri_normal = self._embree_scene()
         d = b - a
@@ -227,12 +232,14 @@ class RadioScene:
             hit = prim >= 0
             ah = active[hit]
             th = travel[ah] + res["tfar"][hit].astype(float)
-            hit_ray.append(ah)
-            hit_tri.append(prim[hit].astype(np.int64))
-            hit_t.append(th)
+            tri_h = prim[hit].astype(np.int64)
+            seen = ignore[ah] != tri_h // 12
+            hit_ray.append(ah[seen])
+            hit_tri.append(tri_h[seen])
+            hit_t.append(th[seen])
             travel[ah] = th + _EPS_M
             # A metal box costs the whole cap: nothing further along the segment can matter.
-            opaque = self.conductor[prim[hit] // 12]
+            opaque = self.conductor[tri_h // 12] & seen & stop_at_metal
             active = ah[(travel[ah] < t_end[ah]) & ~opaque]
         if not hit_ray:
             e = np.zeros(0)
@@ -279,13 +286,14 @@ class RadioScene:
         polarization: str = "average",
         cap_db: float = 80.0,
         method: str = "embree",
+        ignore_box: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Total slab loss along segments # [K, 3] x 2 -> (loss [K] dB capped at ``cap_db``, crossed [K] bool).
 
         Each crossed box is a slab of its material and thickness d_eff = min(thickness_m, chord * cos),
         at the incidence angle of the more normal of its entry/exit faces; metal costs ``cap_db``."""
         k = len(np.asarray(start_m).reshape(-1, 3))
-        return self.loss_from_crossings(self.crossings(start_m, end_m, method=method), k, polarization, cap_db)
+        return self.loss_from_crossings(self.crossings(start_m, end_m, method, ignore_box), k, polarization, cap_db)
 
     def loss_from_crossings(self, cr: _Crossings, k: int, polarization: str = "average", cap_db: float = 80.0) -> tuple[np.ndarray, np.ndarray]:
         """(loss [k] dB, crossed [k] bool) of ``k`` segments from their crossings (see ``penetration_loss_db``)."""

@@ -171,7 +171,8 @@ class PathSolver:
         """Direct-path gain [n] dB and the crossings of the direct rays (for diffraction)."""
         d = np.linalg.norm(rx - tx, axis=1)
         g = -free_space_path_loss_db(np.maximum(d, 1e-3), scene.frequency_hz)
-        cr = scene.crossings(np.broadcast_to(tx, rx.shape), rx, method=self.method)
+        # Every blocking box is needed (diffraction edges), so no early stop at metal here.
+        cr = scene.crossings(np.broadcast_to(tx, rx.shape), rx, method=self.method, stop_at_metal=False)
         loss, crossed = scene.loss_from_crossings(cr, len(rx), self.polarization, self.penetration_cap_db)
         g = g - loss if penetration else np.where(crossed, NO_PATH_DB, g)
         return np.maximum(g, NO_PATH_DB), cr
@@ -221,10 +222,10 @@ class PathSolver:
         k = len(ray)
         starts = np.concatenate([e, e])
         ends = np.concatenate([np.broadcast_to(tx, e.shape), r])
-        legs = scene.crossings(starts, ends, method=self.method)
-        own = legs.box == np.concatenate([box, box])[legs.ray]  # the diffracting box itself is the edge
-        legs = type(legs)(legs.ray[~own], legs.box[~own], legs.chord_m[~own], legs.cos_theta[~own])
-        loss, crossed = scene.loss_from_crossings(legs, 2 * k, self.polarization, self.penetration_cap_db)
+        # The diffracting box itself is the edge, not an obstacle of its own legs.
+        loss, crossed = scene.penetration_loss_db(
+            starts, ends, self.polarization, self.penetration_cap_db, self.method, ignore_box=np.concatenate([box, box])
+        )
         if penetration:
             g -= np.minimum(loss[:k] + loss[k:], self.penetration_cap_db)
         else:
