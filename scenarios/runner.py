@@ -460,8 +460,7 @@ def scenario_snr_map_figure(config_yaml: str | Path):
     r = m.resolution_m
     extent = (xs[0] - r / 2, xs[-1] + r / 2, ys[0] - r / 2, ys[-1] + r / 2)
     fig, ax = plt.subplots(figsize=(10, max(3.0, 10 * (extent[3] - extent[2]) / (extent[1] - extent[0])) + 0.6))
-    cmap = matplotlib.colormaps["viridis"].copy()
-    cmap.set_bad("white")
+    cmap = matplotlib.colormaps["viridis"].with_extremes(bad="white")
     im = ax.imshow(np.ma.masked_invalid(snr), origin="lower", extent=extent, cmap=cmap, interpolation="nearest")
     for s in scenario.resolved_layout().solids():
         if s.blocks_motion:

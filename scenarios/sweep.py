@@ -79,7 +79,7 @@ class RunSpec(BaseModel):
     rerun: bool = False
 
     def all_overrides(self) -> list[str]:
-        """Dotted overrides for ``load_scenario``: the grid point first, the sweep's sets after."""
+        """Dotted overrides for ``load_scenario``: model, planner, seed, base, then the sweep's ``set``, then the override set (later wins)."""
         return run_overrides(model=self.model, planner=self.planner, seed=self.seed, base=self.base) + list(self.overrides)
 
 
@@ -144,7 +144,7 @@ def expand_runs(sweep: SweepConfig, sweep_path: Path, out_dir: Path) -> list[Run
                         runs.append(
                             RunSpec(
                                 run_id=rid, scenario=ref, model=model, planner=planner, seed=seed,
-                                base=sweep.base, overrides=list(ov) + list(sweep.set),
+                                base=sweep.base, overrides=list(sweep.set) + list(ov),
                                 out_dir=str(out_dir / RUNS_DIR / rid), video=sweep.video, rerun=sweep.rerun,
                             )
                         )
