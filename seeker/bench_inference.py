@@ -97,7 +97,7 @@ def run_inference_bench(
     models=("fg", "gp", "gp_limited"),
     seed: int = 0,
     max_gp_n: int = 5000,
-    n_queries: int = 40,
+    n_queries: int = 60,
     n_queries_gp: int = 5,
     quick: bool = False,
     out_png: str | None = None,
@@ -106,7 +106,8 @@ def run_inference_bench(
 
     Returns a JSON-able dict: ``records`` (one per model and n: median_ms, p95_ms, ...),
     ``cache_hit_us``, ``local_build_ms``, ``global_update_p95_ms`` (FG, over the last 1000
-    updates before the largest n), ``fg_flatness`` (median at max n / median at 1000),
+    updates before the largest n), ``fg_flatness`` (median at max n / median at 1000; also
+    ``fg_flatness_interleaved``, the same with the two sizes' queries interleaved in time),
     ``fg_vs_gp_speedup_at_5000`` and ``gp_cap``. ``quick`` shrinks everything for CI.
     """
     # Single-threaded BLAS: on a shared 2-core machine OpenBLAS threads contend and small
@@ -131,34 +132,55 @@ def _run(n_values, models, seed, max_gp_n, n_queries, n_queries_gp, quick, out_p
         fg = make_model("fg")
         upd = np.zeros(max(n_values))
         done = 0
-        builds, hits = [], []
+        builds, hits = [], []  # per checkpoint
+        hit_raw: dict[str, list[float]] = {}
         for n in n_values:
+            # The last few measurements before each checkpoint are each followed by a new local
+            # roadmap (as in operation: a measurement, then a replan), and those builds are timed.
+            n_build = min(5, n - done)
+            b_ms = []
             for i in range(done, n):
                 t0 = time.perf_counter()
                 fg.add_measurement(pos[i], vals[i], float(i))
                 upd[i] = time.perf_counter() - t0
+                if i >= n - n_build:
+                    rm = _roadmap(pos[i], rng)
+                    t0 = time.perf_counter()
+                    fg.set_local_roadmap(rm)
+                    b_ms.append((time.perf_counter() - t0) * 1e3)
             done = n
-            rm = _roadmap(pos[n - 1], rng)
-            t0 = time.perf_counter()
-            fg.set_local_roadmap(rm)
-            builds.append((time.perf_counter() - t0) * 1e3)
+            builds.append(float(np.median(b_ms)))
             sets = _hyp_sets(rm, n_queries, rng)
             records.append(_record("fg", n, _time_queries(fg, sets)))
             hit = _time_queries(fg, sets)  # the same sets again: cache lookups
             hits.append(float(np.median(hit)) * 1e3)
+            hit_raw[str(n)] = [float(x) for x in hit]
         last = upd[max(0, max(n_values) - 1000) : max(n_values)] * 1e3
         out["global_update_p95_ms"] = float(np.percentile(last, 95))
         out["global_update_median_ms"] = float(np.median(last))
         out["global_update_max_ms"] = float(np.max(last))
         out["gtsam_flushes"] = fg.stats.extra["gtsam_flushes"]
         out["gtsam_flush_mean_ms"] = 1e3 * fg.stats.extra["gtsam_flush_time_s"] / max(1, fg.stats.extra["gtsam_flushes"])
-        out["local_build_ms"] = float(np.median(builds))
+        out["local_build_ms"] = float(np.median(builds))  # median over checkpoints of medians of 5
+        out["local_build_ms_at_max_n"] = builds[-1]
         out["local_build_ms_per_n"] = dict(zip(map(str, n_values), builds, strict=True))
         out["cache_hit_us"] = float(np.median(hits))
+        out["fg_cache_hit_raw_ms"] = hit_raw
         out["fg_n_nodes"] = fg.stats.n_nodes
         by_n = {r["n_measurements"]: r["median_ms"] for r in records if r["model"] == "fg"}
-        if 1000 in by_n:
+        if 1000 in by_n and max(by_n) > 1000:
             out["fg_flatness"] = by_n[max(by_n)] / by_n[1000]
+            # The same ratio with the two models' queries interleaved in time, so that load
+            # drift on a shared machine does not masquerade as scaling.
+            small = make_model("fg")
+            small.add_measurements(pos[:1000], vals[:1000])
+            rm_small = _roadmap(pos[999], rng)
+            small.set_local_roadmap(rm_small)
+            a, b = [], []
+            for _ in range(10):
+                a.append(_time_queries(small, _hyp_sets(rm_small, 6, rng)))
+                b.append(_time_queries(fg, _hyp_sets(rm, 6, rng)))
+            out["fg_flatness_interleaved"] = float(np.median(np.concatenate(b)) / np.median(np.concatenate(a)))
     for name in ("gp", "gp_limited"):
         if name not in models:
             continue
@@ -181,11 +203,11 @@ def _run(n_values, models, seed, max_gp_n, n_queries, n_queries_gp, quick, out_p
     if ("fg", 5000) in med and ("gp", 5000) in med:
         out["fg_vs_gp_speedup_at_5000"] = med[("gp", 5000)] / med[("fg", 5000)]
     if out_png:
-        _plot(records, out_png)
+        _plot(records, out.get("fg_cache_hit_raw_ms", {}), out_png)
     return out
 
 
-def _plot(records: list[dict], path: str) -> None:
+def _plot(records: list[dict], hit_raw: dict, path: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -198,10 +220,16 @@ def _plot(records: list[dict], path: str) -> None:
         if not rs:
             continue
         n = np.array([r["n_measurements"] for r in rs])
-        ax1.errorbar(n, [r["mean_ms"] for r in rs], yerr=[r["std_ms"] for r in rs], marker="o", capsize=3, label=labels[name])
+        mean = np.array([r["mean_ms"] for r in rs])
+        std = np.array([r["std_ms"] for r in rs])
+        # log axis: clip the lower bar above zero
+        ax1.errorbar(n, mean, yerr=[np.minimum(std, 0.9 * mean), std], marker="o", capsize=3, label=labels[name])
         xs = np.concatenate([[r["n_measurements"]] * len(r["raw_ms"]) for r in rs])
         ys = np.concatenate([r["raw_ms"] for r in rs])
         ax2.scatter(xs, ys, s=6, alpha=0.5, label=labels[name])
+    if hit_raw:
+        xs = np.concatenate([[int(k)] * len(v) for k, v in hit_raw.items()])
+        ax2.scatter(xs, np.concatenate(list(hit_raw.values())), s=6, alpha=0.5, marker="x", label="Factor graph (cache hit)")
     for ax, title in ((ax1, "binned mean +- std"), (ax2, "raw planner queries")):
         ax.set_xscale("log")
         ax.set_yscale("log")
@@ -225,6 +253,7 @@ def main(argv=None) -> None:
     if not args.raw:
         for r in res["records"]:
             r.pop("raw_ms")
+        res.pop("fg_cache_hit_raw_ms", None)
     print(json.dumps(res, indent=1))
 
 

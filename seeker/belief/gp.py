@@ -97,7 +97,9 @@ class GPModel:
             self._cnt[i] += 1.0
             if self._chol is not None:
                 # The last point is the last row of L: only its diagonal depends on its noise.
-                self._extend_row(i)
+                row = self._chol[i, :i]
+                kii = self.config.signal_var + self.config.noise_var / self._cnt[i]
+                self._chol[i, i] = np.sqrt(kii - row @ row)
         self._alpha = None
         self._last_pos = pos
         self._stats.n_measurements += 1
