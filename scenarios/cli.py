@@ -306,14 +306,16 @@ def map_(
 
 
 def _call_bench(kind: str, quick: bool) -> dict:
+    import importlib
     import inspect
 
-    if kind == "sim":
-        from sim.bench import run_sim_bench as fn
-    elif kind == "radio":
-        from sim.radio.bench import run_radio_bench as fn
-    else:
-        from seeker.bench_inference import run_inference_bench as fn
+    module, name = {"sim": ("sim.bench", "run_sim_bench"), "radio": ("sim.radio.bench", "run_radio_bench"),
+                    "inference": ("seeker.bench_inference", "run_inference_bench")}[kind]
+    try:
+        fn = getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError) as e:
+        err_console.print(f"error: the {kind} benchmark is not available ({module}.{name}: {e})", style="red")
+        raise typer.Exit(EXIT_RUN_FAILED) from None
     params = inspect.signature(fn).parameters
     kwargs = {}
     if "quick" in params:
@@ -335,13 +337,26 @@ def bench(
     res = _call_bench(kind.value, quick)
     res = {"bench": kind.value, "quick": quick, "bench_wall_s": time.perf_counter() - t0, **res}
     table = Table(title=f"bench {kind.value}{' (quick)' if quick else ''}", show_header=False)
-    for k, v in _flatten(res).items():
+    for k, v in _flatten({k: v for k, v in res.items() if not _is_records(v)}).items():
         table.add_row(k, _fmt(v))
     out_console.print(table)
+    for k, v in res.items():
+        if _is_records(v):  # e.g. one row per model and size
+            cols = list(dict.fromkeys(c for row in v for c in row if not isinstance(row[c], dict | list)))
+            sub = Table(title=k)
+            for c in cols:
+                sub.add_column(c)
+            for row in v:
+                sub.add_row(*(_fmt(row.get(c)) for c in cols))
+            out_console.print(sub)
     if json_file is not None:
         json_file.parent.mkdir(parents=True, exist_ok=True)
         json_file.write_text(json.dumps(res, indent=2, default=_json_default))
         out_console.print(f"wrote {json_file}")
+
+
+def _is_records(v) -> bool:
+    return isinstance(v, list) and bool(v) and all(isinstance(r, dict) for r in v)
 
 
 def _json_default(o):

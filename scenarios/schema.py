@@ -23,40 +23,15 @@ from pydantic import (
     model_validator,
 )
 
+from seeker.agent import SeekerConfig  # belief model, planner, parameters
+from sim.env import EnvConfig  # rates, sensors
 from sim.layout import Layout
+from sim.radio.config import RadioConfig  # transmitter, receiver, shadowing, fading
+from sim.robot import RobotConfig  # base, limits, gait
 
 
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-def _pending(name: str) -> type[BaseModel]:
-    """A permissive stand-in while a part's config class has not landed (keeps the CLI importable)."""
-
-    class _Pending(BaseModel):
-        model_config = ConfigDict(extra="allow", frozen=True)
-
-    _Pending.__name__ = _Pending.__qualname__ = name
-    return _Pending
-
-
-try:  # (A) robot
-    from sim.robot import RobotConfig
-except ImportError:  # pragma: no cover - only while the part is missing
-    RobotConfig = _pending("RobotConfig")  # type: ignore[misc,assignment]
-try:  # (B) environment
-    from sim.env import EnvConfig
-except ImportError:  # pragma: no cover
-    EnvConfig = _pending("EnvConfig")  # type: ignore[misc,assignment]
-try:  # (C) radio
-    from sim.radio.config import RadioConfig
-except ImportError:  # pragma: no cover
-    RadioConfig = _pending("RadioConfig")  # type: ignore[misc,assignment]
-try:  # (E) agent
-    from seeker.agent import SeekerConfig
-except ImportError:  # pragma: no cover
-    SeekerConfig = _pending("SeekerConfig")  # type: ignore[misc,assignment]
-
 
 # ---- layout ---------------------------------------------------------------------------------
 
@@ -129,7 +104,7 @@ class StartPose(_Model):
         return (self.x_m, self.y_m, self.yaw_rad)
 
 
-class RobotSection(RobotConfig):  # type: ignore[misc,valid-type]
+class RobotSection(RobotConfig):
     """``sim.robot.RobotConfig`` plus ``start``; ``robot_config()`` gives the plain config."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -172,7 +147,10 @@ class Scenario(_Model):
     layout: LayoutSpec = Field(default_factory=Layout, description="inline layout or {random: {seed, size_m}}")
     radio: RadioConfig = Field(default_factory=RadioConfig, description="radio model and transmitter (sim.radio)")
     robot: RobotSection = Field(default_factory=RobotSection, description="robot config and start pose (sim.robot)")
-    env: EnvConfig = Field(default_factory=EnvConfig, description="environment rates and sensors (sim.env)")
+    env: EnvConfig = Field(
+        default_factory=EnvConfig,
+        description="environment rates and sensors (sim.env); its time_limit_s is replaced by mission.time_budget_s",
+    )
     mission: MissionConfig = Field(default_factory=MissionConfig, description="time budget and stop rules")
     seeker: SeekerConfig = Field(default_factory=SeekerConfig, description="belief model, planner, parameters")
 
