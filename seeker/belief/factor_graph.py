@@ -578,40 +578,30 @@ class FactorGraphModel:
             ih = ih[:, 0]
         else:
             ih = np.zeros(0, dtype=int)
-        u = np.unique(np.concatenate([iq.reshape(-1), ih]))
-        m_u, cov_u = self._chain_joint(u)
+        start = int(min(iq.min(), ih.min() if len(ih) else iq.min()))
+        m, v, j = self._smoothed(start)
+        # Chain cross-covariance cov(g_a, g_b) = prod(gain[a:b]) * var[b] (a <= b), from a
+        # cumulative log-gain (gains lie in (0, 1), so the logs are finite).
+        logc = np.concatenate([[0.0], np.cumsum(np.log(j[:-1]))])
+
+        def cov(ia, ib):
+            lo, hi = np.minimum(ia, ib) - start, np.maximum(ia, ib) - start
+            return np.exp(logc[hi] - logc[lo]) * v[hi]
+
+        m_j = m[iq - start]  # [Q, k]
+        c_jj = cov(iq[:, :, None], iq[:, None, :])  # [Q, k, k]
         if len(ih):
-            hpos = np.searchsorted(u, ih)
-            k_mat = cov_u[np.ix_(hpos, hpos)] + c.meas_var * np.eye(len(ih))
-            cross = cov_u[:, hpos]  # [U, H]
-            gain = np.linalg.solve(k_mat, cross.T).T
-            m_u = m_u + gain @ (vals - m_u[hpos])
-            cov_u = cov_u - gain @ cross.T
-        jpos = np.searchsorted(u, iq)  # [Q, k]
-        cmat = cov_u[jpos[:, :, None], jpos[:, None, :]] + self._sigma2_dist(dq)[:, :, None] * np.eye(jpos.shape[1])
-        ones = np.ones(jpos.shape + (1,))
-        rhs = np.concatenate([ones, m_u[jpos][..., None]], axis=2)  # [Q, k, 2]
+            c_jh = cov(iq[:, :, None], ih[None, None, :])  # [Q, k, H]
+            k_inv = np.linalg.inv(cov(ih[:, None], ih[None, :]) + c.meas_var * np.eye(len(ih)))
+            gain = c_jh @ k_inv  # [Q, k, H]
+            m_j = m_j + gain @ (vals - m[ih - start])
+            c_jj = c_jj - gain @ np.swapaxes(c_jh, 1, 2)
+        cmat = c_jj + self._sigma2_dist(dq)[:, :, None] * np.eye(iq.shape[1])
+        rhs = np.stack([np.ones_like(m_j), m_j], axis=2)  # [Q, k, 2]
         sol = np.linalg.solve(cmat, rhs)
         prec = 1.0 / c.prior_var + np.sum(sol[:, :, 0], axis=1)
         mean = (c.prior_mean / c.prior_var + np.sum(sol[:, :, 1], axis=1)) / prec
         return mean, 1.0 / prec
-
-    def _chain_joint(self, u: np.ndarray):
-        """Smoothed mean [U] and joint covariance [U, U] of sorted unique global nodes ``u``:
-        cov(g_a, g_b) = prod(gain[a:b]) * var[b] for a < b (Gauss-Markov chain)."""
-        start = int(u[0])
-        m, v, j = self._smoothed(start)
-        rel = u - start
-        if len(u) == 1:
-            return m[rel], v[rel][:, None]
-        seg = np.multiply.reduceat(j[: rel[-1]], rel[:-1])  # products over [u_t, u_{t+1})
-        logs = np.concatenate([[0.0], np.cumsum(np.log(np.maximum(seg, 1e-300)))])
-        gap = logs[None, :] - logs[:, None]  # [U, U] log prod from a to b (b > a)
-        upper = np.exp(np.minimum(gap, 0.0)) * v[rel][None, :]
-        cov = np.where(np.arange(len(u))[:, None] < np.arange(len(u))[None, :], upper, 0.0)
-        cov = cov + cov.T
-        cov[np.diag_indices(len(u))] = v[rel]
-        return m[rel], cov
 
     @property
     def stats(self) -> ModelStats:
