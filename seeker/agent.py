@@ -184,6 +184,7 @@ class Seeker:
             incumbent=self._incumbent(), time_remaining_s=max(cfg.time_budget_s - (r.time_s - self.t0), 0.0),
             rng=self.rng, gradient=self._gradient(r.pose[:2]) if cfg.gradient_weight > 0 else None,
             active_policy=self.active.policy if self.active is not None else None,
+            previous_target_m=self.active.targets_m[0] if self.active is not None and len(self.active.targets_m) else None,
         )
         plan = self.planner.plan(ctx)
         wall = time.perf_counter() - t_wall

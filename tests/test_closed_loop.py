@@ -4,7 +4,6 @@ path follower drives the real simulator's bases to waypoints."""
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from _standin import TinyGP, make_obs, step_kinematic
 
 from seeker.agent import Seeker, SeekerConfig
@@ -71,7 +70,6 @@ def test_follower_drives_the_planar_base_to_waypoints():
     assert np.linalg.norm(pose[:2] - wps[-1]) < 0.6
 
 
-@pytest.mark.slow
 def test_follower_drives_the_legged_base_to_waypoints():
     wps = [[2.0, 2.0], [5.0, 2.0], [5.0, 4.5]]
     reached, visited, pose = _real_follow("legged", wps, 30.0)

@@ -49,6 +49,7 @@ class PlanContext:
     rng: np.random.Generator
     gradient: np.ndarray | None = None  # [2] fitted SNR gradient (model units per m), if any
     active_policy: str | None = None
+    previous_target_m: np.ndarray | None = None  # [2] first target of the active plan (target hysteresis)
 
 
 @dataclass

@@ -115,12 +115,27 @@ def plan_global(ctx: PlanContext, cfg: PlannerConfig, name: str = "global") -> P
     # keep the most promising candidates by their single-visit value
     single = front_loading(d[cand], cfg.front_loading_tau_s) * ei
     keep = np.argsort(-single)[: cfg.max_frontiers]
+    if ctx.previous_target_m is not None:  # the previous target stays a candidate (hysteresis below)
+        jp = int(np.argmin(np.linalg.norm(pos[cand] - ctx.previous_target_m, axis=1)))
+        if jp not in keep:
+            keep = np.append(keep[: cfg.max_frontiers - 1], jp)
     cand, ei = cand[keep], ei[keep]
     dall = dijkstra(mat, directed=False, indices=cand)  # [C, N]
     tt = dall[:, cand]
     seq, val = orienteer(d[cand], tt, ei, budget, cfg.front_loading_tau_s)
     if not seq:
         return None
+    # target hysteresis: keep heading for the previous first frontier unless the new best sequence
+    # is better by more than ``selection_hysteresis`` (avoids dithering between similar frontiers)
+    if ctx.previous_target_m is not None and len(cand):
+        dist = np.linalg.norm(pos[cand] - ctx.previous_target_m, axis=1)
+        j = int(np.argmin(dist))
+        if dist[j] < 1.5 * ctx.world.config.roadmap.node_spacing_m and seq[0] != j:
+            v0 = sequence_value([j], d[cand], tt, ei, budget, cfg.front_loading_tau_s)
+            if np.isfinite(v0):
+                kseq, kval = _insert_greedy([j], v0, d[cand], tt, ei, budget, cfg.front_loading_tau_s)
+                if kval * (1.0 + cfg.selection_hysteresis) >= val and kseq and kseq[0] == j:
+                    seq, val = kseq, kval
     first = int(cand[seq[0]])
     nodes = extract_path(pred, s, first)
     if not nodes:
