@@ -4,7 +4,9 @@ A trajectory-like measurement stream (a noisy lawnmower through a 60 x 40 m gara
 every ~0.3 m, a smooth synthetic SNR field) is fed to each model. At each checkpoint
 ``n_measurements`` a 30 x 30 local roadmap (1 m spacing, random obstacles) is built around the
 robot and timed planner queries are run: a planner query = ``predict_local`` with a fresh
-hypothetical set of 10 points inside the roadmap. The full GP is O(n^3) / O(n^2) memory, so it is
+hypothetical set of 10 points inside the roadmap (the factor graph keeps the covariance columns it
+has solved for the current local graph, so later fresh sets on the same graph get cheaper; the
+first query on each new graph is reported as ``fg_first_query_ms``). The full GP is O(n^3) / O(n^2) memory, so it is
 only run up to ``max_gp_n`` measurements (recorded in the JSON as ``gp_cap``).
 
 ``python -m seeker.bench_inference [--quick] [--png out.png]`` prints the JSON.
@@ -151,7 +153,10 @@ def _run(n_values, models, seed, max_gp_n, n_queries, n_queries_gp, quick, out_p
             done = n
             builds.append(float(np.median(b_ms)))
             sets = _hyp_sets(rm, n_queries, rng)
-            records.append(_record("fg", n, _time_queries(fg, sets)))
+            rec = _record("fg", n, _time_queries(fg, sets))
+            # the very first query on the new graph solves all its covariance columns
+            rec["first_query_ms"] = rec["raw_ms"][0]
+            records.append(rec)
             hit = _time_queries(fg, sets)  # the same sets again: cache lookups
             hits.append(float(np.median(hit)) * 1e3)
             hit_raw[str(n)] = [float(x) for x in hit]
@@ -163,6 +168,7 @@ def _run(n_values, models, seed, max_gp_n, n_queries, n_queries_gp, quick, out_p
         out["gtsam_flush_mean_ms"] = 1e3 * fg.stats.extra["gtsam_flush_time_s"] / max(1, fg.stats.extra["gtsam_flushes"])
         out["local_build_ms"] = float(np.median(builds))  # median over checkpoints of medians of 5
         out["local_build_ms_at_max_n"] = builds[-1]
+        out["fg_first_query_ms"] = float(np.median([r["first_query_ms"] for r in records if r["model"] == "fg"]))
         out["local_build_ms_per_n"] = dict(zip(map(str, n_values), builds, strict=True))
         out["cache_hit_us"] = float(np.median(hits))
         out["fg_cache_hit_raw_ms"] = hit_raw

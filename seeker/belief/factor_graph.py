@@ -17,8 +17,8 @@ local value with the global posterior mean and variance + sigma2_dist(local, glo
 as a banded sparse linear system (block LDL^T + block selected inversion: every variance).
 
 Inference (Algorithm 3): hypothetical measurements are unary factors (meas_var) on the closest
-local value, applied as an exact low-rank (Woodbury) update of the solved local posterior and
-cached per hypothetical set (the sorted node indices and value bytes); the cache is emptied by a
+local value, applied as an exact low-rank (Woodbury) update of the solved local posterior (the
+covariance columns it needs are solved once per local graph and kept) and cached per hypothetical set (the sorted node indices and value bytes); the cache is emptied by a
 new local roadmap or a new measurement. A query farther than local_snap_m from every local node
 is answered by the global graph: it becomes a new value v_q with the weak prior and link factors
 N(v_q - g_j | 0, sigma2_dist(q, x_j)) to its query_k_global nearest global nodes; hypotheticals on
@@ -457,6 +457,7 @@ class FactorGraphModel:
             nodes=nodes, positions_m=gpos, tree=node_tree, full_tree=full_tree, full_map=full_map,
             solver=solver, perm=perm, inv=inv, mean=mean, var=var, global_idx=gi,
             global_local=g_local, global_var=g_var, global_mean=g_mean, edges=edges, link_var=link_var,
+            cov_rows=None, have=None,
         )
         base = self._finish(mean, var)
         self._cache[b""] = base
@@ -485,6 +486,7 @@ class FactorGraphModel:
         """Algorithm 3 on the local graph with the cache (hyp [H, 2], vals [H])."""
         raw = (hyp.tobytes(), vals.tobytes())
         key = self._raw_keys.get(raw)
+        idx = None
         if key is None:
             if len(hyp) == 0:
                 key = b""
@@ -501,11 +503,11 @@ class FactorGraphModel:
             self._stats.cache_hits += 1
             return hit
         self._stats.cache_misses += 1
-        _, idx = self._local.tree.query(hyp)
+        if idx is None:
+            _, idx = self._local.tree.query(hyp)
         idx = np.asarray(idx, dtype=int)
         loc = self._local
-        cols_perm = loc.solver.columns(loc.inv[idx])  # [n, H] in ordering
-        cols = cols_perm[loc.inv]  # [n, H] in graph order
+        cols = self._cov_columns(idx)  # [n, H] Sigma[:, S] in graph order
         k_mat = cols[idx] + self.config.meas_var * np.eye(len(idx))  # Sigma_SS + R
         # K is H x H SPD and well conditioned (>= meas_var on the diagonal): invert it once
         # rather than solve against n right-hand sides.
@@ -518,6 +520,21 @@ class FactorGraphModel:
             self._cache.popitem(last=False)
         self._stats.solves += 1
         return out
+
+    def _cov_columns(self, idx: np.ndarray) -> np.ndarray:
+        """Posterior covariance columns Sigma[:, idx] [n, H] of the local graph, each solved
+        once per local graph and kept (planner paths reuse the nodes near the robot)."""
+        loc = self._local
+        if loc.cov_rows is None:
+            n = len(loc.mean)
+            loc.cov_rows = np.zeros((n, n))  # row i = Sigma[i, :] (symmetric), filled lazily
+            loc.have = np.zeros(n, dtype=bool)
+        need = np.unique(idx[~loc.have[idx]])
+        if len(need):
+            x = loc.solver.columns(loc.inv[need])  # [n_pad, k] in the banded ordering
+            loc.cov_rows[need] = x[loc.inv].T
+            loc.have[need] = True
+        return loc.cov_rows[idx].T
 
     def predict_local(self, hypothetical_m=None, hypothetical_values=None) -> Prediction:
         """Posterior at every roadmap node (read-only arrays [n]), conditioned on hypotheticals.
