@@ -197,6 +197,14 @@ def test_hypothetical_low_rank_equals_dense_and_gtsam(local_setup):
     gm, gv = gtsam_batch(n, unary, links)
     np.testing.assert_allclose(got.mean, gm, atol=TOL, rtol=0)
     np.testing.assert_allclose(got.var, gv, atol=TOL, rtol=0)
+    # A second set sharing some nodes with the first (reuses solved covariance columns).
+    hyp2 = np.vstack([hyp[:4], rm.positions_m[[0, 50, 98]]])
+    hv2 = rng.uniform(0, 1, 7)
+    got2 = m.predict_local(hyp2, hv2)
+    n, u2, l2 = local_factors(cfg, rm, nodes, gmean, gcov, hyp2, hv2)
+    mean2, cov2 = dense_gaussian(n, u2, l2)
+    np.testing.assert_allclose(got2.mean, mean2, atol=TOL, rtol=0)
+    np.testing.assert_allclose(got2.var, np.diag(cov2), atol=TOL, rtol=0)
     # predict() inside the roadmap answers from the same conditioned local graph.
     q = rm.positions_m[[3, 40]] + 0.05
     pq = m.predict(q, hyp, hv)
