@@ -336,7 +336,9 @@ def _knife_edge_j_db(nu):
 def test_knife_edge_diffraction_behind_a_metal_screen(offset_m):
     # A tall metal screen in the plane x = 5 covering y <= 0; Tx and Rx at y = -offset, 5 m either side.
     screen = Solid("screen", "wall", (5.0, -30.0, 2.0), (30.0, 0.01, 5.0), "metal", 0.02, math.pi / 2)
-    scene = RadioScene.from_solids([screen], F)
+    # A ceiling on the screen's top: no path over it.
+    ceiling = Solid("ceiling", "ceiling", (5.0, -30.0, 7.15), (40.0, 40.0, 0.15), "concrete", 0.3)
+    scene = RadioScene.from_solids([screen, ceiling], F)
     pts = np.array([[10.0, -offset_m, 1.0]])
     paths = PathSolver()(scene, _tx((0.0, -offset_m, 1.0)), ReceiverConfig(), pts, reflection=False, diffraction=True)
     lam = C / F
@@ -350,3 +352,38 @@ def test_knife_edge_diffraction_behind_a_metal_screen(offset_m):
     # Without an obstruction there is no diffracted path.
     clear = PathSolver()(scene, _tx((0.0, 3.0, 1.0)), ReceiverConfig(), np.array([[10.0, 3.0, 1.0]]), reflection=False, diffraction=True)
     assert clear.gain_db_by_type["diffraction"][0] <= -249.0
+
+
+def _deygout_db(tx, rx, edges, lam):
+    """Independent Deygout construction over knife edges [(x, top)] in the x-z plane (Tx, Rx (x, z))."""
+    def nu(a, b, e):
+        (xa, za), (xb, zb), (xe, ze) = a, b, e
+        d1, d2 = xe - xa, xb - xe
+        h = ze - (za + (zb - za) * d1 / (xb - xa))
+        return h * math.sqrt(2 / lam * (1 / d1 + 1 / d2))
+
+    inside = [e for e in edges if tx[0] < e[0] < rx[0]]
+    if not inside:
+        return 0.0
+    main = max(inside, key=lambda e: nu(tx, rx, e))
+    total = _knife_edge_j_db(nu(tx, rx, main)) if nu(tx, rx, main) > -0.78 else 0.0
+    for a, b in ((tx, main), (main, rx)):
+        sub = [e for e in edges if a[0] < e[0] < b[0]]
+        if sub:
+            v = max(nu(a, b, e) for e in sub)
+            total += _knife_edge_j_db(v) if v > -0.78 else 0.0
+    return total
+
+
+@pytest.mark.parametrize("barriers", [[(5.0, 1.5)], [(3.0, 1.5), (7.0, 1.3)], [(2.0, 1.2), (5.0, 1.6), (8.5, 1.4)]])
+def test_diffraction_over_low_metal_barriers_is_deygout(barriers):
+    # Thin, long metal barriers (x = const, top z) between Tx (x = 0) and Rx (x = 10); no ceiling.
+    solids = [Solid(f"b{i}", "car", (x, 0.0, top / 2), (0.01, 40.0, top / 2), "metal", 0.02) for i, (x, top) in enumerate(barriers)]
+    scene = RadioScene.from_solids(solids, F)
+    tx_z, rx_z = 1.0, 0.8
+    paths = PathSolver()(scene, _tx((0.0, 0.0, tx_z)), ReceiverConfig(), np.array([[10.0, 0.0, rx_z]]), reflection=False, diffraction=True)
+    lam = C / F
+    exact_const = 20 * math.log10(4 * math.pi / C)
+    d = math.hypot(10.0, tx_z - rx_z)
+    ref = -(20 * math.log10(d) + 20 * math.log10(F) + exact_const) - _deygout_db((0.0, tx_z), (10.0, rx_z), barriers, lam)
+    assert paths.gain_db_by_type["diffraction"][0] == pytest.approx(ref, abs=0.1)

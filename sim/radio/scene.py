@@ -52,6 +52,10 @@ class _Crossings:
     box: np.ndarray  # [C] int
     chord_m: np.ndarray  # [C]
     cos_theta: np.ndarray  # [C] the more normal of the entry/exit faces (symmetric under reversal)
+    t_mid_m: np.ndarray  # [C] distance from the segment start to the chord's midpoint [m]
+
+    def subset(self, mask: np.ndarray) -> _Crossings:
+        return _Crossings(self.ray[mask], self.box[mask], self.chord_m[mask], self.cos_theta[mask], self.t_mid_m[mask])
 
 
 class RadioScene:
@@ -164,14 +168,14 @@ class RadioScene:
         b = np.asarray(end_m, dtype=float).reshape(-1, 3)
         if self.n_boxes == 0 or len(a) == 0:
             e = np.zeros(0)
-            return _Crossings(e.astype(np.int64), e.astype(np.int64), e, e)
+            return _Crossings(e.astype(np.int64), e.astype(np.int64), e, e, e)
         ign = np.full(len(a), -1, dtype=np.int64) if ignore_box is None else np.asarray(ignore_box, dtype=np.int64).reshape(len(a))
         if method == "embree":
             return self._crossings_embree(a, b, ign, stop_at_metal)
         if method == "numpy":
             cr = self._crossings_numpy(a, b)
             keep = cr.box != ign[cr.ray]
-            return _Crossings(cr.ray[keep], cr.box[keep], cr.chord_m[keep], cr.cos_theta[keep])
+            return cr.subset(keep)
         raise ValueError(f"method must be 'embree' or 'numpy', got {method!r}")
 
     def _crossings_numpy(self, a: np.ndarray, b: np.ndarray) -> _Crossings:
@@ -179,7 +183,7 @@ class RadioScene:
         d = b - a
         length = np.linalg.norm(d, axis=1)
         u = d / np.maximum(length, 1e-300)[:, None]
-        rays, boxes, chords, coss = [], [], [], []
+        rays, boxes, chords, coss, mids = [], [], [], [], []
         for i in range(self.n_boxes):
             o = (a - self.centers_m[i]) @ self.rotations[i]  # [K, 3] box frame
             dl = u @ self.rotations[i]
@@ -206,10 +210,11 @@ class RadioScene:
             boxes.append(np.full(len(k), i))
             chords.append(t_out_c[k] - t_in_c[k])
             coss.append(np.maximum(cos_in, cos_out))
+            mids.append(0.5 * (t_out_c[k] + t_in_c[k]))
         if not rays:
             e = np.zeros(0)
-            return _Crossings(e.astype(np.int64), e.astype(np.int64), e, e)
-        return _Crossings(np.concatenate(rays), np.concatenate(boxes), np.concatenate(chords), np.concatenate(coss))
+            return _Crossings(e.astype(np.int64), e.astype(np.int64), e, e, e)
+        return _Crossings(np.concatenate(rays), np.concatenate(boxes), np.concatenate(chords), np.concatenate(coss), np.concatenate(mids))
 
     def _crossings_embree(self, a: np.ndarray, b: np.ndarray, ignore: np.ndarray, stop_at_metal: bool) -> _Crossings:
         """Multi-hit embree casting: step past each hit until the segment end, then pair hits per box."""
@@ -243,13 +248,13 @@ class RadioScene:
             active = ah[(travel[ah] < t_end[ah]) & ~opaque]
         if not hit_ray:
             e = np.zeros(0)
-            return _Crossings(e.astype(np.int64), e.astype(np.int64), e, e)
+            return _Crossings(e.astype(np.int64), e.astype(np.int64), e, e, e)
         ray = np.concatenate(hit_ray)
         tri = np.concatenate(hit_tri)
         t = np.concatenate(hit_t)
         if ray.size == 0:
             e = np.zeros(0)
-            return _Crossings(e.astype(np.int64), e.astype(np.int64), e, e)
+            return _Crossings(e.astype(np.int64), e.astype(np.int64), e, e, e)
         box = tri // 12
         key = ray * self.n_boxes + box
         order = np.lexsort((t, key))
@@ -277,7 +282,7 @@ class RadioScene:
             local = np.einsum("ki,kij->kj", p - self.centers_m[bx[s]], self.rotations[bx[s]])
             really = np.all(np.abs(local) <= self.half_sizes_m[bx[s]] + 2 * _EPS_M, axis=1)
             chord[s[~really]] = 0.0
-        return _Crossings(r, bx, chord, cos)
+        return _Crossings(r, bx, chord, cos, 0.5 * (t_in + np.maximum(t_out, t_in)))
 
     def penetration_loss_db(
         self,

@@ -21,6 +21,7 @@ from sim.radio.scene import RadioScene
 
 NO_PATH_DB = -250.0  # path gain reported where no path reaches the point (all blocked) [dB]
 _SIDE_EPS_M = 1e-6  # a point this close to a face plane is not in front of it
+_MAX_DIFFRACTION_BLOCKERS = 3  # diffraction is traced for direct rays blocked by at most this many boxes
 _CHUNK = 16384  # receivers per reflection batch (bounds memory)
 
 
@@ -42,10 +43,9 @@ class Paths:
     @property
     def path_gain_db(self) -> np.ndarray:
         """Incoherent total of all path types [dB] # [N]."""
-        lin = sum(10.0 ** (g / 10.0) for g in self.gain_db_by_type.values())
-        with np.errstate(divide="ignore"):
-            total = 10.0 * np.log10(lin)
-        return np.where(self.inside_solid, np.nan, np.maximum(total, NO_PATH_DB))
+        with np.errstate(invalid="ignore"):
+            total = _db_sum(*self.gain_db_by_type.values())
+        return np.where(self.inside_solid, np.nan, total)
 
     @property
     def received_power_dbm(self) -> np.ndarray:
@@ -149,7 +149,10 @@ class PathSolver:
         n_diff = 0
         if diffraction:
             g = np.full(n, np.nan)
-            g[valid], n_diff = self._diffraction(scene, tx, p[valid], cr, penetration)
+            g_edge, n_diff = self._diffraction(scene, tx, p[valid], cr, penetration)
+            g_roof, n_roof = self._roof_diffraction(scene, tx, p[valid], cr, penetration)
+            g[valid] = _db_sum(g_edge, g_roof)
+            n_diff += n_roof
             gains["diffraction"] = g
         timings["diffraction_s"] = time.perf_counter() - t0
         t0 = time.perf_counter()
@@ -179,13 +182,18 @@ class PathSolver:
 
     def _diffraction(self, scene: RadioScene, tx: np.ndarray, rx: np.ndarray, cr, penetration: bool) -> tuple[np.ndarray, int]:
         """Knife-edge diffraction (ITU-R P.526 J(nu)) around the two outermost vertical edges (one on
-        each side of the direct ray, so the choice is reciprocal) of every box blocking a direct ray;
+        each side of the direct ray, so the choice is reciprocal) of every box blocking a direct ray
+        (rays blocked by at most ``_MAX_DIFFRACTION_BLOCKERS`` boxes);
         legs pay the penetration of the other solids. Incoherent sum [n] dB, number of paths."""
         n = len(rx)
         vertical = np.array([s.kind in ("wall", "outer_wall", "pillar", "car") and s.pitch_rad == 0.0 for s in scene.solids], dtype=bool)
         if cr.ray.size == 0 or not vertical.any():
             return np.full(n, NO_PATH_DB), 0
         keep = vertical[cr.box]
+        # Single-edge diffraction only helps where a few boxes block the ray: around one of many,
+        # the legs still cross the others (and it would cost the most rays).
+        n_block = np.bincount(cr.ray[keep], minlength=n)
+        keep &= n_block[cr.ray] <= _MAX_DIFFRACTION_BLOCKERS
         ray0, box0 = cr.ray[keep], cr.box[keep]
         if ray0.size == 0:
             return np.full(n, NO_PATH_DB), 0
@@ -217,8 +225,7 @@ class PathSolver:
         clearance = np.linalg.norm(np.cross(e - tx, direct), axis=1) / np.maximum(dlen, 1e-12)
         lam = 299_792_458.0 / scene.frequency_hz
         nu = clearance * np.sqrt(2.0 / lam * (1.0 / np.maximum(d1, 1e-6) + 1.0 / np.maximum(d2, 1e-6)))
-        j_db = 6.9 + 20.0 * np.log10(np.sqrt((nu - 0.1) ** 2 + 1.0) + nu - 0.1)
-        g = -free_space_path_loss_db(np.maximum(dlen, 1e-3), scene.frequency_hz) - j_db
+        g = -free_space_path_loss_db(np.maximum(dlen, 1e-3), scene.frequency_hz) - _knife_edge_db(nu)
         k = len(ray)
         starts = np.concatenate([e, e])
         ends = np.concatenate([np.broadcast_to(tx, e.shape), r])
@@ -234,6 +241,64 @@ class PathSolver:
         with np.errstate(divide="ignore"):
             total = 10.0 * np.log10(power)
         return np.maximum(total, NO_PATH_DB), k
+
+    def _roof_diffraction(self, scene: RadioScene, tx: np.ndarray, rx: np.ndarray, cr, penetration: bool) -> tuple[np.ndarray, int]:
+        """Diffraction over the tops of boxes lower than the ceiling (cars, low walls) crossed by the
+        direct ray, each modelled as a knife edge at its top above the chord's midpoint, after
+        Deygout: the main edge (largest nu) plus the worst edge on each side of it, each J(nu) of
+        ITU-R P.526; the path keeps the direct ray's plan, so it pays the penetration of the other
+        (full-height) solids the direct ray crosses. Returns ([n] dB, number of rays with such a path)."""
+        n = len(rx)
+        m = scene.n_boxes
+        if cr.ray.size == 0 or m == 0:
+            return np.full(n, NO_PATH_DB), 0
+        vertical = np.array([s.kind in ("wall", "outer_wall", "pillar", "car") and s.pitch_rad == 0.0 for s in scene.solids], dtype=bool)
+        top = scene.centers_m[:, 2] + scene.half_sizes_m[:, 2]
+        if not vertical.any():
+            return np.full(n, NO_PATH_DB), 0
+        # Over the top needs room below the ceiling slab (no ceiling: open above every box).
+        ceilings = [i for i, s in enumerate(scene.solids) if s.kind == "ceiling"]
+        ceiling_z = min((scene.centers_m[i, 2] - scene.half_sizes_m[i, 2] for i in ceilings), default=np.inf)
+        low = vertical & (top < ceiling_z - 0.05)
+        rows = low[cr.box]
+        if not rows.any():
+            return np.full(n, NO_PATH_DB), 0
+        ray, box = cr.ray[rows], cr.box[rows]
+        dist = np.linalg.norm(rx - tx, axis=1)  # [n]
+        d = dist[ray]
+        s_ = np.clip(cr.t_mid_m[rows] / np.maximum(d, 1e-9), 1e-6, 1 - 1e-6)
+        z_tx, z_rx = tx[2], rx[ray, 2]
+        lam = 299_792_458.0 / scene.frequency_hz
+        h = top[box] - (z_tx + s_ * (z_rx - z_tx))
+        nu = h * np.sqrt(2.0 / lam * (1.0 / (s_ * d) + 1.0 / ((1.0 - s_) * d)))
+        # Main edge per ray: the largest nu.
+        order = np.lexsort((nu, ray))
+        last = np.r_[ray[order][1:] != ray[order][:-1], True]
+        main = order[last]
+        nu_m = np.full(n, -np.inf)
+        s_m = np.zeros(n)
+        top_m = np.zeros(n)
+        nu_m[ray[main]], s_m[ray[main]], top_m[ray[main]] = nu[main], s_[main], top[box[main]]
+        has = np.isfinite(nu_m)
+        sm, tm = s_m[ray], top_m[ray]
+        # Sub-paths: Tx -> main edge and main edge -> Rx, each with its worst obstruction.
+        before, after = s_ < sm - 1e-9, s_ > sm + 1e-9
+        with np.errstate(divide="ignore", invalid="ignore"):
+            zb = z_tx + (s_ / sm) * (tm - z_tx)
+            nb = (top[box] - zb) * np.sqrt(2.0 / lam * (1.0 / (s_ * d) + 1.0 / ((sm - s_) * d)))
+            za = tm + ((s_ - sm) / (1.0 - sm)) * (z_rx - tm)
+            na = (top[box] - za) * np.sqrt(2.0 / lam * (1.0 / ((s_ - sm) * d) + 1.0 / ((1.0 - s_) * d)))
+        nu_b = np.full(n, -np.inf)
+        nu_a = np.full(n, -np.inf)
+        np.maximum.at(nu_b, ray[before], nb[before])
+        np.maximum.at(nu_a, ray[after], na[after])
+        loss = _knife_edge_db(nu_m) + _knife_edge_db(nu_b) + _knife_edge_db(nu_a)
+        other = cr.subset(~low[cr.box])
+        pen, crossed = scene.loss_from_crossings(other, n, self.polarization, self.penetration_cap_db)
+        g = -free_space_path_loss_db(np.maximum(dist, 1e-3), scene.frequency_hz) - loss
+        g = g - pen if penetration else np.where(crossed, NO_PATH_DB, g)
+        g = np.where(has, g, NO_PATH_DB)
+        return np.maximum(g, NO_PATH_DB), int(has.sum())
 
     def _reflections(self, scene: RadioScene, tx: np.ndarray, rx: np.ndarray, penetration: bool) -> tuple[np.ndarray, int]:
         """Incoherent sum of first-order reflections at ``rx`` # [n, 3] -> ([n] dB, number of paths)."""
@@ -292,6 +357,21 @@ class PathSolver:
         with np.errstate(divide="ignore"):
             total = 10.0 * np.log10(power)
         return np.maximum(total, NO_PATH_DB), k
+
+
+def _db_sum(*gains_db: np.ndarray) -> np.ndarray:
+    """Incoherent sum of path gains [dB]; NO_PATH_DB entries are absent paths, not powers."""
+    lin = sum(np.where(g > NO_PATH_DB, 10.0 ** (g / 10.0), 0.0) for g in gains_db)
+    with np.errstate(divide="ignore"):
+        return np.maximum(10.0 * np.log10(lin), NO_PATH_DB)
+
+
+def _knife_edge_db(nu: np.ndarray) -> np.ndarray:
+    """ITU-R P.526 single knife-edge loss J(nu) [dB]; 0 for nu <= -0.78 (no obstruction) and -inf nu."""
+    nu = np.asarray(nu, dtype=float)
+    safe = np.where(np.isfinite(nu) & (nu > -0.78), nu, 0.0)
+    j = 6.9 + 20.0 * np.log10(np.sqrt((safe - 0.1) ** 2 + 1.0) + safe - 0.1)
+    return np.where(np.isfinite(nu) & (nu > -0.78), j, 0.0)
 
 
 def _reflector_faces(scene: RadioScene, tx: np.ndarray) -> dict[str, np.ndarray]:
