@@ -171,7 +171,8 @@ def format_validation_error(err: ValidationError, source: str, overrides: Sequen
         if e["loc"] and e["loc"][0] == "layout" and source in _LAYOUT_SOURCES:
             src = f"{source} (layout_file {_LAYOUT_SOURCES[source]})"
         if not e["loc"]:  # a cross-section check: its message names the field itself
-            lines.append(f"{source}: {msg}")
+            via = f" (with {' '.join('--set ' + o for o in overrides)})" if overrides else ""
+            lines.append(f"{source}: {msg}{via}")
         else:
             lines.append(f"{src}: {path}{shown}: {msg}{via}")
     return "\n".join(lines)

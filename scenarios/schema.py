@@ -164,6 +164,7 @@ class Scenario(_Model):
                 raise ValueError("robot.start: required for an inline layout (x_m, y_m, yaw_rad)")
         else:
             _check_start(layout, self.robot, start)
+        _check_seeker(self.seeker)
         tx = transmitter_position(self.radio)
         if tx is not None:
             x, y = float(tx[0]), float(tx[1])
@@ -195,6 +196,28 @@ class Scenario(_Model):
             else:
                 data[k] = v
         return type(self).model_validate(data)
+
+
+MODELS = ("fg", "gp", "gp_limited")
+
+
+def _check_seeker(seeker: SeekerConfig) -> None:
+    """Model and planner names and the model's parameters, checked at load time (not mid-run)."""
+    from pydantic import ValidationError
+
+    from seeker.belief.config import FactorGraphConfig, GPConfig
+    from seeker.planner.planners import PLANNERS
+
+    if seeker.model not in MODELS:
+        raise ValueError(f"seeker.model: unknown model {seeker.model!r}; known: {', '.join(MODELS)}")
+    if seeker.planner not in PLANNERS:
+        raise ValueError(f"seeker.planner: unknown planner {seeker.planner!r}; known: {', '.join(PLANNERS)}")
+    cfg = FactorGraphConfig if seeker.model == "fg" else GPConfig
+    try:
+        cfg(**seeker.model_params)
+    except ValidationError as e:
+        bad = "; ".join(f"{'.'.join(map(str, err['loc']))} = {err.get('input')!r}: {err['msg']}" for err in e.errors(include_url=False))
+        raise ValueError(f"seeker.model_params ({seeker.model}): {bad}") from None
 
 
 def transmitter_position(radio: Any) -> tuple[float, ...] | None:

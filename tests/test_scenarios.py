@@ -161,6 +161,9 @@ def test_apply_overrides_leaves_the_input_unchanged():
         ("mission.time_budget_s=abc", "mission.time_budget_s", "'abc'"),  # wrong type
         ("robot.base=wheeled", "robot.base", "'wheeled'"),
         ("layout.walls.1.thickness_m=0", "layout.walls[1].thickness_m", "0"),
+        ("seeker.planner=astar", "seeker.planner", "astar"),
+        ("seeker.model_params.k_globl=3", "seeker.model_params", "k_globl = 3"),
+        ("robot.start.y_m=2.8", "robot.start", "(6.0, 2.8)"),
     ],
 )
 def test_bad_override_names_field_and_value(override, field, value):
