@@ -1,6 +1,25 @@
 """Ray-traced radio propagation (Friis + ITU-R P.2040 slab penetration + first-order image-method
 reflections with Fresnel loss), correlated shadowing, fading, the SNR sensor and SNR maps.
 
+Model (all paths add incoherently, in power):
+
+- direct path: Friis loss plus, per solid crossed, the ITU-R P.2040 single-layer slab loss of its
+  material at the carrier (thickness ``min(solid.thickness_m, chord * cos(theta))``, incidence angle
+  of the more normal of its entry/exit faces); metal is opaque: a path's total penetration loss is
+  capped at ``penetration_cap_db`` (80 dB) and a metal crossing costs the cap;
+- first-order specular reflections off every box face (walls, pillars, cars, floor, ceiling) by the
+  image method, Fresnel half-space loss (``polarization``: TE, TM or the average of their powers;
+  metal reflects losslessly), each leg paying its own penetration;
+- diffraction (``diffraction=True``): a knife edge (ITU-R P.526 J(nu)) around the two outermost
+  vertical edges of each box blocking the direct ray (rays blocked by at most 3 boxes), and over the
+  tops of boxes lower than the ceiling (cars, low walls) after Deygout (main edge + one per side);
+- shadowing: a Gudmundson-correlated Gaussian field in dB (circulant embedding), fixed per scenario
+  by ``shadowing.seed``; fading per sample: Gaussian in dB or Rician power with unit mean;
+- the receiver reports ``max(SNR, snr_floor_db)``, NaN on a dropout.
+
+Maps are 2-D at the receiver antenna height above z = 0 (a robot on a ramp samples the map at its
+(x, y)); nodes inside solids are NaN with ``inside_solid`` set.
+
 Typical use::
 
     sensor = SnrSensor.from_layout(layout, RadioConfig(), seed=0)   # map computed once, cached

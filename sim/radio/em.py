@@ -19,7 +19,9 @@ def free_space_path_loss_db(distance_m, frequency_hz: float) -> np.ndarray:
 
 
 def noise_floor_dbm(bandwidth_hz: float, noise_figure_db: float) -> float:
-    """Receiver noise power -174 dBm/Hz + 10 log10(B) + NF [dBm]."""
+    """Receiver noise power -174 dBm/Hz + 10 log10(B) + NF [dBm]; raises ``ValueError`` for B <= 0."""
+    if not (np.isfinite(bandwidth_hz) and bandwidth_hz > 0):
+        raise ValueError(f"bandwidth_hz must be positive, got {bandwidth_hz!r}")
     return -174.0 + 10.0 * np.log10(bandwidth_hz) + noise_figure_db
 
 
