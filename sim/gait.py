@@ -57,6 +57,9 @@ class GaitConfig(BaseModel):
         0.5, ge=0.0, le=5.0, description="integral gain on the (ramped command - measured) velocity, added to the stance feet speed [1/s]"
     )
     velocity_integral_max_m_s: float = Field(0.1, ge=0.0, le=0.5, description="clamp of the integral correction [m/s]")
+    max_velocity_error_m_s: float = Field(
+        0.4, gt=0.0, description="the ramped command is kept within this of the measured velocity (stall guard) [m/s]"
+    )
     stop_speed_m_s: float = Field(
         0.02, ge=0.0, description="below this ramped command (and |yaw| below this in rad/s) the trot stops at the next stance switch"
     )
@@ -130,48 +133,63 @@ def leg_ik(geom: LegGeometry, foot_m: np.ndarray) -> tuple[np.ndarray, np.ndarra
     Knee-backward branch. Unreachable targets are clamped to the workspace boundary (the
     second return value [4] bool flags them) rather than producing NaN.
     """
+    q = np.empty((4, 3))
+    clamped = np.zeros(4, dtype=bool)
+    for leg in range(4):
+        q[leg, 0], q[leg, 1], q[leg, 2], clamped[leg] = _ik_leg(geom, leg, foot_m[leg])
+    return q, clamped
+
+
+def _ik_leg(geom: LegGeometry, leg: int, foot) -> tuple[float, float, float, bool]:
+    # Scalar math: for 4 legs, numpy's per-call overhead costs more than the arithmetic.
     l1, l2 = geom.thigh_m, geom.shank_m
-    p = foot_m - geom.hip_offset_m  # [4, 3]
-    d = geom.lateral_m
-    ryz2 = p[:, 1] ** 2 + p[:, 2] ** 2
-    zp2 = ryz2 - d * d
+    hip = geom.hip_offset_m[leg]
+    px, py, pz = float(foot[0] - hip[0]), float(foot[1] - hip[1]), float(foot[2] - hip[2])
+    d = float(geom.lateral_m[leg])
+    zp2 = py * py + pz * pz - d * d
     clamped = zp2 < 1e-6
-    zp = -np.sqrt(np.maximum(zp2, 1e-6))
-    q1 = np.arctan2(p[:, 2], p[:, 1]) - np.arctan2(zp, d)
-    q1 = (q1 + np.pi) % (2 * np.pi) - np.pi
-    xp = p[:, 0]
-    r2 = xp * xp + zp * zp
-    c3 = (r2 - l1 * l1 - l2 * l2) / (2 * l1 * l2)
-    clamped |= (c3 < -1.0) | (c3 > 1.0)
-    q3 = -np.arccos(np.clip(c3, -1.0, 1.0))
-    q2 = np.arctan2(-xp, -zp) - np.arctan2(l2 * np.sin(q3), l1 + l2 * np.cos(q3))
-    return np.stack([q1, q2, q3], axis=1), clamped
+    zp = -math.sqrt(max(zp2, 1e-6))
+    q1 = math.atan2(pz, py) - math.atan2(zp, d)
+    q1 = (q1 + math.pi) % (2 * math.pi) - math.pi
+    c3 = (px * px + zp * zp - l1 * l1 - l2 * l2) / (2 * l1 * l2)
+    if c3 < -1.0 or c3 > 1.0:
+        clamped = True
+        c3 = min(1.0, max(-1.0, c3))
+    q3 = -math.acos(c3)
+    q2 = math.atan2(-px, -zp) - math.atan2(l2 * math.sin(q3), l1 + l2 * math.cos(q3))
+    return q1, q2, q3, clamped
 
 
 def leg_jacobian(geom: LegGeometry, q: np.ndarray) -> np.ndarray:
     """d(foot position, torso frame)/d(hx, hy, kn): [4, 3 (xyz), 3 (joints)]."""
+    J = np.empty((4, 3, 3))
+    for leg in range(4):
+        _jacobian_leg(geom, leg, float(q[leg, 0]), float(q[leg, 1]), float(q[leg, 2]), J[leg])
+    return J
+
+
+def _jacobian_leg(geom: LegGeometry, leg: int, q1: float, q2: float, q3: float, out: np.ndarray) -> None:
     l1, l2 = geom.thigh_m, geom.shank_m
-    q1, q2, q3 = q[:, 0], q[:, 1], q[:, 2]
-    s2, c2 = np.sin(q2), np.cos(q2)
-    s23, c23 = np.sin(q2 + q3), np.cos(q2 + q3)
+    s2, c2 = math.sin(q2), math.cos(q2)
+    s23, c23 = math.sin(q2 + q3), math.cos(q2 + q3)
     xp = -l1 * s2 - l2 * s23
     zp = -l1 * c2 - l2 * c23
-    d = geom.lateral_m
-    c1, s1 = np.cos(q1), np.sin(q1)
+    d = float(geom.lateral_m[leg])
+    c1, s1 = math.cos(q1), math.sin(q1)
     py = d * c1 - zp * s1
     pz = d * s1 + zp * c1
-    J = np.zeros((q.shape[0], 3, 3))
-    J[:, 1, 0] = -pz
-    J[:, 2, 0] = py
-    # d/dq2 of (x', z') = (z', -x'), rotated by Rx(q1): (a, 0, b) -> (a, -b s1, b c1)
-    J[:, 0, 1] = zp
-    J[:, 1, 1] = xp * s1
-    J[:, 2, 1] = -xp * c1
     a3, b3 = -l2 * c23, l2 * s23
-    J[:, 0, 2] = a3
-    J[:, 1, 2] = -b3 * s1
-    J[:, 2, 2] = b3 * c1
-    return J
+    # d/dq1 = (0, -pz, py); d/dq2 of (x', z') = (z', -x') and d/dq3 = (a3, b3), each rotated by
+    # Rx(q1): (a, 0, b) -> (a, -b s1, b c1).
+    out[0, 0], out[1, 0], out[2, 0] = 0.0, -pz, py
+    out[0, 1], out[1, 1], out[2, 1] = zp, xp * s1, -xp * c1
+    out[0, 2], out[1, 2], out[2, 2] = a3, -b3 * s1, b3 * c1
+
+
+def _ik_and_jacobian(geom: LegGeometry, foot_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``leg_ik`` and ``leg_jacobian`` at its solution in one pass (the controller's hot path)."""
+    q, _ = leg_ik(geom, foot_m)
+    return q, leg_jacobian(geom, q)
 
 
 # Diagonal pairs (fl, hr) and (fr, hl) half a cycle apart.
@@ -196,6 +214,11 @@ class TrotGait:
         self._nominal[:, 2] = g.foot_radius_m - config.standing_height_m
         self._kp = g.kp.reshape(4, 3)
         self._targets = np.zeros(12)
+        self._target_buf = np.zeros((4, 3))
+        self._accel = np.array([config.linear_accel_m_s2, config.linear_accel_m_s2, config.yaw_accel_rad_s2])
+        self._perp = np.array([-1.0, 1.0])  # (x, y)[::-1] * perp = (-y, x): omega x r
+        self._nom_perp = self._nominal[:, 1::-1] * self._perp  # [4, 2]
+        self._all_stance = np.ones(4, dtype=bool)
         self._feet = np.zeros((4, 3))  # [4, 3] current foot targets, torso frame
         self._lift = np.zeros((4, 3))  # [4, 3] foot target at lift-off
         self.reset()
@@ -238,18 +261,23 @@ class TrotGait:
         """Advance the gait by ``dt_s`` and return the 12 joint targets [rad] (internal buffer)."""
         cfg = self.config
         # Command ramps: bounded accelerations keep the body from pitching on steps.
-        a = np.array([cfg.linear_accel_m_s2, cfg.linear_accel_m_s2, cfg.yaw_accel_rad_s2]) * dt_s
+        a = self._accel * dt_s
         self._cmd += np.clip(command - self._cmd, -a, a)
-        vx, vy, wz = self._cmd
         # Measured velocity, low-passed: the trot's own oscillation would otherwise drive placement.
         if not self._filter_init:
             self._v_filt[:] = velocity_xy_m_s
             self._filter_init = True
         alpha = dt_s / (cfg.velocity_filter_tau_s + dt_s)
         self._v_filt += alpha * (velocity_xy_m_s - self._v_filt)
+        v_filt = self._v_filt
+        # Stall guard: a body held back (a wall) must not make the gait push ever harder.
+        e = cfg.max_velocity_error_m_s
+        np.clip(self._cmd[:2], v_filt - e, v_filt + e, out=self._cmd[:2])
+        vx, vy, wz = (float(v) for v in self._cmd)
 
-        moving = (abs(vx) > cfg.stop_speed_m_s or abs(vy) > cfg.stop_speed_m_s
-                  or abs(wz) > cfg.stop_speed_m_s or np.any(np.abs(command) > cfg.stop_speed_m_s))
+        eps = cfg.stop_speed_m_s
+        moving = (abs(vx) > eps or abs(vy) > eps or abs(wz) > eps
+                  or float(np.max(np.abs(command))) > eps)
         if moving:
             self._running = True
         if self._running:
@@ -262,57 +290,54 @@ class TrotGait:
                 self._phase = new_phase % 1.0
         if self._running and cfg.velocity_integral_gain > 0.0:
             # Cancels the small steady speed bias of the trot; clamped so it cannot wind up.
-            self._v_int += cfg.velocity_integral_gain * dt_s * (self._cmd[:2] - self._v_filt)
+            self._v_int += cfg.velocity_integral_gain * dt_s * (self._cmd[:2] - v_filt)
             np.clip(self._v_int, -cfg.velocity_integral_max_m_s, cfg.velocity_integral_max_m_s, out=self._v_int)
         elif not self._running:
             self._v_int[:] = 0.0
-        vx_st = vx + self._v_int[0]
-        vy_st = vy + self._v_int[1]
-        leg_phase = (self._phase + _LEG_PHASE_OFFSET) % 1.0  # [4]
-        stance = (leg_phase < cfg.duty) | (not self._running)  # [4]
-        lift_off = self._stance & ~stance
-        self._lift[lift_off] = self._feet[lift_off]
-        self._stance = stance
+        v_st = self._cmd[:2] + self._v_int  # [2] stance-foot speed
 
         feet = self._feet
+        nom = self._nominal
         # Stance feet slide backward in the torso frame at v + omega x r.
-        vel_feet_x = vx_st - wz * feet[:, 1]
-        vel_feet_y = vy_st + wz * feet[:, 0]
-        feet[stance, 0] -= vel_feet_x[stance] * dt_s
-        feet[stance, 1] -= vel_feet_y[stance] * dt_s
-        feet[stance, 2] = self._nominal[stance, 2]
-
-        swing = ~stance
-        if np.any(swing):
-            t_st = cfg.duty * cfg.period_s
-            nom = self._nominal
-            off_x = (vx_st - wz * nom[:, 1]) * t_st / 2 + cfg.raibert_gain_s * (self._v_filt[0] - vx)
-            off_y = (vy_st + wz * nom[:, 0]) * t_st / 2 + cfg.raibert_gain_s * (self._v_filt[1] - vy)
-            norm = np.hypot(off_x, off_y)
-            scale = np.minimum(1.0, cfg.max_step_offset_m / np.maximum(norm, 1e-9))
-            land_x = nom[:, 0] + off_x * scale
-            land_y = nom[:, 1] + off_y * scale
-            s = (leg_phase - cfg.duty) / (1.0 - cfg.duty)  # [4] swing progress
-            h = np.minimum(1.0, s / cfg.swing_reach_fraction)
-            w = 0.5 * (1.0 - np.cos(np.pi * h))
-            lift = self._lift
-            feet[swing, 0] = (lift[:, 0] + (land_x - lift[:, 0]) * w)[swing]
-            feet[swing, 1] = (lift[:, 1] + (land_y - lift[:, 1]) * w)[swing]
-            feet[swing, 2] = (nom[:, 2] + cfg.clearance_m * 0.5 * (1.0 - np.cos(2.0 * np.pi * s)))[swing]
+        stance_xy = feet[:, :2] - (v_st * dt_s + feet[:, 1::-1] * self._perp * (wz * dt_s))  # [4, 2]
+        if self._running:
+            leg_phase = (self._phase + _LEG_PHASE_OFFSET) % 1.0  # [4]
+            stance = leg_phase < cfg.duty  # [4]
+            lift_off = self._stance & ~stance
+            if lift_off.any():
+                self._lift[lift_off] = feet[lift_off]
+            half_t = 0.5 * cfg.duty * cfg.period_s
+            # Raibert landing point: nominal + (v + omega x r) T_stance / 2 + k (v_meas - v_cmd).
+            off = (v_st * half_t + self._nom_perp * (wz * half_t)
+                   + cfg.raibert_gain_s * (v_filt - self._cmd[:2]))  # [4, 2]
+            norm = np.sqrt((off * off).sum(axis=1))
+            off *= np.minimum(1.0, cfg.max_step_offset_m / np.maximum(norm, 1e-9))[:, None]
+            land = nom[:, :2] + off
+            s = (leg_phase - cfg.duty) / (1.0 - cfg.duty)  # [4] swing progress (negative in stance)
+            w = 0.5 - 0.5 * np.cos(np.pi * np.clip(s / cfg.swing_reach_fraction, 0.0, 1.0))
+            lift = self._lift[:, :2]
+            swing_xy = lift + (land - lift) * w[:, None]
+            swing_z = nom[:, 2] + cfg.clearance_m * (0.5 - 0.5 * np.cos(2.0 * np.pi * s))
+            feet[:, :2] = np.where(stance[:, None], stance_xy, swing_xy)
+            feet[:, 2] = np.where(stance, nom[:, 2], swing_z)
+        else:
+            stance = self._all_stance
+            feet[:, :2] = stance_xy
+            feet[:, 2] = nom[:, 2]
+        self._stance = stance
 
         # Leg-length correction for roll and pitch (body frame, keeps the restoring stiffness).
-        roll, pitch = roll_pitch_rad
-        target = feet.copy()
+        roll, pitch = float(roll_pitch_rad[0]), float(roll_pitch_rad[1])
+        target = self._target_buf
+        target[:] = feet
         target[:, 2] += cfg.attitude_gain * (roll * feet[:, 1] - pitch * feet[:, 0])
-        q, _ = leg_ik(self.geom, target)
+        q, J = _ik_and_jacobian(self.geom, target)
         if cfg.gravity_feedforward:
             # Shared by the scheduled stance legs (gating it on measured contact fell within seconds).
-            loaded = stance
-            n_stance = int(np.count_nonzero(loaded))
+            n_stance = int(np.count_nonzero(stance))
             if n_stance:
                 f = gravity_body * (self.geom.total_mass_kg * GRAVITY_M_S2 / n_stance)  # [3]
-                J = leg_jacobian(self.geom, q)  # [4, 3, 3]
-                tau = -np.einsum("lij,i->lj", J, f)  # [4, 3]
-                q += np.where(loaded[:, None], tau / self._kp, 0.0)
+                tau = -np.matmul(f, J)  # [4, 3] = -J^T f per leg
+                q += np.where(stance[:, None], tau / self._kp, 0.0)
         self._targets[:] = q.reshape(12)
         return self._targets

@@ -48,6 +48,8 @@ class SpotPhysics(Physics):
 
     def _index_robot(self) -> None:
         m = self.model.ptr
+        # Raw mujoco.MjData: its arrays are cheaper to reach than through dm_control's wrapper.
+        self._d = self.data.ptr
         J, B, S, A, G = (mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_SITE,
                          mujoco.mjtObj.mjOBJ_ACTUATOR, mujoco.mjtObj.mjOBJ_GEOM)
         self._root = _need(m, B, C.ROOT_BODY)
@@ -104,7 +106,7 @@ class SpotPhysics(Physics):
     # --- base state -----------------------------------------------------------------------------
     def base_position(self) -> np.ndarray:
         """Torso origin in the world [3] m."""
-        d = self.data
+        d = self._d
         if self._mode == "legged":
             return d.qpos[self._free_qadr:self._free_qadr + 3].copy()
         return d.xpos[self._root].copy()
@@ -113,23 +115,23 @@ class SpotPhysics(Physics):
         """Torso-to-world rotation matrix [3, 3]."""
         if self._mode == "legged":
             r = np.empty(9)
-            mujoco.mju_quat2Mat(r, self.data.qpos[self._free_qadr + 3:self._free_qadr + 7])
+            mujoco.mju_quat2Mat(r, self._d.qpos[self._free_qadr + 3:self._free_qadr + 7])
             return r.reshape(3, 3)
-        return self.data.xmat[self._root].reshape(3, 3).copy()
+        return self._d.xmat[self._root].reshape(3, 3).copy()
 
     def base_quat(self) -> np.ndarray:
         """Torso orientation, unit quaternion wxyz [4]."""
         if self._mode == "legged":
-            q = self.data.qpos[self._free_qadr + 3:self._free_qadr + 7].copy()
+            q = self._d.qpos[self._free_qadr + 3:self._free_qadr + 7].copy()
             return q / np.linalg.norm(q)
-        return self.data.xquat[self._root].copy()
+        return self._d.xquat[self._root].copy()
 
     def base_yaw(self) -> float:
         """Heading [rad] in (-pi, pi]: the torso x axis projected on the floor."""
         if self._mode == "planar":
-            yaw = float(self.data.qpos[self._planar_qadr[2]])
+            yaw = float(self._d.qpos[self._planar_qadr[2]])
             return math.atan2(math.sin(yaw), math.cos(yaw))
-        w, x, y, z = self.data.qpos[self._free_qadr + 3:self._free_qadr + 7]
+        w, x, y, z = self._d.qpos[self._free_qadr + 3:self._free_qadr + 7]
         return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
     def base_pose(self) -> np.ndarray:
@@ -146,7 +148,7 @@ class SpotPhysics(Physics):
 
     def base_velocity(self) -> np.ndarray:
         """Heading-frame (vx [m/s], vy [m/s], yaw rate [rad/s]) [3] of the torso origin."""
-        d = self.data
+        d = self._d
         if self._mode == "legged":
             a = self._free_vadr
             vw = d.qvel[a:a + 3]  # world-frame linear velocity of the free joint
@@ -174,44 +176,44 @@ class SpotPhysics(Physics):
     # --- legs ------------------------------------------------------------------------------------
     def joint_angles(self) -> np.ndarray:
         """Leg joint angles [12] rad, order ``constants.JOINTS``."""
-        return self.data.qpos[self._joint_qadr].copy()
+        return self._d.qpos[self._joint_qadr].copy()
 
     def joint_velocities(self) -> np.ndarray:
         """Leg joint velocities [12] rad/s, order ``constants.JOINTS``."""
-        return self.data.qvel[self._joint_vadr].copy()
+        return self._d.qvel[self._joint_vadr].copy()
 
     def foot_positions(self) -> np.ndarray:
         """Foot centres in the world [4, 3] m (as of the last kinematics pass)."""
-        return self.data.site_xpos[self._foot_site].copy()
+        return self._d.site_xpos[self._foot_site].copy()
 
     def foot_forces_n(self) -> np.ndarray:
         """Touch-sensor normal forces per foot [4] N."""
-        return self.data.sensordata[self._touch].copy()
+        return self._d.sensordata[self._touch].copy()
 
     def foot_contacts(self) -> np.ndarray:
         """Per-foot contact flags [4] bool (touch force above ``FOOT_CONTACT_THRESHOLD_N``)."""
-        return self.data.sensordata[self._touch] > FOOT_CONTACT_THRESHOLD_N
+        return self._d.sensordata[self._touch] > FOOT_CONTACT_THRESHOLD_N
 
     # --- sensors and sites -------------------------------------------------------------------------
     def imu_gyro(self) -> np.ndarray:
         """Gyro reading, torso frame [3] rad/s."""
-        return self.data.sensordata[self._gyro].copy()
+        return self._d.sensordata[self._gyro].copy()
 
     def imu_accel(self) -> np.ndarray:
         """Accelerometer reading (specific force), torso frame [3] m/s^2."""
-        return self.data.sensordata[self._accel].copy()
+        return self._d.sensordata[self._accel].copy()
 
     def imu_quat(self) -> np.ndarray:
         """IMU orientation sensor, wxyz [4]."""
-        return self.data.sensordata[self._quat_sensor].copy()
+        return self._d.sensordata[self._quat_sensor].copy()
 
     def antenna_position(self) -> np.ndarray:
         """Radio antenna site in the world [3] m."""
-        return self.data.site_xpos[self._antenna].copy()
+        return self._d.site_xpos[self._antenna].copy()
 
     def lidar_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Lidar site (position [3] m, rotation [3, 3] site-to-world)."""
-        return self.data.site_xpos[self._lidar].copy(), self.data.site_xmat[self._lidar].reshape(3, 3).copy()
+        return self._d.site_xpos[self._lidar].copy(), self._d.site_xmat[self._lidar].reshape(3, 3).copy()
 
     def lidar_site_id(self) -> int:
         """MuJoCo id of the lidar site."""

@@ -15,6 +15,7 @@ limits and write ``physics.data.ctrl``; the caller steps physics between ``apply
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Literal, Protocol, runtime_checkable
 
 import mujoco
@@ -188,7 +189,9 @@ def build_physics(arena_spec: mujoco.MjSpec | None, config: RobotConfig | None =
     """Compile ``arena_spec`` (default: ``flat_ground_spec()``) with the walker and reset it to home."""
     config = config or RobotConfig()
     spec = attach_robot(arena_spec if arena_spec is not None else flat_ground_spec(), config, start_pose_xy_yaw)
-    physics = SpotPhysics.from_model(spec.compile())
+    with warnings.catch_warnings():  # the robot is attached without a name prefix on purpose
+        warnings.filterwarnings("ignore", message=".*empty prefix.*")
+        physics = SpotPhysics.from_model(spec.compile())
     physics.reset_home()
     return physics
 
@@ -248,7 +251,7 @@ class LeggedController:
         self.clipped_count += int(clipped)
         v = physics.base_velocity()
         targets = gait.update(self.control_period_s, cmd, v[:2], physics.roll_pitch(), physics.up_in_body())
-        physics.data.ctrl[self._act] = targets
+        physics.data.ptr.ctrl[self._act] = targets
         return cmd
 
 
@@ -275,6 +278,10 @@ class PlanarController:
         self._home = m.key_ctrl[key, self._leg_act].copy() if key >= 0 else physics.joint_angles()
         self._cmd[:] = 0.0
         self.clipped_count = 0
+        # Heading lead: the world-frame velocity is held for a control period and the actuator
+        # lags by mass / kv, so rotate the command by the yaw expected over that delay.
+        mass = float(m.body_subtreemass[physics.root_body_id])
+        self._lead_s = self.control_period_s / 2 + mass / self.config.planar.linear_kv
 
     def apply(self, physics: SpotPhysics, command_body) -> np.ndarray:
         cmd, clipped = self.config.limits.clip(command_body)
@@ -285,10 +292,10 @@ class PlanarController:
         dt = self.control_period_s
         a = np.array([pc.linear_accel_m_s2, pc.linear_accel_m_s2, pc.yaw_accel_rad_s2]) * dt
         self._cmd += np.clip(cmd - self._cmd, -a, a)
-        yaw = physics.base_yaw()
-        c, s = math.cos(yaw), math.sin(yaw)
         vx, vy, wz = self._cmd
-        ctrl = physics.data.ctrl
+        yaw = physics.base_yaw() + wz * self._lead_s
+        c, s = math.cos(yaw), math.sin(yaw)
+        ctrl = physics.data.ptr.ctrl
         ctrl[self._act] = (c * vx - s * vy, s * vx + c * vy, wz)
         ctrl[self._leg_act] = self._home
         return cmd

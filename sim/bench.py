@@ -1,0 +1,172 @@
+"""Simulation benchmark for ``seeker bench sim``: physics speed, closed-loop speed, tracking, falls.
+
+``run_sim_bench(...)`` returns a JSON-able dict:
+``{"physics_steps_per_s", "physics_real_time_factor", "scene", "legged": {...}, "planar": {...}}``
+where each base has ``real_time_factor`` (controller + lidar at its rate, garage scene),
+``tracking_error`` (fractions, flat floor), ``falls`` (random piecewise-constant commands within
+the limits, flat floor) and the run sizes. Wall-clock figures depend on the machine's load.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+
+import mujoco
+import numpy as np
+
+from sim.physics import SpotPhysics
+from sim.robot import RobotConfig, attach_robot, build_physics, flat_ground_spec, make_controller
+
+_TRACKING_CASES = {"forward": ([1.0, 0.0, 0.0], 0), "lateral": ([0.0, 0.4, 0.0], 1), "yaw": ([0.0, 0.0, 0.8], 2)}
+
+
+def _garage_scene(seed: int):
+    """(arena spec, start pose, description): a generated garage, or the flat floor if unavailable."""
+    try:
+        from sim.garage import arena_spec
+        from sim.random_garage import find_free_pose, random_layout
+    except ImportError:  # the garage module is optional for this benchmark
+        return flat_ground_spec(), (0.0, 0.0, 0.0), "flat floor"
+    layout = random_layout(seed)
+    pose = find_free_pose(layout, np.random.default_rng(seed), radius_m=2.5)
+    return arena_spec(layout), pose, f"random_layout({seed})"
+
+
+def _make_lidar(physics: SpotPhysics):
+    try:
+        from sim.sensors import Lidar, LidarConfig
+    except ImportError:
+        return None, 0.0
+    cfg = LidarConfig()
+    return Lidar(cfg, physics.model.ptr, np.random.default_rng(0)), cfg.rate_hz
+
+
+def _compile(spec) -> SpotPhysics:
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*empty prefix.*")
+        physics = SpotPhysics.from_model(spec.compile())
+    physics.reset_home()
+    return physics
+
+
+def _raw_physics_speed(spec_pose, n_steps: int) -> tuple[float, int]:
+    spec, pose = spec_pose
+    physics = _compile(attach_robot(spec, RobotConfig(), pose))
+    m, d = physics.model.ptr, physics.data.ptr
+    mujoco.mj_step(m, d, 10)  # warm up
+    t0 = time.perf_counter()
+    mujoco.mj_step(m, d, n_steps)
+    return n_steps / (time.perf_counter() - t0), int(m.ngeom)
+
+
+def _closed_loop_rtf(config: RobotConfig, spec, pose, duration_s: float) -> float:
+    """Real-time factor of physics + controller (+ lidar) driving slow circles in the scene."""
+    physics = _compile(attach_robot(spec, config, pose))
+    ctl = make_controller(config)
+    ctl.reset(physics)
+    lidar, lidar_hz = _make_lidar(physics)
+    n_sub = int(round(ctl.control_period_s / physics.model.opt.timestep))
+    lidar_every = max(1, int(round(config.control_rate_hz / lidar_hz))) if lidar is not None else 0
+    cmd = np.array([0.5, 0.0, 0.4])  # a ~1.25 m circle, inside the free disc around the start
+    n = int(round(duration_s / ctl.control_period_s))
+    t0 = time.perf_counter()
+    for k in range(n):
+        ctl.apply(physics, cmd)
+        physics.step(n_sub)
+        if lidar_every and k % lidar_every == 0:
+            lidar.scan(physics.data.ptr)
+    return physics.data.time / (time.perf_counter() - t0)
+
+
+def _tracking(config: RobotConfig, duration_s: float) -> dict:
+    """Steady-state |mean - cmd| / |cmd| per axis, mean over the last whole gait cycles."""
+    out = {}
+    for name, (cmd, axis) in _TRACKING_CASES.items():
+        physics = build_physics(None, config)
+        ctl = make_controller(config)
+        ctl.reset(physics)
+        n_sub = int(round(ctl.control_period_s / physics.model.opt.timestep))
+        vel = []
+        for _ in range(int(round(duration_s / ctl.control_period_s))):
+            ctl.apply(physics, cmd)
+            physics.step(n_sub)
+            vel.append(physics.base_velocity()[axis])
+            if physics.fallen(config):
+                break
+        if physics.fallen(config):
+            out[name] = None
+            continue
+        window = int(round(4 * config.gait.period_s * config.control_rate_hz))  # 4 cycles
+        out[name] = abs(float(np.mean(vel[-window:])) - cmd[axis]) / abs(cmd[axis])
+    return out
+
+
+def _falls(config: RobotConfig, duration_s: float, seeds: int, hold_s: float) -> dict:
+    """Random piecewise-constant commands (uniform within the limits, held ``hold_s``), one run per seed."""
+    lim = config.limits
+    lo = np.array([-lim.backward_m_s, -lim.lateral_m_s, -lim.yaw_rad_s])
+    hi = np.array([lim.forward_m_s, lim.lateral_m_s, lim.yaw_rad_s])
+    fall_times = []
+    for seed in range(seeds):
+        rng = np.random.default_rng(seed)
+        physics = build_physics(None, config)
+        ctl = make_controller(config)
+        ctl.reset(physics)
+        n_sub = int(round(ctl.control_period_s / physics.model.opt.timestep))
+        hold = max(1, int(round(hold_s / ctl.control_period_s)))
+        for k in range(int(round(duration_s / ctl.control_period_s))):
+            if k % hold == 0:
+                cmd = rng.uniform(lo, hi)
+            ctl.apply(physics, cmd)
+            physics.step(n_sub)
+            if physics.fallen(config):
+                fall_times.append(round(float(physics.data.time), 2))
+                break
+    return {"falls": len(fall_times), "fall_times_s": fall_times, "seeds": seeds, "duration_s": duration_s,
+            "command_hold_s": hold_s}
+
+
+def run_sim_bench(
+    duration_s: float = 600.0,
+    seeds: int = 5,
+    tracking_duration_s: float = 8.0,
+    rtf_duration_s: float = 20.0,
+    raw_steps: int = 20_000,
+    hold_s: float = 3.0,
+    quick: bool = False,
+    scene_seed: int = 0,
+) -> dict:
+    """Run the benchmark; ``quick`` shrinks it to 30 s x 2 seeds of random commands and shorter runs."""
+    for name, v in (("duration_s", duration_s), ("tracking_duration_s", tracking_duration_s),
+                    ("rtf_duration_s", rtf_duration_s), ("hold_s", hold_s)):
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a positive number, got {v!r}")
+    if seeds < 1 or raw_steps < 1:
+        raise ValueError(f"seeds and raw_steps must be >= 1, got {seeds}, {raw_steps}")
+    if quick:
+        duration_s, seeds, tracking_duration_s, rtf_duration_s, raw_steps = 30.0, 2, 6.0, 5.0, 5_000
+    t0 = time.perf_counter()
+    spec, pose, scene = _garage_scene(scene_seed)
+    steps_per_s, ngeom = _raw_physics_speed((spec, pose), raw_steps)
+    flat_steps_per_s, _ = _raw_physics_speed((flat_ground_spec(), (0.0, 0.0, 0.0)), raw_steps)
+    dt = 0.002
+    result = {
+        "scene": scene,
+        "scene_ngeom": ngeom,
+        "physics_steps_per_s": steps_per_s,
+        "physics_real_time_factor": steps_per_s * dt,
+        "flat_physics_steps_per_s": flat_steps_per_s,
+    }
+    for base in ("legged", "planar"):
+        config = RobotConfig(base=base)
+        spec, pose, _ = _garage_scene(scene_seed)  # attach consumes the spec: a fresh one per use
+        result[base] = {
+            "real_time_factor": _closed_loop_rtf(config, spec, pose, rtf_duration_s),
+            "control_rate_hz": config.control_rate_hz,
+            "tracking_error": _tracking(config, tracking_duration_s),
+            **_falls(config, duration_s, seeds, hold_s),
+        }
+    result["wall_s"] = time.perf_counter() - t0
+    return result

@@ -1,0 +1,223 @@
+"""The walker model, its specs in both base modes, the getters, limits and collisions."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import mujoco
+import numpy as np
+import pydantic
+import pytest
+
+from models import SPOT_XML
+from sim import constants as C
+from sim.physics import SpotPhysics
+from sim.robot import (
+    BaseController,
+    LeggedController,
+    PlanarController,
+    RobotConfig,
+    VelocityLimits,
+    attach_robot,
+    build_physics,
+    flat_ground_spec,
+    make_controller,
+    robot_spec,
+)
+
+warnings.filterwarnings("ignore", message=".*empty prefix.*")
+
+
+def test_model_compiles_with_spot_proportions():
+    m = mujoco.MjModel.from_xml_path(str(SPOT_XML))
+    hinge = [j for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE]
+    assert len(hinge) == 12 and m.nu == 12
+    assert {m.joint(j).name for j in hinge} == set(C.JOINTS)
+    assert [m.actuator(i).name for i in range(m.nu)] == list(C.ACTUATORS)
+    assert m.body(C.ROOT_BODY).mass[0] == pytest.approx(32.5)
+    torso = m.geom(C.TORSO_GEOM)
+    assert 2 * torso.size[0] == pytest.approx(0.9, abs=0.25) and 2 * torso.size[1] <= 0.5
+    for name in (C.GYRO_SENSOR, C.ACCEL_SENSOR, C.ORIENTATION_SENSOR, *C.FOOT_TOUCH_SENSORS):
+        assert m.sensor(name).id >= 0
+    for name in (C.IMU_SITE, C.LIDAR_SITE, C.ANTENNA_SITE, *C.FOOT_SITES):
+        assert m.site(name).id >= 0
+    assert m.camera(C.FOLLOW_CAMERA).id >= 0
+    # knees bend backward: the home knee angle is negative (foot ahead of the knee)
+    assert np.all(m.key(C.HOME_KEYFRAME).qpos[7:][2::3] < 0)
+
+
+def test_contact_bits_exclude_self_and_include_arena():
+    m = mujoco.MjModel.from_xml_path(str(SPOT_XML))
+    colliding = [g for g in range(m.ngeom) if m.geom_contype[g] or m.geom_conaffinity[g]]
+    names = {m.geom(g).name for g in colliding}
+    assert names == {C.TORSO_GEOM, C.BUMPER_GEOM, *C.FOOT_GEOMS}
+    for a in colliding:
+        # robot-arena: MuJoCo's filter rule with the arena's bits
+        assert (m.geom_contype[a] & C.ARENA_CONAFFINITY) or (C.ARENA_CONTYPE & m.geom_conaffinity[a])
+        for b in colliding:
+            assert not ((m.geom_contype[a] & m.geom_conaffinity[b]) or (m.geom_contype[b] & m.geom_conaffinity[a]))
+
+
+@pytest.mark.parametrize("base", ["legged", "planar"])
+def test_home_pose_and_getters(base):
+    cfg = RobotConfig(base=base)
+    ph = build_physics(None, cfg, start_pose_xy_yaw=(1.5, -2.0, 0.7))
+    assert ph.base_mode == base
+    np.testing.assert_allclose(ph.base_pose(), [1.5, -2.0, 0.7], atol=1e-9)
+    assert ph.torso_height() == pytest.approx(0.48, abs=0.01)
+    assert ph.torso_tilt_rad() == pytest.approx(0.0, abs=1e-9)
+    assert ph.joint_angles().shape == (12,) and ph.foot_positions().shape == (4, 3)
+    # feet: centre one radius above the floor, under the hips
+    np.testing.assert_allclose(ph.foot_positions()[:, 2], 0.03, atol=2e-3)
+    # antenna above the torso top, lidar on the body
+    assert ph.antenna_position()[2] > ph.torso_height() + 0.1
+    pos, R = ph.lidar_pose()
+    assert pos.shape == (3,) and np.allclose(R @ R.T, np.eye(3))
+    q = ph.base_quat()
+    assert q == pytest.approx([math.cos(0.35), 0, 0, math.sin(0.35)], abs=1e-9)
+    if base == "legged":
+        assert ph.foot_contacts().shape == (4,)
+
+
+def test_base_velocity_matches_finite_differences():
+    """Heading-frame velocity getter vs positions differenced over one step (independent of qvel)."""
+    cfg = RobotConfig()
+    ph = build_physics(None, cfg, start_pose_xy_yaw=(0.0, 0.0, 1.0))
+    ctl = make_controller(cfg)
+    ctl.reset(ph)
+    for _ in range(60):
+        ctl.apply(ph, [0.6, 0.2, 0.4])
+        ph.step(10)
+    dt = ph.model.opt.timestep
+    p0, yaw0 = ph.base_position(), ph.base_yaw()
+    v = ph.base_velocity()
+    ph.step(1)
+    p1, yaw1 = ph.base_position(), ph.base_yaw()
+    c, s = math.cos(yaw0), math.sin(yaw0)
+    dx, dy = (p1 - p0)[:2] / dt
+    np.testing.assert_allclose([c * dx + s * dy, -s * dx + c * dy], v[:2], atol=0.02)
+    assert (yaw1 - yaw0) / dt == pytest.approx(v[2], abs=0.05)
+
+
+def test_fallen_by_tilt_and_height():
+    cfg = RobotConfig()
+    ph = build_physics(None, cfg)
+    assert not ph.fallen(cfg)
+    ph.data.qpos[3:7] = [math.cos(0.5), math.sin(0.5), 0, 0]  # 1 rad roll
+    mujoco.mj_forward(ph.model.ptr, ph.data.ptr)
+    assert ph.torso_tilt_rad() == pytest.approx(1.0)
+    assert ph.fallen(cfg)
+    ph.reset_home()
+    ph.data.qpos[2] = 0.2
+    assert ph.fallen(cfg)
+
+
+def test_velocity_limits_clip():
+    lim = VelocityLimits()
+    out, clipped = lim.clip([2.0, -1.0, 0.1])
+    np.testing.assert_allclose(out, [1.0, -0.4, 0.1])
+    assert clipped
+    out, clipped = lim.clip([-0.3, 0.1, -0.8])
+    assert not clipped and np.allclose(out, [-0.3, 0.1, -0.8])
+    assert lim.clip([-3.0, 0.0, 0.0])[0][0] == -0.5
+    for bad in ([np.nan, 0, 0], [0, np.inf, 0], [0, 0]):
+        with pytest.raises(ValueError, match="command"):
+            lim.clip(bad)
+    with pytest.raises(pydantic.ValidationError):
+        VelocityLimits(forward_m_s=2.0)  # beyond Spot's 1.6 m/s
+
+
+def test_config_is_frozen_and_strict():
+    cfg = RobotConfig()
+    with pytest.raises(pydantic.ValidationError):
+        RobotConfig(bogus=1)
+    with pytest.raises(pydantic.ValidationError):
+        cfg.base = "planar"
+    with pytest.raises(pydantic.ValidationError, match="fall_min_height_m"):
+        RobotConfig(fall_min_height_m=0.5)
+    with pytest.raises(ValueError, match="start_pose"):
+        robot_spec(cfg, (0.0, float("nan"), 0.0))
+
+
+@pytest.mark.parametrize("base", ["legged", "planar"])
+def test_controller_rejects_bad_commands_and_counts_clipping(base):
+    cfg = RobotConfig(base=base)
+    ph = build_physics(None, cfg)
+    ctl = make_controller(cfg)
+    assert isinstance(ctl, BaseController)
+    assert isinstance(ctl, LeggedController if base == "legged" else PlanarController)
+    ctl.reset(ph)
+    ctl.apply(ph, [0.2, 0.0, 0.0])
+    before = ph.data.ctrl.copy()
+    with pytest.raises(ValueError, match="finite"):
+        ctl.apply(ph, [np.nan, 0.0, 0.0])
+    np.testing.assert_array_equal(ph.data.ctrl, before)
+    assert ctl.clipped_count == 0
+    used = ctl.apply(ph, [5.0, 0.0, -5.0])
+    np.testing.assert_allclose(used, [1.0, 0.0, -0.8])
+    ctl.apply(ph, [0.1, 0.0, 0.0])
+    assert ctl.clipped_count == 1
+    with pytest.raises(ValueError):
+        make_controller(RobotConfig(base="planar" if base == "legged" else "legged")).reset(ph)
+
+
+@pytest.mark.parametrize(("cmd", "axis"), [([1.0, 0.0, 0.0], 0), ([0.0, 0.4, 0.0], 1), ([0.3, 0.0, 0.8], 2)])
+def test_planar_tracks_commands(cmd, axis):
+    cfg = RobotConfig(base="planar")
+    ph = build_physics(None, cfg, start_pose_xy_yaw=(0.0, 0.0, 0.5))
+    ctl = make_controller(cfg)
+    ctl.reset(ph)
+    poses = []
+    for _ in range(150):
+        ctl.apply(ph, cmd)
+        ph.step(10)
+        poses.append(ph.base_pose())
+    poses = np.array(poses)
+    v = ph.base_velocity()
+    assert v[axis] == pytest.approx(cmd[axis], rel=0.05)
+    # legs hold the home pose, the body keeps its height
+    np.testing.assert_allclose(ph.joint_angles(), ph.model.key_qpos[0, 3:], atol=0.05)
+    assert ph.torso_height() == pytest.approx(0.48, abs=1e-9)
+    if axis == 2:  # heading integrates the yaw rate
+        dyaw = np.unwrap(poses[:, 2])
+        assert (dyaw[-1] - dyaw[-51]) / 1.0 == pytest.approx(0.8, rel=0.05)
+
+
+def _walled_arena(wall_x_m: float):
+    spec = flat_ground_spec()
+    g = spec.worldbody.add_geom(name="garage/wall", type=mujoco.mjtGeom.mjGEOM_BOX,
+                                size=[0.1, 3.0, 1.0], pos=[wall_x_m + 0.1, 0.0, 1.0])
+    g.contype, g.conaffinity = C.ARENA_CONTYPE, C.ARENA_CONAFFINITY
+    return spec
+
+
+@pytest.mark.parametrize("base", ["legged", "planar"])
+def test_wall_stops_the_robot(base):
+    """Walking at 1 m/s into a 0.2 m box wall: the torso front stays at the wall face (no tunnelling)."""
+    wall_x = 1.5
+    cfg = RobotConfig(base=base)
+    ph = build_physics(_walled_arena(wall_x), cfg)
+    ctl = make_controller(cfg)
+    ctl.reset(ph)
+    xs = []
+    for _ in range(250):  # 5 s: 1.5 m would be crossed after ~2 s
+        ctl.apply(ph, [1.0, 0.0, 0.0])
+        ph.step(10)
+        xs.append(ph.base_position()[0])
+    bumper_half_x = ph.model.geom(C.BUMPER_GEOM).size[0]
+    assert max(xs) + bumper_half_x < wall_x + 0.05
+    assert xs[-1] > wall_x - bumper_half_x - 0.4  # it did reach the wall
+    touching = {ph.model.geom(c.geom[i]).name for c in ph.data.contact[: ph.data.ncon] for i in (0, 1)}
+    assert "garage/wall" in touching
+
+
+def test_attach_robot_to_arena_keeps_names_and_pose():
+    arena = flat_ground_spec()
+    spec = attach_robot(arena, RobotConfig(), (4.0, 5.0, -1.2))
+    ph = SpotPhysics.from_model(spec.compile())
+    ph.reset_home()
+    np.testing.assert_allclose(ph.base_pose(), [4.0, 5.0, -1.2], atol=1e-9)
+    assert ph.model.geom(C.FLOOR_GEOM).id >= 0
+    ph2 = SpotPhysics.from_xml_string(robot_spec(RobotConfig(base="planar")).to_xml())
+    assert ph2.base_mode == "planar"
