@@ -93,7 +93,7 @@ class SnrMap:
         ok = np.isfinite(vals)
         wsum = np.where(ok, w, 0.0).sum(axis=0)
         num = np.where(ok, w * np.where(ok, vals, 0.0), 0.0).sum(axis=0)
-        inside = self.inside_solid[np.rint(fy).astype(int), np.rint(fx).astype(int)] | (wsum <= 0)
+        inside = self.inside_solid[np.floor(fy + 0.5).astype(int), np.floor(fx + 0.5).astype(int)] | (wsum <= 0)
         with np.errstate(invalid="ignore", divide="ignore"):
             out = np.where(inside, np.nan, num / np.where(wsum > 0, wsum, 1.0))
         return out, inside

@@ -66,7 +66,11 @@ class RadioScene:
     """
 
     def __init__(self, solids: list[Solid], frequency_hz: float, bounds_m: tuple[float, float, float, float] | None = None):
-        if not (isinstance(frequency_hz, int | float) and np.isfinite(frequency_hz) and frequency_hz > 0):
+        try:
+            f_ok = bool(np.isfinite(float(frequency_hz)) and float(frequency_hz) > 0)
+        except (TypeError, ValueError):
+            f_ok = False
+        if not f_ok:
             raise RadioConfigError(f"frequency_hz must be a positive finite number, got {frequency_hz!r}")
         for s in solids:
             if s.material not in MATERIALS:
