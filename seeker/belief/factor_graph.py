@@ -14,16 +14,24 @@ N(l | prior_mean, local_prior_var) (so nodes cut off from data keep a finite, la
 factors between connected nodes with variance sigma2_dist + alpha_occ * (p_occ(i) + p_occ(j)), and,
 for each of the k_global global nodes nearest the roadmap centre, a unary factor on the closest
 local value with the global posterior mean and variance + sigma2_dist(local, global). It is solved
-as a banded sparse linear system (block LDL^T + block selected inversion: every variance).
+as a banded sparse linear system (grids in row- or column-major order, other roadmaps in reverse
+Cuthill-McKee order; block LDL^T + block selected inversion gives every variance). With
+``local_subsample`` k > 1 (grids only) the graph keeps every k-th row and column, a kept link is
+the series (summed variance) of the k original links it spans, and grid node (r, c) reads kept
+node (r // k, c // k).
 
 Inference (Algorithm 3): hypothetical measurements are unary factors (meas_var) on the closest
 local value, applied as an exact low-rank (Woodbury) update of the solved local posterior (the
-covariance columns it needs are solved once per local graph and kept) and cached per hypothetical set (the sorted node indices and value bytes); the cache is emptied by a
-new local roadmap or a new measurement. A query farther than local_snap_m from every local node
-is answered by the global graph: it becomes a new value v_q with the weak prior and link factors
-N(v_q - g_j | 0, sigma2_dist(q, x_j)) to its query_k_global nearest global nodes; hypotheticals on
-that route are unary factors on their nearest global node. Each query is its own one-variable
-extension of the global graph (queries do not inform one another).
+covariance columns it needs are solved once per local graph and kept) and cached per
+hypothetical set (key: the sorted node indices and value bytes), so repeated sets are lookups.
+The cache is emptied by a new local roadmap or a new measurement; a new measurement also makes
+the local graph stale, and it is rebuilt (same roadmap) at the next query. Returned arrays are
+read-only (they are shared with the cache). A query farther than local_snap_m from every roadmap
+node is answered by the global graph: it becomes a new value v_q with the weak prior
+N(prior_mean, prior_var) and link factors N(v_q - g_j | 0, sigma2_dist(q, x_j)) to its
+query_k_global nearest global nodes; hypotheticals on that route are unary factors (meas_var) on
+their nearest global node. Each query is its own one-variable extension of the global graph
+(queries do not inform one another). With no global nodes, that route returns the prior.
 """
 
 from __future__ import annotations
@@ -527,7 +535,7 @@ class FactorGraphModel:
         loc = self._local
         if loc.cov_rows is None:
             n = len(loc.mean)
-            loc.cov_rows = np.zeros((n, n))  # row i = Sigma[i, :] (symmetric), filled lazily
+            loc.cov_rows = np.empty((n, n))  # row i = Sigma[i, :] (symmetric); read only where have[i]
             loc.have = np.zeros(n, dtype=bool)
         need = np.unique(idx[~loc.have[idx]])
         if len(need):
