@@ -123,7 +123,9 @@ class RadioConfig(_Model):
         80.0, gt=0, description="cap on a path's total penetration loss; a metal (perfect conductor) crossing costs the cap [dB]"
     )
     map_resolution_m: float = Field(0.25, gt=0, description="ground-truth SNR map grid spacing [m]")
-    map_file: str | None = Field(None, description="NPZ or CSV SNR map (kind 'map_file'); see sim.radio.field.load_snr_map_file")
+    map_file: str | None = Field(
+        None, description="NPZ or CSV SNR map (kind 'map_file'); see sim.radio.field.load_snr_map_file; shadowing still applies when enabled (disable it for a survey that already contains it)",
+    )
     cache_dir: str | None = Field(
         None, description="ground-truth map cache; default $RADIO_SEEKER_CACHE or ~/.cache/radio-seeker"
     )
