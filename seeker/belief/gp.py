@@ -35,6 +35,7 @@ class GPModel:
         self._n = 0
         self._chol = np.zeros((256, 256)) if self.config.limit_k is None else None  # lower L of K + D
         self._alpha: np.ndarray | None = None
+        self._chol_f: np.ndarray | None = None  # contiguous copy of the n x n factor
         self._last_pos: np.ndarray | None = None
         self._roadmap: LocalRoadmap | None = None
         self._stats = ModelStats()
@@ -101,6 +102,7 @@ class GPModel:
                 kii = self.config.signal_var + self.config.noise_var / self._cnt[i]
                 self._chol[i, i] = np.sqrt(kii - row @ row)
         self._alpha = None
+        self._chol_f = None
         self._last_pos = pos
         self._stats.n_measurements += 1
         self._stats.n_nodes = self._n
@@ -127,6 +129,7 @@ class GPModel:
             k[np.diag_indices(n)] += self.training_noise_var
             self._chol[:n, :n] = cholesky(k, lower=True)
         self._alpha = None
+        self._chol_f = None
 
     def _extend_row(self, i: int):
         """Row i of L for K + D with rows < i fixed (rank-one Cholesky extension, O(i^2))."""
@@ -173,7 +176,11 @@ class GPModel:
         if self._chol is not None:
             idx = None
             n = self._n
-            chol = self._chol[:n, :n]
+            if self._chol_f is None:
+                # One Fortran-ordered copy per training-set change, so the triangular solves
+                # below do not each copy the strided n x n view.
+                self._chol_f = np.asfortranarray(self._chol[:n, :n])
+            chol = self._chol_f
             x = self._x[:n]
             y = self.training_values - c.prior_mean
         else:
@@ -187,12 +194,12 @@ class GPModel:
         if len(x) + len(hyp) == 0:
             return np.full(len(q), c.prior_mean), np.full(len(q), c.signal_var)
         # Posterior from the (possibly extended) factor [[L, 0], [L21, L22]] by partitioned
-        # triangular solves, so the n x n factor is never copied.
-        if not len(hyp) and idx is None and self._alpha is not None:
+        # triangular solves; alpha = K^-1 y depends on the training data only (full GP: cached).
+        if idx is None and self._alpha is not None:
             alpha = self._alpha
         else:
             alpha = cho_solve((chol, True), y, check_finite=False) if n else np.zeros(0)
-            if not len(hyp) and idx is None:
+            if idx is None:
                 self._alpha = alpha
         ks = self.kernel(x, q)  # [n, Q]
         v1 = solve_triangular(chol, ks, lower=True, check_finite=False) if n else np.zeros((0, len(q)))
