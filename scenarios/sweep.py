@@ -249,7 +249,8 @@ def run_sweep(
     before any run starts when the file, the folder or the cluster is wrong.
     """
     sweep, path = load_sweep(sweep_path)
-    out = Path(out_dir) if out_dir is not None else Path("runs") / sweep.name
+    # absolute: Ray workers (maybe on other nodes, on a shared filesystem) write the run folders
+    out = (Path(out_dir) if out_dir is not None else Path("runs") / sweep.name).resolve()
     executor = executor or sweep.executor or "local"
     if executor == "ray" and address:
         check_ray_address(address)  # before touching the folder, so a typo costs nothing
