@@ -26,7 +26,8 @@ GRAVITY_M_S2 = 9.81
 
 class GaitConfig(BaseModel):
     """Trot gait parameters. Defaults: the notes' setting (shared/notes/legged-gait.md) retuned on this model
-    for random-command robustness (duty 0.6, attitude gain 1, step clip 0.3 m, reach 0.78, small integral)."""
+    for random-command robustness (duty 0.6, attitude gain 1, step clip 0.3 m, reach 0.78, yaw-rate
+    landing term, small clamped velocity integral, combined-command envelope)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -39,6 +40,12 @@ class GaitConfig(BaseModel):
     standing_height_m: float = Field(0.48, ge=0.35, le=0.6, description="commanded torso height above the floor [m]")
     raibert_gain_s: float = Field(
         0.25, ge=0.0, le=0.6, description="landing-point velocity-error gain k in k (v_meas - v_cmd) [s]"
+    )
+    raibert_yaw_gain_s: float = Field(
+        0.15, ge=0.0, le=0.6, description="landing-point gain on the yaw-rate error, times the hip lever [s]"
+    )
+    yaw_feedback_gain: float = Field(
+        0.0, ge=0.0, le=2.0, description="stance-foot rotation rate = w_cmd + gain (w_cmd - w_meas) [-]"
     )
     max_step_offset_m: float = Field(
         0.30, gt=0.0, le=0.4, description="clip of the landing point's offset from the nominal foot [m]"
@@ -59,6 +66,11 @@ class GaitConfig(BaseModel):
     velocity_integral_max_m_s: float = Field(0.1, ge=0.0, le=0.5, description="clamp of the integral correction [m/s]")
     max_velocity_error_m_s: float = Field(
         0.4, gt=0.0, description="the ramped command is kept within this of the measured velocity (stall guard) [m/s]"
+    )
+    combined_command_limit: float = Field(
+        1.0, ge=0.0, le=3.0,
+        description="scale commands whose normalised norm sqrt((vx/vx_max)^2 + (vy/vy_max)^2 + (w/w_max)^2) "
+        "exceeds this (0 disables): fast crab-and-turn combinations are where the trot falls [-]",
     )
     stop_speed_m_s: float = Field(
         0.02, ge=0.0, description="below this ramped command (and |yaw| below this in rad/s) the trot stops at the next stance switch"
@@ -238,6 +250,7 @@ class TrotGait:
         self._cmd = np.zeros(3)  # ramped command (vx, vy, yaw rate)
         self._v_filt = np.zeros(2)
         self._filter_init = False
+        self._w_filt = 0.0
         self._v_int = np.zeros(2)  # integral velocity correction [m/s]
 
     @property
@@ -254,7 +267,7 @@ class TrotGait:
         self,
         dt_s: float,
         command: np.ndarray,  # [3] body-frame (vx, vy, yaw rate), already within limits
-        velocity_xy_m_s: np.ndarray,  # [2] measured heading-frame velocity
+        velocity_m_s: np.ndarray,  # [3] measured heading-frame (vx, vy, yaw rate)
         roll_pitch_rad: np.ndarray,  # [2]
         gravity_body: np.ndarray,  # [3] unit "up" vector in the torso frame
     ) -> np.ndarray:
@@ -265,14 +278,17 @@ class TrotGait:
         self._cmd += np.clip(command - self._cmd, -a, a)
         # Measured velocity, low-passed: the trot's own oscillation would otherwise drive placement.
         if not self._filter_init:
-            self._v_filt[:] = velocity_xy_m_s
+            self._v_filt[:] = velocity_m_s[:2]
+            self._w_filt = float(velocity_m_s[2])
             self._filter_init = True
         alpha = dt_s / (cfg.velocity_filter_tau_s + dt_s)
-        self._v_filt += alpha * (velocity_xy_m_s - self._v_filt)
+        self._v_filt += alpha * (velocity_m_s[:2] - self._v_filt)
+        self._w_filt += alpha * (float(velocity_m_s[2]) - self._w_filt)
         v_filt = self._v_filt
-        # Stall guard: a body held back (a wall) must not make the gait push ever harder.
+        # Stall guard: a body held back (a wall) must not make the gait push ever harder. It only
+        # shrinks the command toward zero (never past it, never above the operator's command).
         e = cfg.max_velocity_error_m_s
-        np.clip(self._cmd[:2], v_filt - e, v_filt + e, out=self._cmd[:2])
+        np.clip(self._cmd[:2], np.minimum(v_filt - e, 0.0), np.maximum(v_filt + e, 0.0), out=self._cmd[:2])
         vx, vy, wz = (float(v) for v in self._cmd)
 
         eps = cfg.stop_speed_m_s
@@ -295,11 +311,13 @@ class TrotGait:
         elif not self._running:
             self._v_int[:] = 0.0
         v_st = self._cmd[:2] + self._v_int  # [2] stance-foot speed
+        # Stance-foot rotation with yaw-rate feedback: the feet turn the body kinematically.
+        wz_st = wz + cfg.yaw_feedback_gain * (wz - self._w_filt)
 
         feet = self._feet
         nom = self._nominal
         # Stance feet slide backward in the torso frame at v + omega x r.
-        stance_xy = feet[:, :2] - (v_st * dt_s + feet[:, 1::-1] * self._perp * (wz * dt_s))  # [4, 2]
+        stance_xy = feet[:, :2] - (v_st * dt_s + feet[:, 1::-1] * self._perp * (wz_st * dt_s))  # [4, 2]
         if self._running:
             leg_phase = (self._phase + _LEG_PHASE_OFFSET) % 1.0  # [4]
             stance = leg_phase < cfg.duty  # [4]
@@ -308,8 +326,10 @@ class TrotGait:
                 self._lift[lift_off] = feet[lift_off]
             half_t = 0.5 * cfg.duty * cfg.period_s
             # Raibert landing point: nominal + (v + omega x r) T_stance / 2 + k (v_meas - v_cmd).
+            # The velocity error is taken at each hip, so yaw-rate errors move the feet too.
             off = (v_st * half_t + self._nom_perp * (wz * half_t)
-                   + cfg.raibert_gain_s * (v_filt - self._cmd[:2]))  # [4, 2]
+                   + cfg.raibert_gain_s * (v_filt - self._cmd[:2])
+                   + self._nom_perp * (cfg.raibert_yaw_gain_s * (self._w_filt - wz)))  # [4, 2]
             norm = np.sqrt((off * off).sum(axis=1))
             off *= np.minimum(1.0, cfg.max_step_offset_m / np.maximum(norm, 1e-9))[:, None]
             land = nom[:, :2] + off

@@ -250,9 +250,20 @@ class LeggedController:
         gait = self.gait
         self.clipped_count += int(clipped)
         v = physics.base_velocity()
-        targets = gait.update(self.control_period_s, cmd, v[:2], physics.roll_pitch(), physics.up_in_body())
+        targets = gait.update(self.control_period_s, self._envelope(cmd), v, physics.roll_pitch(), physics.up_in_body())
         physics.data.ptr.ctrl[self._act] = targets
         return cmd
+
+
+    def _envelope(self, cmd: np.ndarray) -> np.ndarray:
+        """Scale a within-limits command into the gait's combined envelope (single axes untouched)."""
+        k = self.config.gait.combined_command_limit
+        if k <= 0.0:
+            return cmd
+        lim = self.config.limits
+        vx_max = lim.forward_m_s if cmd[0] >= 0 else lim.backward_m_s
+        n = math.sqrt((cmd[0] / vx_max) ** 2 + (cmd[1] / lim.lateral_m_s) ** 2 + (cmd[2] / lim.yaw_rad_s) ** 2)
+        return cmd * (k / n) if n > k else cmd
 
 
 class PlanarController:

@@ -190,6 +190,32 @@ def test_same_commands_give_identical_trajectories():
     np.testing.assert_array_equal(runs[0], runs[1])
 
 
+def test_combined_commands_are_scaled_into_the_envelope():
+    cfg = RobotConfig()
+    ph = build_physics(None, cfg)
+    ctl = make_controller(cfg)
+    ctl.reset(ph)
+    # normalised norm sqrt(0.7^2 * 3) = 1.212 -> scaled to 1; a single axis at its limit is not scaled
+    np.testing.assert_allclose(ctl._envelope(np.array([0.7, 0.28, 0.56])), np.array([0.7, 0.28, 0.56]) / 1.2124, rtol=1e-4)
+    np.testing.assert_array_equal(ctl._envelope(np.array([1.0, 0.0, 0.0])), [1.0, 0.0, 0.0])
+    np.testing.assert_array_equal(ctl._envelope(np.array([-0.5, 0.0, 0.0])), [-0.5, 0.0, 0.0])
+
+
+def test_stall_guard_never_raises_the_command():
+    """Measured velocity far above the command (e.g. a push) must not drag the ramped command up."""
+    cfg = RobotConfig()
+    ph = build_physics(None, cfg)
+    ctl = make_controller(cfg)
+    ctl.reset(ph)
+    gait = ctl.gait
+    for _ in range(100):
+        gait.update(0.02, np.array([0.2, 0.1, 0.0]), np.array([1.5, 1.2, 0.0]), np.zeros(2), np.array([0.0, 0.0, 1.0]))
+    np.testing.assert_allclose(gait.ramped_command, [0.2, 0.1, 0.0])
+    for _ in range(100):  # held back by a wall: the command shrinks to the guard margin
+        gait.update(0.02, np.array([1.0, 0.0, 0.0]), np.zeros(3), np.zeros(2), np.array([0.0, 0.0, 1.0]))
+    assert gait.ramped_command[0] == pytest.approx(cfg.gait.max_velocity_error_m_s)
+
+
 @pytest.mark.slow
 def test_random_commands_no_fall():
     """30 s of random piecewise-constant commands within the limits, two seeds (the bench runs longer)."""

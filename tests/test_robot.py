@@ -200,15 +200,16 @@ def test_wall_stops_the_robot(base):
     ph = build_physics(_walled_arena(wall_x), cfg)
     ctl = make_controller(cfg)
     ctl.reset(ph)
-    xs = []
+    xs, touching = [], set()
     for _ in range(250):  # 5 s: 1.5 m would be crossed after ~2 s
         ctl.apply(ph, [1.0, 0.0, 0.0])
         ph.step(10)
         xs.append(ph.base_position()[0])
+        touching |= {ph.model.geom(c.geom[i]).name for c in ph.data.contact[: ph.data.ncon] for i in (0, 1)}
     bumper_half_x = ph.model.geom(C.BUMPER_GEOM).size[0]
     assert max(xs) + bumper_half_x < wall_x + 0.05
+    assert not ph.fallen(cfg)  # the legged stall guard stops it pushing ever harder
     assert xs[-1] > wall_x - bumper_half_x - 0.4  # it did reach the wall
-    touching = {ph.model.geom(c.geom[i]).name for c in ph.data.contact[: ph.data.ncon] for i in (0, 1)}
     assert "garage/wall" in touching
 
 
