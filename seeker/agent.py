@@ -130,7 +130,7 @@ class Seeker:
                 self.counters["lidar_dropouts"] += 1
             else:
                 self.counters["scans"] += 1
-                self.world.integrate(r.pose, r.lidar_ranges_m, r.lidar_hit, r.lidar_directions)
+                self.world.integrate(r.pose, r.lidar_ranges_m, r.lidar_hit, r.lidar_directions, update_roadmap=False)
                 self.counters["lidar_invalid_rays"] = self.world.grid.n_invalid_rays
                 use = finite & r.lidar_hit & (np.abs(r.lidar_directions[:, 2]) < 0.26)
                 self._obstacles_body = r.lidar_directions[use, :2] * r.lidar_ranges_m[use, None]
@@ -177,6 +177,7 @@ class Seeker:
     def _replan(self, r: Readings) -> None:
         cfg = self.config.planner_params
         t_wall = time.perf_counter()
+        self.world.sync()  # roadmap update counts as planning time
         local = self.world.local_roadmap(r.pose[:2])
         self.model.set_local_roadmap(local)
         ctx = PlanContext(
@@ -184,7 +185,6 @@ class Seeker:
             incumbent=self._incumbent(), time_remaining_s=max(cfg.time_budget_s - (r.time_s - self.t0), 0.0),
             rng=self.rng, gradient=self._gradient(r.pose[:2]) if cfg.gradient_weight > 0 else None,
             active_policy=self.active.policy if self.active is not None else None,
-            previous_target_m=self.active.targets_m[0] if self.active is not None and len(self.active.targets_m) else None,
         )
         plan = self.planner.plan(ctx)
         wall = time.perf_counter() - t_wall

@@ -75,11 +75,18 @@ def test_global_roadmap_edges_never_cross_walls_and_connect_both_rooms():
     mat, pos, fr, _ = w.roadmap.graph()
     coo = mat.tocoo()
     assert coo.nnz > 50
-    for i, j in zip(coo.row, coo.col, strict=True):
-        assert not _crosses_truth(pos[i], pos[j]), (pos[i], pos[j])
-    # travel time = Euclidean length / nominal speed
     lengths = np.linalg.norm(pos[coo.row] - pos[coo.col], axis=1)
-    np.testing.assert_allclose(coo.data, lengths / w.config.roadmap.nominal_speed_mps, rtol=1e-9)
+    straight_t = lengths / w.config.roadmap.nominal_speed_mps
+    straight = np.isclose(coo.data, straight_t, rtol=1e-9)
+    # travel time = Euclidean length / nominal speed, or x1.4 for a detour edge (door, corner)
+    assert np.all(straight | np.isclose(coo.data, 1.4 * straight_t, rtol=1e-9))
+    for i, j, st in zip(coo.row, coo.col, straight, strict=True):
+        if st:
+            assert not _crosses_truth(pos[i], pos[j]), (pos[i], pos[j])
+        else:  # the way the robot is sent along a detour edge never touches an obstacle either
+            way = w.roadmap.refine_path(np.array([pos[i], pos[j]]))
+            for a, b in zip(way[:-1], way[1:], strict=True):
+                assert not _crosses_truth(a, b), (pos[i], pos[j], way)
     # the west and east rooms are connected through the gap only: a path exists and goes above y = 8
     from scipy.sparse.csgraph import dijkstra
 
@@ -91,10 +98,11 @@ def test_global_roadmap_edges_never_cross_walls_and_connect_both_rooms():
     while k != west:
         k = pred[k]
         path.append(k)
+    way = w.roadmap.refine_path(pos[path[::-1]], max_segments=len(path))
     crossing_y = [
-        pos[a][1] + (pos[b][1] - pos[a][1]) * (10 - pos[a][0]) / (pos[b][0] - pos[a][0])
-        for a, b in zip(path[:-1], path[1:], strict=True)
-        if (pos[a][0] - 10) * (pos[b][0] - 10) < 0
+        a[1] + (b[1] - a[1]) * (10 - a[0]) / (b[0] - a[0])
+        for a, b in zip(way[:-1], way[1:], strict=True)
+        if (a[0] - 10) * (b[0] - 10) < 0
     ]
     assert crossing_y and all(y > 8.0 for y in crossing_y)
     # the path is longer than the straight line through the wall

@@ -22,10 +22,11 @@ class PlannerConfig(BaseModel):
     horizon_steps: int = Field(8, ge=1, le=40, description="local receding horizon t_l in lattice steps")
     beam_width: int = Field(8, ge=1, le=200, description="beam search width of the local tree search")
     xi: float = Field(0.01, ge=0, description="EI exploration term (model units)")
-    front_loading_tau_s: float = Field(120.0, gt=0, description="front-loading F(t) = exp(-t / tau) [s]")
+    front_loading_tau_s: float = Field(60.0, gt=0, description="front-loading F(t) = exp(-t / tau) [s]")
     time_budget_s: float = Field(900.0, gt=0, description="mission time budget T [s]; frontiers beyond it are not planned")
     max_frontiers: int = Field(12, ge=1, le=100, description="frontier candidates kept for the orienteering search")
-    selection_hysteresis: float = Field(0.15, ge=0, description="the other policy must beat the active one by this fraction")
+    selection_hysteresis: float = Field(0.25, ge=0, description="the other policy must beat the active one by this fraction")
+    commit_timeout_factor: float = Field(2.5, gt=0, description="a committed frontier is dropped after this x its expected arrival time (at least 15 s)")
     replan_hz: float = Field(1.0, gt=0, le=20, description="periodic re-planning rate [Hz]")
     min_replan_interval_s: float = Field(0.3, ge=0, description="event-triggered replans are at least this far apart [s]")
     cpu_factor: float = Field(1.0, ge=0, description="planning wall time x cpu_factor = sim delay before a plan is active")
@@ -49,7 +50,6 @@ class PlanContext:
     rng: np.random.Generator
     gradient: np.ndarray | None = None  # [2] fitted SNR gradient (model units per m), if any
     active_policy: str | None = None
-    previous_target_m: np.ndarray | None = None  # [2] first target of the active plan (target hysteresis)
 
 
 @dataclass

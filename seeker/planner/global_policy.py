@@ -31,14 +31,14 @@ def sequence_value(seq: list[int], t0: np.ndarray, tt: np.ndarray, reward: np.nd
     return float(np.sum(front_loading(np.array(arr), tau_s) * reward[seq]))
 
 
-def _insert_greedy(seq, val, t0, tt, reward, budget_s, tau_s):
+def _insert_greedy(seq, val, t0, tt, reward, budget_s, tau_s, lo=0):
     c = len(reward)
     while True:
         best = (val, None)
         for j in range(c):
             if j in seq:
                 continue
-            for p in range(len(seq) + 1):
+            for p in range(lo, len(seq) + 1):
                 cand = seq[:p] + [j] + seq[p:]
                 v = sequence_value(cand, t0, tt, reward, budget_s, tau_s)
                 if v > best[0] + 1e-12:
@@ -48,7 +48,7 @@ def _insert_greedy(seq, val, t0, tt, reward, budget_s, tau_s):
         val, seq = best
 
 
-def _improve(seq, val, t0, tt, reward, budget_s, tau_s, max_rounds):
+def _improve(seq, val, t0, tt, reward, budget_s, tau_s, max_rounds, first=None):
     c = len(reward)
     for _ in range(max_rounds):
         improved = False
@@ -69,6 +69,8 @@ def _improve(seq, val, t0, tt, reward, budget_s, tau_s, max_rounds):
             if j not in seq:
                 moves += [seq[:p] + [j] + seq[p:] for p in range(n + 1)]  # insert
         for m in moves:
+            if first is not None and (not m or m[0] != first):
+                continue
             v = sequence_value(m, t0, tt, reward, budget_s, tau_s)
             if v > val + 1e-12:
                 val, seq, improved = v, m, True
@@ -78,10 +80,17 @@ def _improve(seq, val, t0, tt, reward, budget_s, tau_s, max_rounds):
 
 
 def orienteer(t0: np.ndarray, tt: np.ndarray, reward: np.ndarray, budget_s: float, tau_s: float,
-              n_starts: int = 4, max_rounds: int = 30) -> tuple[list[int], float]:
+              n_starts: int = 4, max_rounds: int = 30, first: int | None = None) -> tuple[list[int], float]:
     """Budget-constrained orienteering with front-loading: greedy insertion from the empty tour and
     from each of the ``n_starts`` best single visits, each followed by local improvement
-    (2-opt, relocate, swap, insert, drop); returns the best (sequence, value)."""
+    (2-opt, relocate, swap, insert, drop); returns the best (sequence, value). ``first`` forces
+    the sequence to start at that candidate (([], -inf) if it is not reachable in the budget)."""
+    if first is not None:
+        v0 = sequence_value([first], t0, tt, reward, budget_s, tau_s)
+        if not np.isfinite(v0):
+            return [], -np.inf
+        seq, val = _insert_greedy([first], v0, t0, tt, reward, budget_s, tau_s, lo=1)
+        return _improve(seq, val, t0, tt, reward, budget_s, tau_s, max_rounds, first=first)
     single = np.array([sequence_value([j], t0, tt, reward, budget_s, tau_s) for j in range(len(reward))])
     starts = [[]] + [[int(j)] for j in np.argsort(-single)[:n_starts] if np.isfinite(single[j])]
     best: tuple[list[int], float] = ([], 0.0)
@@ -102,21 +111,22 @@ def frontier_graph(ctx: PlanContext):
     return mat, pos, fr, s, d, pred
 
 
-def plan_global(ctx: PlanContext, cfg: PlannerConfig, name: str = "global") -> Plan | None:
+def plan_global(ctx: PlanContext, cfg: PlannerConfig, name: str = "global", commit_m: np.ndarray | None = None) -> Plan | None:
     """The best budget-feasible frontier sequence; waypoints lead to its first frontier. None when
-    no frontier is reachable within the remaining time."""
+    no frontier is reachable within the remaining time. ``commit_m`` [2]: keep that frontier first
+    (if it is still one, reachable in the budget)."""
     mat, pos, fr, s, d, pred = frontier_graph(ctx)
     budget = ctx.time_remaining_s
     cand = np.nonzero(fr & np.isfinite(d) & (d <= budget))[0]
     if len(cand) == 0:
         return None
     p = ctx.model.predict(pos[cand])
-    ei = expected_improvement(p.mean, p.var, ctx.incumbent, cfg.xi)
+    ei = expected_improvement(p.mean, p.var, ctx.incumbent, cfg.xi) * ctx.world.frontier_weight(pos[cand])
     # keep the most promising candidates by their single-visit value
     single = front_loading(d[cand], cfg.front_loading_tau_s) * ei
     keep = np.argsort(-single)[: cfg.max_frontiers]
-    if ctx.previous_target_m is not None:  # the previous target stays a candidate (hysteresis below)
-        jp = int(np.argmin(np.linalg.norm(pos[cand] - ctx.previous_target_m, axis=1)))
+    if commit_m is not None:  # the committed target stays a candidate
+        jp = int(np.argmin(np.linalg.norm(pos[cand] - commit_m, axis=1)))
         if jp not in keep:
             keep = np.append(keep[: cfg.max_frontiers - 1], jp)
     cand, ei = cand[keep], ei[keep]
@@ -125,22 +135,20 @@ def plan_global(ctx: PlanContext, cfg: PlannerConfig, name: str = "global") -> P
     seq, val = orienteer(d[cand], tt, ei, budget, cfg.front_loading_tau_s)
     if not seq:
         return None
-    # target hysteresis: keep heading for the previous first frontier unless the new best sequence
-    # is better by more than ``selection_hysteresis`` (avoids dithering between similar frontiers)
-    if ctx.previous_target_m is not None and len(cand):
-        dist = np.linalg.norm(pos[cand] - ctx.previous_target_m, axis=1)
-        j = int(np.argmin(dist))
-        if dist[j] < 1.5 * ctx.world.config.roadmap.node_spacing_m and seq[0] != j:
-            v0 = sequence_value([j], d[cand], tt, ei, budget, cfg.front_loading_tau_s)
-            if np.isfinite(v0):
-                kseq, kval = _insert_greedy([j], v0, d[cand], tt, ei, budget, cfg.front_loading_tau_s)
-                if kval * (1.0 + cfg.selection_hysteresis) >= val and kseq and kseq[0] == j:
-                    seq, val = kseq, kval
+    # target commitment: while ``commit_m`` is given (the first frontier of the active global
+    # plan, still a frontier), the sequence must start there
+    if commit_m is not None:
+        dist = np.linalg.norm(pos[cand] - commit_m, axis=1)
+        jc = int(np.argmin(dist))
+        if dist[jc] <= 1.3 * ctx.world.config.roadmap.node_spacing_m:
+            kseq, kval = orienteer(d[cand], tt, ei, budget, cfg.front_loading_tau_s, first=jc)
+            if kseq:
+                seq, val = kseq, kval
     first = int(cand[seq[0]])
     nodes = extract_path(pred, s, first)
     if not nodes:
         return None
-    wps = pos[nodes]
+    wps = ctx.world.roadmap.refine_path(pos[nodes])
     p_succ = ctx.world.path_success_probability(wps)
     return Plan(name, wps, utility=val, p_success=p_succ, targets_m=pos[cand[seq]],
                 info={"ei": ei[seq].tolist(), "arrival_s": float(d[first]), "n_frontiers": int(fr.sum())})
@@ -155,9 +163,11 @@ def plan_nearest_frontier(ctx: PlanContext, name: str = "frontier") -> Plan | No
     # skip frontiers right under the robot (they vanish as soon as it looks)
     far = cand[d[cand] > 1.0 / ctx.world.config.roadmap.nominal_speed_mps]
     cand = far if len(far) else cand
-    first = int(cand[np.argmin(d[cand])])
+    # nearest by travel time, frontiers outside the structure last (same prior as the global policy)
+    cost = d[cand] / np.maximum(ctx.world.frontier_weight(pos[cand]), 1e-3)
+    first = int(cand[np.argmin(cost)])
     nodes = extract_path(pred, s, first)
-    return Plan(name, pos[nodes], utility=1.0, p_success=1.0, targets_m=pos[[first]])
+    return Plan(name, ctx.world.roadmap.refine_path(pos[nodes]), utility=1.0, p_success=1.0, targets_m=pos[[first]])
 
 
 def plan_to_point(ctx: PlanContext, goal_xy_m: np.ndarray, name: str) -> Plan | None:
@@ -169,4 +179,4 @@ def plan_to_point(ctx: PlanContext, goal_xy_m: np.ndarray, name: str) -> Plan | 
         return None
     j = int(ok[np.argmin(np.linalg.norm(pos[ok] - goal_xy_m, axis=1))])
     nodes = extract_path(pred, s, j)
-    return Plan(name, pos[nodes], utility=1.0, p_success=1.0, targets_m=pos[[j]])
+    return Plan(name, ctx.world.roadmap.refine_path(pos[nodes]), utility=1.0, p_success=1.0, targets_m=pos[[j]])

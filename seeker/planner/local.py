@@ -66,6 +66,7 @@ def plan_local(ctx: PlanContext, cfg: PlannerConfig, name: str = "local") -> Pla
     grad_bonus = None
     if cfg.gradient_weight > 0 and ctx.gradient is not None and np.all(np.isfinite(ctx.gradient)):
         grad_bonus = cfg.gradient_weight * ((pos - ctx.pose[:2]) @ ctx.gradient)  # [n] predicted climb
+    w_node = ctx.world.frontier_weight(pos)  # [n] structure prior (1 inside, outside_weight beyond)
     # beam state: (score, path nodes, hyp values, per-step (mean, var))
     beams = [(0.0, [s], [float(base.mean[s])], [])]
     finished = []
@@ -78,6 +79,7 @@ def plan_local(ctx: PlanContext, cfg: PlannerConfig, name: str = "local") -> Pla
             r = ucb(pred.mean, pred.var, cfg.beta)
             if grad_bonus is not None:
                 r = r + grad_bonus
+            r = r * w_node
             nbrs = [int(j) for j in adj[path[-1]] if j not in path]
             if not nbrs:
                 finished.append((score, path, vals, stats))
@@ -99,7 +101,7 @@ def plan_local(ctx: PlanContext, cfg: PlannerConfig, name: str = "local") -> Pla
     mu = np.array([m for m, _ in stats])
     var = np.array([v for _, v in stats])
     t_k = step_time_s * np.arange(1, len(stats) + 1)
-    ei = expected_improvement(mu, var, ctx.incumbent, cfg.xi)
+    ei = expected_improvement(mu, var, ctx.incumbent, cfg.xi) * w_node[path[1:]]
     utility = float(np.sum(front_loading(t_k, cfg.front_loading_tau_s) * ei))
     wps = np.vstack([ctx.pose[None, :2], pos[path]])
     p_succ = ctx.world.path_success_probability(wps)

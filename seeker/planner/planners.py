@@ -45,16 +45,43 @@ class Planner:
 
 
 class HierarchicalPlanner(Planner):
-    """Local UCB receding horizon + global EI frontier orienteering, with risk-aware selection."""
+    """Local UCB receding horizon + global EI frontier orienteering, with risk-aware selection.
+
+    Commitment: once a global plan is chosen, its first frontier stays the global policy's first
+    target (the rest of the sequence is re-optimised) until it is reached, stops being a frontier,
+    becomes unreachable, or ``commit_timeout_factor`` x its expected arrival time has passed. Without
+    it the robot dithers between frontiers of similar value as the belief changes."""
 
     name = "hierarchical"
 
+    def __init__(self, config: PlannerConfig):
+        super().__init__(config)
+        self._commit: dict | None = None
+
+    def _commit_target(self, ctx: PlanContext) -> np.ndarray | None:
+        c = self._commit
+        if c is None:
+            return None
+        expired = ctx.time_s - c["t0"] > max(15.0, self.config.commit_timeout_factor * c["eta_s"])
+        reached = np.linalg.norm(ctx.pose[:2] - c["target"]) < 1.5
+        if expired or reached or ctx.active_policy != "global":
+            self._commit = None
+            return None
+        return c["target"]
+
     def plan(self, ctx: PlanContext) -> Plan | None:
         local = plan_local(ctx, self.config, "local")
-        glob = plan_global(ctx, self.config, "global")
+        commit = self._commit_target(ctx)
+        glob = plan_global(ctx, self.config, "global", commit_m=commit)
         chosen = select_plan([local, glob], ctx.active_policy, self.config.selection_hysteresis)
         if chosen is not None:
             chosen.info["values"] = {p.policy: p.value for p in (local, glob) if p is not None}
+            if chosen.policy == "global":
+                tgt = chosen.targets_m[0]
+                if commit is None or np.linalg.norm(tgt - commit) > 1e-6:
+                    self._commit = {"target": tgt.copy(), "t0": ctx.time_s, "eta_s": float(chosen.info.get("arrival_s", 10.0))}
+            else:
+                self._commit = None
         return chosen
 
 

@@ -21,6 +21,8 @@ class WorldConfig(BaseModel):
     roadmap: RoadmapConfig = Field(default_factory=RoadmapConfig, description="local lattice and global roadmap")
     unknown_cell_risk: float = Field(0.01, ge=0, le=1, description="failure probability per unobserved cell a path crosses")
     free_cell_risk: float = Field(0.0, ge=0, le=1, description="failure probability per known-free cell a path crosses")
+    outside_weight: float = Field(0.2, ge=0, le=1, description="weight of frontiers beyond the bounding box of every obstacle seen so far (open field outside the structure); 1 disables")
+    outside_margin_m: float = Field(0.0, ge=0, description="margin around the obstacle bounding box for outside_weight [m]")
 
 
 class WorldBelief:
@@ -31,13 +33,47 @@ class WorldBelief:
         self.grid = OccupancyMap(config.grid, start_xy_m)
         self.roadmap = GlobalRoadmap(self.grid, config.roadmap)
         self.last_window: tuple[int, int, int, int] | None = None
+        self._dirty: tuple[int, int, int, int] | None = None
 
-    def integrate(self, pose: np.ndarray, ranges_m: np.ndarray, hit: np.ndarray, directions: np.ndarray) -> bool:
-        """Add a scan taken at ``pose`` [3]; returns whether any cell changed."""
+    def integrate(self, pose: np.ndarray, ranges_m: np.ndarray, hit: np.ndarray, directions: np.ndarray, update_roadmap: bool = True) -> bool:
+        """Add a scan taken at ``pose`` [3]; returns whether any cell changed. With
+        ``update_roadmap=False`` the touched window is remembered and the roadmap is brought up to
+        date by ``sync()`` (the agent does that once per plan instead of once per scan)."""
         w = self.grid.integrate_scan(pose, ranges_m, hit, directions)
         self.last_window = w
-        self.roadmap.update(w)
+        if w is not None:
+            d = self._dirty
+            self._dirty = w if d is None else (min(d[0], w[0]), max(d[1], w[1]), min(d[2], w[2]), max(d[3], w[3]))
+        if update_roadmap:
+            self.sync()
         return w is not None
+
+    def sync(self) -> None:
+        """Update the global roadmap in the window touched since the last sync."""
+        if self._dirty is not None:
+            self.roadmap.update(self._dirty)
+            self._dirty = None
+
+    def structure_bounds(self) -> tuple[float, float, float, float] | None:
+        """(x0, y0, x1, y1) bounding box of the mapped obstacles [m], None before any."""
+        iy, ix = np.nonzero(self.grid.occupied)
+        if len(iy) == 0:
+            return None
+        lo = self.grid.cell_center(np.array([iy.min()]), np.array([ix.min()]))[0]
+        hi = self.grid.cell_center(np.array([iy.max()]), np.array([ix.max()]))[0]
+        return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
+    def frontier_weight(self, xy_m: np.ndarray) -> np.ndarray:
+        """Prior weight per point # [N, 2] -> [N]: 1 inside the obstacle bounding box (grown by
+        ``outside_margin_m``), ``outside_weight`` beyond it. Why: beyond every obstacle seen is
+        open field around the structure; the robot should exhaust the structure first."""
+        xy = np.atleast_2d(np.asarray(xy_m, dtype=float))
+        b = self.structure_bounds()
+        if b is None or self.config.outside_weight >= 1.0:
+            return np.ones(len(xy))
+        m = self.config.outside_margin_m
+        inside = (xy[:, 0] >= b[0] - m) & (xy[:, 0] <= b[2] + m) & (xy[:, 1] >= b[1] - m) & (xy[:, 1] <= b[3] + m)
+        return np.where(inside, 1.0, self.config.outside_weight)
 
     def local_roadmap(self, robot_xy_m: np.ndarray) -> LocalRoadmap:
         return build_local_roadmap(self.grid, robot_xy_m, self.config.roadmap)

@@ -21,14 +21,14 @@ class GridConfig(BaseModel):
 
     resolution_m: float = Field(0.2, gt=0.01, le=2.0, description="cell size [m]")
     half_extent_m: float = Field(80.0, gt=1.0, description="map half-width around the start [m]")
-    robot_radius_m: float = Field(0.4, ge=0.0, le=2.0, description="obstacle inflation radius (robot half-width + margin) [m]")
+    robot_radius_m: float = Field(0.3, ge=0.0, le=2.0, description="obstacle inflation radius [m]: half-width 0.25 m + margin (the follower faces along the path, so the body length does not need to fit sideways)")
     log_odds_hit: float = Field(0.85, gt=0, description="log-odds added to a cell holding a return")
     log_odds_miss: float = Field(0.4, gt=0, description="log-odds removed from a cell a ray passed through")
     log_odds_clamp: float = Field(5.0, gt=0, description="log-odds saturation (keeps the map adaptive)")
     occupied_log_odds: float = Field(0.6, description="cells above this are obstacles (p > 0.65)")
     free_log_odds: float = Field(-0.35, description="cells below this are known free (p < 0.41; one clear pass suffices)")
     max_elevation_rad: float = Field(0.26, gt=0, description="rays steeper than this (floor/ceiling) are not mapped")
-    no_return_clear_m: float = Field(5.0, ge=0, description="rays without a return clear free space up to this range [m]")
+    no_return_clear_m: float = Field(40.0, ge=0, description="rays without a return clear free space up to min(reported range, this) [m] (no return = nothing within the lidar range)")
 
 
 def _disc(radius_cells: int) -> np.ndarray:

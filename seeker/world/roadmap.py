@@ -13,9 +13,11 @@
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
+from scipy import ndimage
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
@@ -23,6 +25,7 @@ from seeker.belief.base import LocalRoadmap
 from seeker.world.grid import OccupancyMap
 
 _NEIGH8 = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]  # (dy, dx)
+_DETOUR = 1.4  # travel-time factor of an edge without a straight line between its nodes
 
 
 class RoadmapConfig(BaseModel):
@@ -146,6 +149,12 @@ class GlobalRoadmap:
         a, b = np.array(a_list), np.array(b_list)
         clear = self.grid.segment_clear(a, b, allow_unknown=False)
         t = np.linalg.norm(b - a, axis=1) / self.config.nominal_speed_mps
+        # no straight line (a door, a corner): connected through free cells inside the two coarse
+        # cells' window? Then the edge exists with a detour factor; ``refine_path`` finds the way.
+        for k in np.nonzero(~clear)[0]:
+            if self._window_connected(a[k], b[k]):
+                clear[k] = True
+                t[k] *= _DETOUR
         for (cy, cx, d), c, tt in zip(where, clear, t, strict=True):
             if c:
                 self.edge_time[cy, cx, d] = tt
@@ -153,6 +162,75 @@ class GlobalRoadmap:
         for (cy, cx, d), c, tt in zip(where, clear, t, strict=True):
             dy, dx = _NEIGH8[d]
             self.edge_time[cy + dy, cx + dx, 7 - d] = tt if c else np.inf
+
+    def _window(self, a_xy: np.ndarray, b_xy: np.ndarray):
+        """Fine-cell window covering the coarse cells of a and b: (iy0, ix0, passable mask)."""
+        g, k = self.grid, self.k
+        (ay,), (ax,) = g.index(a_xy[None])
+        (by,), (bx,) = g.index(b_xy[None])
+        y0 = (min(ay, by) // k) * k
+        x0 = (min(ax, bx) // k) * k
+        y1 = min((max(ay, by) // k + 1) * k, g.shape[0])
+        x1 = min((max(ax, bx) // k + 1) * k, g.shape[1])
+        ok = g.free[y0:y1, x0:x1] & ~g.inflated[y0:y1, x0:x1]
+        return y0, x0, ok, (ay - y0, ax - x0), (by - y0, bx - x0)
+
+    def _window_connected(self, a_xy: np.ndarray, b_xy: np.ndarray) -> bool:
+        y0, x0, ok, (ay, ax), (by, bx) = self._window(a_xy, b_xy)
+        if not (ok[ay, ax] and ok[by, bx]):
+            return False
+        lab, _ = ndimage.label(ok, structure=np.ones((3, 3), dtype=bool))
+        return bool(lab[ay, ax] == lab[by, bx])
+
+    def _window_path(self, a_xy: np.ndarray, b_xy: np.ndarray) -> np.ndarray | None:
+        """Shortest 8-connected fine-cell path a -> b inside their window # [m, 2], or None."""
+        y0, x0, ok, sa, sb = self._window(a_xy, b_xy)
+        if not (ok[sa] and ok[sb]):
+            return None
+        h, w = ok.shape
+        prev = -np.ones(h * w, dtype=np.int64)
+        seen = np.zeros(h * w, dtype=bool)
+        start, goal = sa[0] * w + sa[1], sb[0] * w + sb[1]
+        seen[start] = True
+        queue = deque([start])
+        while queue:
+            c = queue.popleft()
+            if c == goal:
+                break
+            cy, cx = divmod(c, w)
+            for dy, dx in _NEIGH8:
+                ny_, nx_ = cy + dy, cx + dx
+                if 0 <= ny_ < h and 0 <= nx_ < w and ok[ny_, nx_]:
+                    n = ny_ * w + nx_
+                    if not seen[n]:
+                        seen[n] = True
+                        prev[n] = c
+                        queue.append(n)
+        if not seen[goal]:
+            return None
+        cells = [goal]
+        while cells[-1] != start:
+            cells.append(int(prev[cells[-1]]))
+        cy, cx = np.divmod(np.array(cells[::-1]), w)
+        return self.grid.cell_center(cy + y0, cx + x0)
+
+    def refine_path(self, waypoints_m: np.ndarray, max_segments: int = 8) -> np.ndarray:
+        """Replace the first ``max_segments`` segments that have no straight clear line by a
+        fine-grid path (doors, corners); the rest are kept as they are. # [k, 2] -> [k', 2]"""
+        w = np.atleast_2d(np.asarray(waypoints_m, dtype=float))
+        if len(w) < 2:
+            return w
+        n = min(len(w) - 1, max_segments)
+        clear = self.grid.segment_clear(w[:n], w[1 : n + 1], allow_unknown=True, skip_start_m=0.0)
+        out = [w[0]]
+        for i in range(n):
+            if not clear[i]:
+                p = self._window_path(w[i], w[i + 1])
+                if p is not None and len(p) > 2:
+                    out.extend(_simplify(self.grid, p)[1:-1])
+            out.append(w[i + 1])
+        out.extend(w[n + 1 :])
+        return np.asarray(out)
 
     # ---- queries --------------------------------------------------------------------------------
     def nodes(self) -> tuple[np.ndarray, np.ndarray]:
@@ -222,6 +300,19 @@ class GlobalRoadmap:
         ww = np.concatenate(w) if w else np.zeros(0)
         mat = csr_matrix((ww, (r, c)), shape=(n, n))
         return mat, pos, fr, cidx
+
+
+def _simplify(grid: OccupancyMap, pts: np.ndarray) -> np.ndarray:
+    """Greedy line-of-sight simplification of a fine-cell path (keeps it on clear segments)."""
+    out = [pts[0]]
+    i = 0
+    while i < len(pts) - 1:
+        j = len(pts) - 1
+        while j > i + 1 and not grid.segment_clear(pts[i][None], pts[j][None], allow_unknown=False)[0]:
+            j -= 1
+        out.append(pts[j])
+        i = j
+    return np.asarray(out)
 
 
 def shortest_paths_from(mat: csr_matrix, source: int) -> tuple[np.ndarray, np.ndarray]:
