@@ -88,6 +88,24 @@ def test_paper_garage_matches_the_description():
     assert LineString([a.start_pose()[:2], a.radio.transmitter.position_m[:2]]).intersects(obst)
 
 
+@pytest.mark.parametrize("name", list_scenarios())
+def test_robot_cannot_leave_the_footprint(name):
+    """The free space reachable from the start (obstacles grown by half the robot's width)
+    never touches the footprint's edge: entrances are closed, so no run ends off the floor."""
+    from shapely.geometry import box
+
+    s = load_scenario(name)
+    lay = s.resolved_layout()
+    fx, fy = lay.footprint.size_x_m, lay.footprint.size_y_m
+    grown = unary_union([Polygon(sd.footprint_polygon()).buffer(0.25) for sd in lay.solids() if sd.blocks_motion])
+    free = box(0, 0, fx, fy).difference(grown)
+    parts = getattr(free, "geoms", [free])
+    start = Point(s.start_pose()[:2])
+    reach = next(p for p in parts if p.buffer(1e-6).contains(start))
+    assert reach.distance(box(0, 0, fx, fy).exterior) > 0.05
+    assert reach.area > 20.0  # and the robot is not boxed in
+
+
 def test_corridor_and_outside_scenarios():
     c = load_scenario("garage_corridor")
     obst = _obstacles(c.resolved_layout())

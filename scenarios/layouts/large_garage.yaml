@@ -1,6 +1,7 @@
 # A large garage for the scaling study: four 60 m x 40 m bays (each a copy of the paper garage's
 # parking module: bay rows, two drive aisles, pillar grid, a stair core) joined through openings
-# in the fire walls between them. Generated once by a short script; edit freely.
+# in the fire walls between them; the west entrance is closed by a wooden gate. Generated once by
+# a short script; edit freely.
 name: large_garage
 footprint:
   size_x_m: 120.0
@@ -36,6 +37,10 @@ pillars:
   size_m: 0.6
   skip: [[6, 1]]
 walls:
+- start_m: [0.15, 5.55]
+  end_m: [0.15, 11.55]
+  thickness_m: 0.05
+  material: wood
 - start_m: [60.0, 0.3]
   end_m: [60.0, 79.7]
   thickness_m: 0.3

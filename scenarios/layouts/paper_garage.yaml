@@ -6,7 +6,8 @@
 # core, and a storage room in the north-east corner (transmitter location A) whose only door
 # faces west. Cars are 4.5 x 1.8 x 1.5 m metal boxes on a 2.6 m pitch; pillars (0.6 m concrete)
 # stand in the 0.8 m gaps between stalls, on a 7.8 m x 11.6 m grid.
-# Entrances: the vehicle entrance on the west wall at aisle 1, a pedestrian door on the north wall.
+# Entrances: the vehicle entrance on the west wall at aisle 1 (a closed wooden gate), a pedestrian
+# door on the north wall (a closed glass door).
 name: paper_garage
 footprint:
   size_x_m: 60.0
@@ -30,6 +31,10 @@ pillars:
     material: concrete
     skip: [[6, 0], [6, 1]]   # on the ramp, inside the stair core
 walls:
+  # The entrances are closed: a wooden vehicle gate in the west opening and a glass door in the
+  # north one (nearly transparent to the radio, solid to the robot, which must stay inside).
+  - {start_m: [0.15, 5.55], end_m: [0.15, 11.55], thickness_m: 0.05, material: wood}
+  - {start_m: [39.25, 39.85], end_m: [40.75, 39.85], thickness_m: 0.02, material: glass}
   # North-west stair core (service strip), door on its east side.
   - {start_m: [0.3, 34.0], end_m: [6.0, 34.0], thickness_m: 0.25}
   - start_m: [6.0, 34.0]
