@@ -142,3 +142,50 @@ def test_sweep_files_are_valid():
     tiny, tiny_path = load_sweep("ci_tiny")
     assert tiny.executor == "ray" and tiny.workers == 2 and tiny.base == "planar"
     assert yaml.safe_load(tiny_path.read_text())["name"] == "ci_tiny"
+
+
+def test_ctrl_c_leaves_an_interrupted_run_folder(tmp_path):
+    """A real SIGINT to `seeker run`: exit status 130 and a complete folder marked interrupted."""
+    import os
+    import signal
+    import time
+
+    out = tmp_path / "sig"
+    env = dict(os.environ, RADIO_SEEKER_CACHE=str(tmp_path / "cache"))
+    exe = shutil.which("seeker") or str(Path(sys.executable).with_name("seeker"))
+    proc = subprocess.Popen([exe, "run", "open_room", "--set", "mission.time_budget_s=120", "--out", str(out), "--quiet"],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    tmp = out.with_name("sig.tmp")
+    deadline = time.monotonic() + 120
+    while not (tmp / "config.yaml").exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(4.0)  # let it build the env and take some steps
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err.decode()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    assert 0.0 <= summary["sim_time_s"] < 120.0
+    assert not tmp.exists()
+    load_scenario(out / "config.yaml")
+    if summary["sim_time_s"] > 0:
+        assert len(pd.read_parquet(out / "metrics.parquet")) >= 1
+
+
+@pytest.mark.render
+def test_video_of_a_short_run(tmp_path):
+    import imageio.v2 as imageio
+
+    from sim.render import RenderUnavailable, select_gl_backend
+
+    try:
+        select_gl_backend()
+    except RenderUnavailable as e:
+        pytest.skip(f"no offscreen GL: {e}")
+    from scenarios.runner import run_scenario
+
+    out = tmp_path / "v"
+    run_scenario(load_scenario("open_room", ["mission.time_budget_s=1"]), out, video=True)
+    frames = [f for f in imageio.get_reader(str(out / "video.mp4"))]  # noqa: C416 - list() asks len(): inf
+    assert len(frames) >= 4  # one frame per 0.25 s of sim time
+    assert frames[0].ndim == 3 and frames[0].shape[2] == 3 and frames[-1].std() > 1.0  # not a blank frame
