@@ -125,10 +125,13 @@ def summary_table(runs: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
         cs, cs_ci, _ = mean_ci(good["final_cum_snr_db"].tolist(), confidence)
         reached = good["reached"].astype(float).mean() if "reached" in good.columns and len(good) else math.nan
         rtf = good["real_time_factor"].astype(float).mean() if "real_time_factor" in good.columns and len(good) else math.nan
+        tts = good["time_to_source_s"].dropna().astype(float).tolist() if "time_to_source_s" in good.columns else []
+        tt, tt_ci, n_tt = mean_ci(tts, confidence)
         rows.append({
             "scenario": sc, "model": model, "n": n, "n_error": int((g["status"] == "error").sum()),
             "max_snr_db": mx, "max_snr_ci_db": mx_ci, "cum_snr_db": cs, "cum_snr_ci_db": cs_ci,
-            "reached_fraction": reached, "real_time_factor": rtf,
+            "reached_fraction": reached, "time_to_source_s": tt, "time_to_source_ci_s": tt_ci, "n_reached": n_tt,
+            "real_time_factor": rtf,
         })
     return pd.DataFrame(rows)
 
@@ -145,11 +148,12 @@ def markdown_table(table: pd.DataFrame, confidence: float = 0.95) -> str:
     pct = f"{confidence * 100:g} %"
     head = (
         f"| scenario | model | n | errors | max SNR [dB] (mean ± {pct} CI) | cumulative SNR [dB] (mean ± {pct} CI) "
-        "| reached | real-time factor |\n|---|---|---|---|---|---|---|---|\n"
+        "| reached | time to source [s] (runs that reached it) | real-time factor |\n|---|---|---|---|---|---|---|---|---|\n"
     )
     body = "".join(
         f"| {r.scenario} | {MODEL_LABELS.get(r.model, r.model)} | {r.n} | {r.n_error} | {_fmt(r.max_snr_db, r.max_snr_ci_db)} "
-        f"| {_fmt(r.cum_snr_db, r.cum_snr_ci_db, 0)} | {_fmt(r.reached_fraction, None, 2)} | {_fmt(r.real_time_factor, None, 2)} |\n"
+        f"| {_fmt(r.cum_snr_db, r.cum_snr_ci_db, 0)} | {_fmt(r.reached_fraction, None, 2)} "
+        f"| {_fmt(r.time_to_source_s, r.time_to_source_ci_s, 0)} | {_fmt(r.real_time_factor, None, 2)} |\n"
         for r in table.itertuples()
     )
     return head + body

@@ -44,8 +44,8 @@ def _synthetic_sweep(tmp_path, finals: dict[tuple[str, str], list[float]]):
             _metrics(rng, 200, level).to_parquet(d / "metrics.parquet")
             (d / "config.yaml").write_text(cfg)
             (d / "summary.json").write_text(json.dumps({
-                "scenario": scenario, "model": model, "seed": seed, "status": "not reached", "reached": seed == 0,
-                "real_time_factor": 2.0,
+                "scenario": scenario, "model": model, "seed": seed, "status": "not reached", "reached": seed <= 1,
+                "time_to_source_s": [12.5, 30.0][seed] if seed <= 1 else None, "real_time_factor": 2.0,
             }))
     bad = root / "runs" / "open_room__gp__s9"
     bad.mkdir()
@@ -118,7 +118,9 @@ def test_report_from_synthetic_sweep(tmp_path):
     gp = table[(table["scenario"] == "open_room") & (table["model"] == "gp")].iloc[0]
     assert gp["n_error"] == 1 and gp["n"] == 2
     fg = table[(table["scenario"] == "open_room") & (table["model"] == "fg")].iloc[0]
-    assert fg["reached_fraction"] == pytest.approx(1 / 3)
+    assert fg["reached_fraction"] == pytest.approx(2 / 3)
+    lo, hi = stats.t.interval(0.95, 1, loc=21.25, scale=stats.sem([12.5, 30.0]))
+    assert fg["time_to_source_s"] == pytest.approx(21.25) and fg["time_to_source_ci_s"] == pytest.approx((hi - lo) / 2)
     assert "| open_room | Factor graph | 3 | 0 |" in md
     assert "open_room__gp__s9" in md and "boom" in md  # failed runs are listed
     assert "other_room" in res["map_errors"] or "map_other_room" in res["figures"]
