@@ -264,6 +264,8 @@ def run_sweep(
         if progress is not None:
             progress(res, len(results), len(todo))
 
+    if len(todo) > 1 and n_workers > 1:
+        warm_maps(todo)
     if executor == "local":
         _run_local(todo, n_workers, _done)
     elif executor == "ray":
@@ -277,6 +279,27 @@ def run_sweep(
     }
     (out / "sweep_result.json").write_text(json.dumps(summary, indent=2, default=str))
     return summary
+
+
+def warm_maps(todo: Sequence[RunSpec]) -> int:
+    """Compute each distinct ground-truth SNR map once, here, before the workers start, so
+    parallel runs of one scenario do not all ray-trace it. Returns how many maps were distinct;
+    a run whose scenario or map fails is left to fail (and be recorded) in its worker."""
+    from scenarios.loader import load_scenario
+    from sim.radio import ground_truth_map, map_cache_key
+
+    seen = set()
+    for spec in todo:
+        try:
+            sc = load_scenario(spec.scenario, spec.all_overrides())
+            layout = sc.resolved_layout()
+            key = map_cache_key(layout, sc.radio)
+            if key not in seen:
+                seen.add(key)
+                ground_truth_map(layout, sc.radio)
+        except Exception:  # noqa: BLE001 - recorded by the run itself
+            continue
+    return len(seen)
 
 
 def _run_local(todo: Sequence[RunSpec], n_workers: int, done: Callable[[dict], None]) -> None:
