@@ -34,11 +34,11 @@ Names here are mirrored in sim/constants.py; Python code never spells them.
       </default>
       <default class="hx">
         <joint axis="1 0 0" range="-0.785 0.785"/>
-        <position kp="400" kv="8" inheritrange="1" forcerange="-45 45"/>
+        <position kp="400" kv="8" inheritrange="1" forcerange="-60 60"/>
       </default>
       <default class="hy">
         <joint axis="0 1 0" range="-0.898 2.295"/>
-        <position kp="400" kv="8" inheritrange="1" forcerange="-45 45"/>
+        <position kp="400" kv="8" inheritrange="1" forcerange="-60 60"/>
       </default>
       <default class="kn">
         <joint axis="0 1 0" range="-2.793 -0.244"/>

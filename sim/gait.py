@@ -2,7 +2,9 @@
 
 No learned weights. The gait works in the torso frame (x forward, y left, z up) and produces
 12 joint position targets (order ``constants.JOINTS``) for the model's position actuators.
-Everything is vectorised over the four legs (order ``constants.LEGS``).
+Gait state is vectorised over the four legs (order ``constants.LEGS``) in preallocated arrays;
+the IK and Jacobian loop over the legs in scalar math, which for four legs beats numpy's
+per-call overhead (the controller's cost per 50 Hz tick is ~0.1 ms).
 
 Leg model (per leg, in the hip frame: origin at the hx joint, axes of the torso):
 ``p = Rx(q_hx) @ (x', d, z')`` with ``x' = -l1 sin(q_hy) - l2 sin(q_hy + q_kn)``,
@@ -27,7 +29,8 @@ GRAVITY_M_S2 = 9.81
 class GaitConfig(BaseModel):
     """Trot gait parameters. Defaults: the notes' setting (shared/notes/legged-gait.md) retuned on this model
     for random-command robustness (duty 0.6, attitude gain 1, step clip 0.3 m, reach 0.78, yaw-rate
-    landing term, small clamped velocity integral, combined-command envelope)."""
+    landing term, small clamped velocity and yaw-rate integrals, combined-command envelope); the
+    model's hip actuators allow 60 N m."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -43,9 +46,6 @@ class GaitConfig(BaseModel):
     )
     raibert_yaw_gain_s: float = Field(
         0.15, ge=0.0, le=0.6, description="landing-point gain on the yaw-rate error, times the hip lever [s]"
-    )
-    yaw_feedback_gain: float = Field(
-        0.0, ge=0.0, le=2.0, description="stance-foot rotation rate = w_cmd + gain (w_cmd - w_meas) [-]"
     )
     max_step_offset_m: float = Field(
         0.30, gt=0.0, le=0.4, description="clip of the landing point's offset from the nominal foot [m]"
@@ -64,6 +64,10 @@ class GaitConfig(BaseModel):
         0.5, ge=0.0, le=5.0, description="integral gain on the (ramped command - measured) velocity, added to the stance feet speed [1/s]"
     )
     velocity_integral_max_m_s: float = Field(0.1, ge=0.0, le=0.5, description="clamp of the integral correction [m/s]")
+    yaw_integral_gain: float = Field(
+        1.0, ge=0.0, le=5.0, description="integral gain on the yaw-rate error, added to the stance feet rotation [1/s]"
+    )
+    yaw_integral_max_rad_s: float = Field(0.2, ge=0.0, le=0.5, description="clamp of the yaw integral correction [rad/s]")
     max_velocity_error_m_s: float = Field(
         0.4, gt=0.0, description="the ramped command is kept within this of the measured velocity (stall guard) [m/s]"
     )
@@ -251,6 +255,7 @@ class TrotGait:
         self._v_filt = np.zeros(2)
         self._filter_init = False
         self._w_filt = 0.0
+        self._w_int = 0.0  # integral yaw-rate correction [rad/s]
         self._v_int = np.zeros(2)  # integral velocity correction [m/s]
 
     @property
@@ -308,11 +313,13 @@ class TrotGait:
             # Cancels the small steady speed bias of the trot; clamped so it cannot wind up.
             self._v_int += cfg.velocity_integral_gain * dt_s * (self._cmd[:2] - v_filt)
             np.clip(self._v_int, -cfg.velocity_integral_max_m_s, cfg.velocity_integral_max_m_s, out=self._v_int)
+            w_max = cfg.yaw_integral_max_rad_s
+            self._w_int = min(w_max, max(-w_max, self._w_int + cfg.yaw_integral_gain * dt_s * (wz - self._w_filt)))
         elif not self._running:
             self._v_int[:] = 0.0
+            self._w_int = 0.0
+        wz_st = wz + self._w_int  # stance-foot rotation rate
         v_st = self._cmd[:2] + self._v_int  # [2] stance-foot speed
-        # Stance-foot rotation with yaw-rate feedback: the feet turn the body kinematically.
-        wz_st = wz + cfg.yaw_feedback_gain * (wz - self._w_filt)
 
         feet = self._feet
         nom = self._nominal

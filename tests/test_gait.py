@@ -154,6 +154,8 @@ def test_position_follows_commanded_speed():
     n = int(2.0 * cfg.control_rate_hz)  # last 2 s, after the ramp
     dist = np.hypot(*(pos[-1, :2] - pos[-1 - n, :2]))
     assert abs(dist / 2.0 - 1.0) < 0.15
+    heading = np.unwrap(pos[:, 2])
+    assert abs(heading[-1] - heading[-1 - n]) < 0.1  # walks straight: no yaw wander at zero yaw command
 
 
 def test_stops_stepping_after_the_command_returns_to_zero():
