@@ -107,10 +107,7 @@ def _quiet_libraries() -> None:
     # code of ours runs there: the environment variable reaches them, a filter set here would not.
     if "PYTHONWARNINGS" not in os.environ:
         os.environ["PYTHONWARNINGS"] = "ignore::Warning:glfw"
-    import warnings
-
-    warnings.filterwarnings("ignore", module="glfw")  # before the import below pulls in mujoco
-    from scenarios.sweep import quiet_libraries
+    from scenarios._quiet import quiet_libraries
 
     quiet_libraries()
 

@@ -23,6 +23,7 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from scenarios._quiet import quiet_libraries
 from scenarios.loader import SWEEP_DIR, ScenarioError, format_validation_error, read_yaml
 
 DONE_STATUSES = ("reached", "not reached", "fallen", "physics_error")  # finished runs (resume skips them)
@@ -161,16 +162,6 @@ def run_status(run_dir: Path) -> str | None:
         return json.loads((run_dir / "summary.json").read_text()).get("status")
     except (OSError, ValueError):
         return None
-
-
-def quiet_libraries() -> None:
-    """Silence import-time chatter that is not ours (absl MjSpec warnings, GLFW without a display)."""
-    import logging
-    import warnings
-
-    logging.getLogger("absl").setLevel(logging.ERROR)
-    warnings.filterwarnings("ignore", message=".*DISPLAY.*")
-    warnings.filterwarnings("ignore", module="glfw")
 
 
 def execute_run(spec: RunSpec) -> dict:
