@@ -220,7 +220,9 @@ class Seeker:
 
     def _stuck(self, t: float, xy: np.ndarray) -> bool:
         cfg = self.config
-        self._hist.append((t, xy.copy(), float(np.linalg.norm(self._last_cmd[:2]))))
+        # desired (pre-safety) speed: a robot held back by the safety check is stuck too
+        want = max(float(np.linalg.norm(self._last_cmd[:2])), self.follower.desired_speed_mps if self.active is not None else 0.0)
+        self._hist.append((t, xy.copy(), want))
         while self._hist and self._hist[0][0] < t - cfg.stuck_time_s:
             self._hist.popleft()
         if len(self._hist) < 3 or t - self._hist[0][0] < 0.9 * cfg.stuck_time_s:

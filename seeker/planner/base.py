@@ -26,6 +26,7 @@ class PlannerConfig(BaseModel):
     time_budget_s: float = Field(900.0, gt=0, description="mission time budget T [s]; frontiers beyond it are not planned")
     max_frontiers: int = Field(12, ge=1, le=100, description="frontier candidates kept for the orienteering search")
     selection_hysteresis: float = Field(0.25, ge=0, description="the other policy must beat the active one by this fraction")
+    min_policy_dwell_s: float = Field(6.0, ge=0, description="a newly selected policy is kept at least this long [s]")
     commit_timeout_factor: float = Field(2.5, gt=0, description="a committed frontier is dropped after this x its expected arrival time (at least 15 s)")
     replan_hz: float = Field(1.0, gt=0, le=20, description="periodic re-planning rate [Hz]")
     min_replan_interval_s: float = Field(0.3, ge=0, description="event-triggered replans are at least this far apart [s]")

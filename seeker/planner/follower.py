@@ -50,6 +50,7 @@ class PathFollower:
         self.path = np.zeros((0, 2))
         self._progress_s = 0.0
         self._cum = np.zeros(1)
+        self.desired_speed_mps = 0.0
 
     def set_path(self, waypoints_m: np.ndarray) -> None:
         w = np.atleast_2d(np.asarray(waypoints_m, dtype=float))
@@ -119,6 +120,7 @@ class PathFollower:
         v[0] = np.clip(v[0], -lim.backward_m_s, lim.forward_m_s)
         v[1] = np.clip(v[1], -lim.lateral_m_s, lim.lateral_m_s)
         wz = float(np.clip(cfg.yaw_gain * err, -lim.yaw_rad_s, lim.yaw_rad_s))
+        self.desired_speed_mps = float(np.linalg.norm(v))  # before the safety check (stuck detection)
         v = self._safe(v, obstacles_body_m)
         return np.array([v[0], v[1], wz]), False
 

@@ -57,6 +57,8 @@ class HierarchicalPlanner(Planner):
     def __init__(self, config: PlannerConfig):
         super().__init__(config)
         self._commit: dict | None = None
+        self._policy: str | None = None
+        self._since = -np.inf
 
     def _commit_target(self, ctx: PlanContext) -> np.ndarray | None:
         c = self._commit
@@ -74,6 +76,14 @@ class HierarchicalPlanner(Planner):
         commit = self._commit_target(ctx)
         glob = plan_global(ctx, self.config, "global", commit_m=commit)
         chosen = select_plan([local, glob], ctx.active_policy, self.config.selection_hysteresis)
+        # dwell: a freshly chosen policy is kept for min_policy_dwell_s (values fluctuate as the
+        # belief moves with the robot; flip-flopping costs turns and time)
+        if self._policy is not None and ctx.time_s - self._since < self.config.min_policy_dwell_s:
+            keep = [p for p in (local, glob) if p is not None and p.policy == self._policy]
+            if keep:
+                chosen = keep[0]
+        if chosen is not None and chosen.policy != self._policy:
+            self._policy, self._since = chosen.policy, ctx.time_s
         if chosen is not None:
             chosen.info["values"] = {p.policy: p.value for p in (local, glob) if p is not None}
             if chosen.policy == "global":
