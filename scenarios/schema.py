@@ -33,6 +33,7 @@ from sim.robot import RobotConfig  # base, limits, gait
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
+
 # ---- layout ---------------------------------------------------------------------------------
 
 
@@ -123,7 +124,8 @@ class RobotSection(RobotConfig):
 
 
 class MissionConfig(_Model):
-    """When a run ends and what counts as reaching the source."""
+    """When a run ends and what counts as reaching the source (a fall ends it too, unless
+    ``env.terminate_on_fall`` is false)."""
 
     time_budget_s: float = Field(600.0, gt=0, description="simulated mission time budget [s]")
     goal_radius_m: float = Field(2.0, gt=0, description="the source counts as reached within this 2-D distance [m]")
@@ -132,7 +134,6 @@ class MissionConfig(_Model):
         description="end the run once the source is reached; off by default because the paper's "
         "metrics (max and cumulative SNR until t) run over the whole budget",
     )
-    stop_on_fall: bool = Field(True, description="end the run when the robot falls (legged base)")
 
 
 # ---- scenario -------------------------------------------------------------------------------
