@@ -8,6 +8,8 @@ one, removal) until no move improves the value.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
@@ -16,19 +18,20 @@ from seeker.planner.base import Plan, PlanContext, PlannerConfig
 from seeker.world.roadmap import extract_path
 
 
-def sequence_value(seq: list[int], t0: np.ndarray, tt: np.ndarray, reward: np.ndarray, budget_s: float, tau_s: float) -> float:
+def sequence_value(seq: list[int], t0, tt, reward, budget_s: float, tau_s: float) -> float:
     """Value sum F(t_p(n)) reward(n) of visiting candidates ``seq`` in order; -inf if the arrival
-    at the last one exceeds ``budget_s``. ``t0`` [C] start->candidate times, ``tt`` [C, C]."""
+    at the last one exceeds ``budget_s``. ``t0`` [C] start->candidate times, ``tt`` [C, C]
+    (arrays or nested lists; plain-float arithmetic because this is the search's inner loop)."""
     if not seq:
         return 0.0
     t = t0[seq[0]]
-    arr = [t]
+    val = math.exp(-t / tau_s) * reward[seq[0]]
     for a, b in zip(seq[:-1], seq[1:], strict=True):
-        t = t + tt[a, b]
-        arr.append(t)
-    if not np.isfinite(t) or t > budget_s:
-        return -np.inf
-    return float(np.sum(front_loading(np.array(arr), tau_s) * reward[seq]))
+        t = t + tt[a][b]
+        val += math.exp(-t / tau_s) * reward[b] if t < 1e300 else 0.0
+    if not t <= budget_s:  # also catches inf / nan
+        return -math.inf
+    return float(val)
 
 
 def _insert_greedy(seq, val, t0, tt, reward, budget_s, tau_s, lo=0):
@@ -85,6 +88,7 @@ def orienteer(t0: np.ndarray, tt: np.ndarray, reward: np.ndarray, budget_s: floa
     from each of the ``n_starts`` best single visits, each followed by local improvement
     (2-opt, relocate, swap, insert, drop); returns the best (sequence, value). ``first`` forces
     the sequence to start at that candidate (([], -inf) if it is not reachable in the budget)."""
+    t0, tt, reward = list(map(float, t0)), np.asarray(tt, dtype=float).tolist(), list(map(float, reward))
     if first is not None:
         v0 = sequence_value([first], t0, tt, reward, budget_s, tau_s)
         if not np.isfinite(v0):

@@ -106,7 +106,7 @@ class GlobalRoadmap:
         g, k = self.grid, self.k
         fy0, fy1 = cy0 * k, min(cy1 * k, g.shape[0])
         fx0, fx1 = cx0 * k, min(cx1 * k, g.shape[1])
-        ok = g.free[fy0:fy1, fx0:fx1] & ~g.inflated[fy0:fy1, fx0:fx1]
+        ok = g.observed[fy0:fy1, fx0:fx1] & (g.log_odds[fy0:fy1, fx0:fx1] < g.config.free_log_odds) & ~g.inflated[fy0:fy1, fx0:fx1]
         fr = g.frontier_cells((fy0, fy1, fx0, fx1))
         pad_y, pad_x = (cy1 - cy0) * k - ok.shape[0], (cx1 - cx0) * k - ok.shape[1]
         ok = np.pad(ok, ((0, pad_y), (0, pad_x)))
@@ -172,7 +172,7 @@ class GlobalRoadmap:
         x0 = (min(ax, bx) // k) * k
         y1 = min((max(ay, by) // k + 1) * k, g.shape[0])
         x1 = min((max(ax, bx) // k + 1) * k, g.shape[1])
-        ok = g.free[y0:y1, x0:x1] & ~g.inflated[y0:y1, x0:x1]
+        ok = g.observed[y0:y1, x0:x1] & (g.log_odds[y0:y1, x0:x1] < g.config.free_log_odds) & ~g.inflated[y0:y1, x0:x1]
         return y0, x0, ok, (ay - y0, ax - x0), (by - y0, bx - x0)
 
     def _window_connected(self, a_xy: np.ndarray, b_xy: np.ndarray) -> bool:
