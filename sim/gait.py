@@ -294,11 +294,11 @@ class TrotGait:
         # shrinks the command toward zero (never past it, never above the operator's command).
         e = cfg.max_velocity_error_m_s
         np.clip(self._cmd[:2], np.minimum(v_filt - e, 0.0), np.maximum(v_filt + e, 0.0), out=self._cmd[:2])
-        vx, vy, wz = (float(v) for v in self._cmd)
+        vx, vy, wz = self._cmd.tolist()
 
         eps = cfg.stop_speed_m_s
-        moving = (abs(vx) > eps or abs(vy) > eps or abs(wz) > eps
-                  or float(np.max(np.abs(command))) > eps)
+        cx, cy, cw = command.tolist()
+        moving = max(abs(vx), abs(vy), abs(wz), abs(cx), abs(cy), abs(cw)) > eps
         if moving:
             self._running = True
         if self._running:
@@ -354,7 +354,7 @@ class TrotGait:
         self._stance = stance
 
         # Leg-length correction for roll and pitch (body frame, keeps the restoring stiffness).
-        roll, pitch = float(roll_pitch_rad[0]), float(roll_pitch_rad[1])
+        roll, pitch = roll_pitch_rad[0], roll_pitch_rad[1]
         target = self._target_buf
         target[:] = feet
         target[:, 2] += cfg.attitude_gain * (roll * feet[:, 1] - pitch * feet[:, 0])

@@ -160,6 +160,23 @@ class SpotPhysics(Physics):
         c, s = math.cos(self.base_yaw()), math.sin(self.base_yaw())
         return np.array([c * vw[0] + s * vw[1], -s * vw[0] + c * vw[1], float(yaw_rate)])
 
+    def gait_state(self) -> tuple[np.ndarray, tuple[float, float], np.ndarray]:
+        """What the trot reads each tick, with one rotation: (base_velocity [3], (roll, pitch), up_in_body [3])."""
+        R = self.base_rotation()
+        d = self._d
+        if self._mode == "legged":
+            a = self._free_vadr
+            vw = d.qvel[a:a + 3]
+            yaw_rate = float(R[2] @ d.qvel[a + 3:a + 6])
+        else:
+            vw = d.qvel[self._planar_vadr[:2]]
+            yaw_rate = float(d.qvel[self._planar_vadr[2]])
+        yaw = math.atan2(R[1, 0], R[0, 0])
+        c, s = math.cos(yaw), math.sin(yaw)
+        v = np.array([c * vw[0] + s * vw[1], -s * vw[0] + c * vw[1], yaw_rate])
+        r20 = max(-1.0, min(1.0, float(R[2, 0])))
+        return v, (math.atan2(R[2, 1], R[2, 2]), -math.asin(r20)), R[2].copy()
+
     def torso_height(self) -> float:
         """Torso origin height above z = 0 [m]."""
         return float(self.base_position()[2])
@@ -191,7 +208,7 @@ class SpotPhysics(Physics):
         return self._d.sensordata[self._touch].copy()
 
     def foot_contacts(self) -> np.ndarray:
-        """Per-foot contact flags [4] bool (touch force above ``FOOT_CONTACT_THRESHOLD_N``)."""
+        """Per-foot contact flags [4] bool (touch force above ``FOOT_CONTACT_THRESHOLD_N``); all False in planar mode."""
         return self._d.sensordata[self._touch] > FOOT_CONTACT_THRESHOLD_N
 
     # --- sensors and sites -------------------------------------------------------------------------

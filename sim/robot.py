@@ -50,12 +50,12 @@ class VelocityLimits(_Frozen):
         cmd = np.asarray(command, dtype=float)
         if cmd.shape != (3,):
             raise ValueError(f"command must have shape (3,) (vx, vy, yaw_rate), got shape {cmd.shape}")
-        if not np.all(np.isfinite(cmd)):
-            raise ValueError(f"command must be finite, got {cmd.tolist()}")
-        lo = np.array([-self.backward_m_s, -self.lateral_m_s, -self.yaw_rad_s])
-        hi = np.array([self.forward_m_s, self.lateral_m_s, self.yaw_rad_s])
-        out = np.clip(cmd, lo, hi)
-        return out, bool(np.any(out != cmd))
+        vx, vy, wz = cmd.tolist()
+        if not (math.isfinite(vx) and math.isfinite(vy) and math.isfinite(wz)):
+            raise ValueError(f"command must be finite, got {[vx, vy, wz]}")
+        out = (min(max(vx, -self.backward_m_s), self.forward_m_s), min(max(vy, -self.lateral_m_s), self.lateral_m_s),
+               min(max(wz, -self.yaw_rad_s), self.yaw_rad_s))
+        return np.array(out), out != (vx, vy, wz)
 
 
 class PlanarConfig(_Frozen):
@@ -249,8 +249,8 @@ class LeggedController:
         cmd, clipped = self.config.limits.clip(command_body)
         gait = self.gait
         self.clipped_count += int(clipped)
-        v = physics.base_velocity()
-        targets = gait.update(self.control_period_s, self._envelope(cmd), v, physics.roll_pitch(), physics.up_in_body())
+        v, roll_pitch, up = physics.gait_state()
+        targets = gait.update(self.control_period_s, self._envelope(cmd), v, roll_pitch, up)
         physics.data.ptr.ctrl[self._act] = targets
         return cmd
 

@@ -100,6 +100,21 @@ def test_base_velocity_matches_finite_differences():
     assert (yaw1 - yaw0) / dt == pytest.approx(v[2], abs=0.05)
 
 
+@pytest.mark.parametrize("base", ["legged", "planar"])
+def test_gait_state_agrees_with_the_single_getters(base):
+    cfg = RobotConfig(base=base)
+    ph = build_physics(None, cfg, start_pose_xy_yaw=(0.0, 0.0, 2.5))
+    ctl = make_controller(cfg)
+    ctl.reset(ph)
+    for _ in range(40):
+        ctl.apply(ph, [0.5, -0.2, 0.6])
+        ph.step(10)
+    v, rp, up = ph.gait_state()
+    np.testing.assert_allclose(v, ph.base_velocity(), atol=1e-12)
+    np.testing.assert_allclose(rp, ph.roll_pitch(), atol=1e-12)
+    np.testing.assert_allclose(up, ph.up_in_body(), atol=1e-12)
+
+
 def test_fallen_by_tilt_and_height():
     cfg = RobotConfig()
     ph = build_physics(None, cfg)
