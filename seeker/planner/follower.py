@@ -60,6 +60,9 @@ class PathFollower:
         if len(w) > 1:
             keep = np.concatenate([[True], np.linalg.norm(np.diff(w, axis=0), axis=1) > 1e-6])
             w = w[keep]
+        # leading waypoints right next to the start only make the robot zigzag: skip them
+        while len(w) > 2 and np.linalg.norm(w[1] - w[0]) < 0.6:
+            w = np.vstack([w[:1], w[2:]])
         self.path = w
         self._cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(w, axis=0), axis=1))]) if len(w) else np.zeros(1)
         self._progress_s = 0.0
@@ -137,9 +140,14 @@ class PathFollower:
             return float(np.min(np.maximum(np.abs(p[:, 0]) - hx, np.abs(p[:, 1]) - hy)))
 
         c0 = clearance(np.zeros(2))
-        for scale in (1.0, 0.6, 0.3):
-            d = v * scale * cfg.safety_horizon_s
+        # the command scaled down, then its sideways and its forward part alone (slide to line up
+        # with a door instead of pushing a corner), at decreasing speeds
+        side, fwd = np.array([0.0, v[1]]), np.array([v[0], 0.0])
+        for cand in (v, 0.6 * v, 0.3 * v, side, 0.5 * side, fwd * 0.5):
+            if not np.any(cand):
+                continue
+            d = cand * cfg.safety_horizon_s
             c = min(clearance(0.5 * d), clearance(d))
             if c >= cfg.safety_margin_m or c >= c0 + 1e-3:
-                return v * scale
+                return cand
         return np.zeros(2)

@@ -40,6 +40,7 @@ class RoadmapConfig(BaseModel):
     nominal_speed_mps: float = Field(0.8, gt=0, description="speed used for edge travel times [m/s]")
     min_frontier_cells: int = Field(3, ge=1, description="frontier cells a coarse cell needs to be a frontier node")
     start_link_radius_m: float = Field(4.5, gt=0, description="robot-to-node connection radius when planning [m]")
+    preferred_clearance_m: float = Field(0.5, ge=0, description="refined paths keep this clearance from obstacles where they can (door centres) [m]")
 
 
 def build_local_roadmap(grid: OccupancyMap, robot_xy_m: np.ndarray, config: RoadmapConfig) -> LocalRoadmap:
@@ -183,51 +184,44 @@ class GlobalRoadmap:
         return bool(lab[ay, ax] == lab[by, bx])
 
     def _window_path(self, a_xy: np.ndarray, b_xy: np.ndarray) -> np.ndarray | None:
-        """Shortest 8-connected fine-cell path a -> b inside their window # [m, 2], or None."""
+        """Shortest 8-connected fine-cell path a -> b inside their window # [m, 2], or None. It
+        prefers cells with ``preferred_clearance_m`` to the nearest obstacle (door centres, not
+        jambs: the body is longer than the inflation radius) and falls back to the plain
+        traversable cells where that does not connect; simplified by line of sight in that mask."""
         y0, x0, ok, sa, sb = self._window(a_xy, b_xy)
         if not (ok[sa] and ok[sb]):
             return None
-        h, w = ok.shape
-        prev = -np.ones(h * w, dtype=np.int64)
-        seen = np.zeros(h * w, dtype=bool)
-        start, goal = sa[0] * w + sa[1], sb[0] * w + sb[1]
-        seen[start] = True
-        queue = deque([start])
-        while queue:
-            c = queue.popleft()
-            if c == goal:
-                break
-            cy, cx = divmod(c, w)
-            for dy, dx in _NEIGH8:
-                ny_, nx_ = cy + dy, cx + dx
-                if 0 <= ny_ < h and 0 <= nx_ < w and ok[ny_, nx_]:
-                    n = ny_ * w + nx_
-                    if not seen[n]:
-                        seen[n] = True
-                        prev[n] = c
-                        queue.append(n)
-        if not seen[goal]:
+        g = self.grid
+        m = max(1, int(math.ceil(self.config.preferred_clearance_m / g.resolution_m)) + 1)
+        Y0, X0 = max(y0 - m, 0), max(x0 - m, 0)
+        Y1, X1 = min(y0 + ok.shape[0] + m, g.shape[0]), min(x0 + ok.shape[1] + m, g.shape[1])
+        dist = ndimage.distance_transform_edt(~g.occupied[Y0:Y1, X0:X1]) * g.resolution_m
+        dist = dist[y0 - Y0 : y0 - Y0 + ok.shape[0], x0 - X0 : x0 - X0 + ok.shape[1]]
+        cells = _cheapest(ok, dist, sa, sb, self.config.preferred_clearance_m)
+        if cells is None:
             return None
-        cells = [goal]
-        while cells[-1] != start:
-            cells.append(int(prev[cells[-1]]))
-        cy, cx = np.divmod(np.array(cells[::-1]), w)
-        return self.grid.cell_center(cy + y0, cx + x0)
+        # simplify without going below the path's own bottleneck clearance (or the preferred one)
+        d_path = dist[cells[:, 0], cells[:, 1]]
+        inner = d_path[2:-2] if len(d_path) > 4 else d_path
+        floor = min(self.config.preferred_clearance_m, float(inner.min()) if len(inner) else 0.0)
+        mask = ok & ((dist >= floor - 1e-9) | _disc_around(ok.shape, (sa, sb), m))
+        cells = _simplify_cells(mask, cells)
+        return g.cell_center(cells[:, 0] + y0, cells[:, 1] + x0)
 
     def refine_path(self, waypoints_m: np.ndarray, max_segments: int = 8) -> np.ndarray:
-        """Replace the first ``max_segments`` segments that have no straight clear line by a
-        fine-grid path (doors, corners); the rest are kept as they are. # [k, 2] -> [k', 2]"""
+        """Re-route the first ``max_segments`` segments along fine-grid paths that keep the
+        preferred clearance where they can (doors, corners); the rest are kept. # [k, 2] -> [k', 2]"""
         w = np.atleast_2d(np.asarray(waypoints_m, dtype=float))
         if len(w) < 2:
             return w
         n = min(len(w) - 1, max_segments)
-        clear = self.grid.segment_clear(w[:n], w[1 : n + 1], allow_unknown=True, skip_start_m=0.0)
         out = [w[0]]
         for i in range(n):
-            if not clear[i]:
-                p = self._window_path(w[i], w[i + 1])
-                if p is not None and len(p) > 2:
-                    out.extend(_simplify(self.grid, p)[1:-1])
+            # every executed segment is re-routed through its window so it keeps the preferred
+            # clearance (a straight node-to-node segment may graze a door jamb)
+            p = self._window_path(w[i], w[i + 1])
+            if p is not None and len(p) > 2:
+                out.extend(p[1:-1])
             out.append(w[i + 1])
         out.extend(w[n + 1 :])
         return np.asarray(out)
@@ -302,15 +296,95 @@ class GlobalRoadmap:
         return mat, pos, fr, cidx
 
 
-def _simplify(grid: OccupancyMap, pts: np.ndarray) -> np.ndarray:
-    """Greedy line-of-sight simplification of a fine-cell path (keeps it on clear segments)."""
-    out = [pts[0]]
+def _disc_around(shape, centres, r: int) -> np.ndarray:
+    """Cells within r of any of the given (y, x) cells (start and goal may sit near walls)."""
+    yy, xx = np.mgrid[0 : shape[0], 0 : shape[1]]
+    out = np.zeros(shape, dtype=bool)
+    for cy, cx in centres:
+        out |= (yy - cy) ** 2 + (xx - cx) ** 2 <= r * r
+    return out
+
+
+def _bfs(mask: np.ndarray, sa, sb) -> np.ndarray | None:
+    """8-connected BFS path of (y, x) cells from sa to sb inside ``mask`` # [m, 2], or None."""
+    h, w = mask.shape
+    if not (mask[sa] and mask[sb]):
+        return None
+    prev = -np.ones(h * w, dtype=np.int64)
+    seen = np.zeros(h * w, dtype=bool)
+    start, goal = sa[0] * w + sa[1], sb[0] * w + sb[1]
+    seen[start] = True
+    queue = deque([start])
+    while queue:
+        c = queue.popleft()
+        if c == goal:
+            break
+        cy, cx = divmod(c, w)
+        for dy, dx in _NEIGH8:
+            ny_, nx_ = cy + dy, cx + dx
+            if 0 <= ny_ < h and 0 <= nx_ < w and mask[ny_, nx_]:
+                n = ny_ * w + nx_
+                if not seen[n]:
+                    seen[n] = True
+                    prev[n] = c
+                    queue.append(n)
+    if not seen[goal]:
+        return None
+    cells = [goal]
+    while cells[-1] != start:
+        cells.append(int(prev[cells[-1]]))
+    return np.stack(np.divmod(np.array(cells[::-1]), w), axis=1)
+
+
+def _cheapest(ok: np.ndarray, dist: np.ndarray, sa, sb, pref_m: float) -> np.ndarray | None:
+    """Cheapest 8-connected path in ``ok``: step length x (1 + 3 * clearance deficit / pref)."""
+    h, w = ok.shape
+    if not (ok[sa] and ok[sb]):
+        return None
+    idx = -np.ones((h, w), dtype=np.int64)
+    idx[ok] = np.arange(int(ok.sum()))
+    pen = 1.0 + 3.0 * np.clip(pref_m - dist, 0.0, None) / max(pref_m, 1e-6)
+    rows, cols, wts = [], [], []
+    for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        a = ok[max(0, -dy) : h - max(0, dy), max(0, -dx) : w - max(0, dx)]
+        b = ok[max(0, dy) : h - max(0, -dy), max(0, dx) : w - max(0, -dx)]
+        both = a & b
+        ia = idx[max(0, -dy) : h - max(0, dy), max(0, -dx) : w - max(0, dx)][both]
+        ib = idx[max(0, dy) : h - max(0, -dy), max(0, dx) : w - max(0, -dx)][both]
+        pa = pen[max(0, -dy) : h - max(0, dy), max(0, -dx) : w - max(0, dx)][both]
+        pb = pen[max(0, dy) : h - max(0, -dy), max(0, dx) : w - max(0, -dx)][both]
+        rows.append(ia)
+        cols.append(ib)
+        wts.append(math.hypot(dy, dx) * 0.5 * (pa + pb))
+    n = int(ok.sum())
+    mat = csr_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+    s, t = int(idx[sa]), int(idx[sb])
+    _, pred = dijkstra(mat, directed=False, indices=s, return_predecessors=True)
+    path = extract_path(pred, s, t)
+    if not path:
+        return None
+    yy, xx = np.nonzero(ok)
+    order = np.argsort(idx[ok])  # idx increases in row-major order of ok cells
+    yy, xx = yy[order], xx[order]
+    return np.stack([yy[path], xx[path]], axis=1)
+
+
+def _line_in_mask(mask: np.ndarray, a, b) -> bool:
+    n = int(max(abs(b[0] - a[0]), abs(b[1] - a[1])) * 2) + 2
+    ys = np.rint(np.linspace(a[0], b[0], n)).astype(int)
+    xs = np.rint(np.linspace(a[1], b[1], n)).astype(int)
+    return bool(np.all(mask[ys, xs]))
+
+
+def _simplify_cells(mask: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """Greedy line-of-sight simplification of a cell path, staying inside ``mask``."""
+    out = [cells[0]]
     i = 0
-    while i < len(pts) - 1:
-        j = len(pts) - 1
-        while j > i + 1 and not grid.segment_clear(pts[i][None], pts[j][None], allow_unknown=False)[0]:
+    while i < len(cells) - 1:
+        j = len(cells) - 1
+        while j > i + 1 and not _line_in_mask(mask, cells[i], cells[j]):
             j -= 1
-        out.append(pts[j])
+        out.append(cells[j])
         i = j
     return np.asarray(out)
 
