@@ -31,9 +31,9 @@ class FollowerConfig(BaseModel):
     slow_radius_m: float = Field(0.8, gt=0, description="slow down within this distance of the path end [m]")
     goal_tolerance_m: float = Field(0.35, gt=0, description="path end reached within this distance [m]")
     turn_in_place_rad: float = Field(1.2, gt=0, description="heading errors above this stop forward motion [rad]")
-    body_half_length_m: float = Field(0.55, gt=0, description="footprint half length (x) for the safety check [m]")
-    body_half_width_m: float = Field(0.28, gt=0, description="footprint half width (y) for the safety check [m]")
-    safety_margin_m: float = Field(0.1, ge=0, description="clearance kept between footprint and lidar returns [m]")
+    body_half_length_m: float = Field(0.53, gt=0, description="footprint half length (x) for the safety check [m] (the MJCF bumper box)")
+    body_half_width_m: float = Field(0.22, gt=0, description="footprint half width (y) for the safety check [m] (the MJCF bumper box)")
+    safety_margin_m: float = Field(0.08, ge=0, description="clearance kept between footprint and lidar returns [m]")
     safety_horizon_s: float = Field(0.6, ge=0, description="the commanded motion over this time must stay clear [s]")
 
 
