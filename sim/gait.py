@@ -29,7 +29,8 @@ GRAVITY_M_S2 = 9.81
 class GaitConfig(BaseModel):
     """Trot gait parameters. Defaults: the notes' setting (shared/notes/legged-gait.md) retuned on this model
     for random-command robustness (duty 0.6, attitude gain 1, step clip 0.3 m, reach 0.78, yaw-rate
-    landing term, small clamped velocity and yaw-rate integrals, combined-command envelope); the
+    landing term, small clamped velocity and yaw-rate integrals, combined-command envelope, ramps
+    1 m/s^2 and 2 rad/s^2); the
     model's hip actuators allow 60 N m."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -51,8 +52,8 @@ class GaitConfig(BaseModel):
         0.30, gt=0.0, le=0.4, description="clip of the landing point's offset from the nominal foot [m]"
     )
     velocity_filter_tau_s: float = Field(0.05, ge=0.0, le=0.5, description="low-pass time constant of measured velocity [s]")
-    linear_accel_m_s2: float = Field(1.5, gt=0.0, description="command ramp for vx and vy [m/s^2]")
-    yaw_accel_rad_s2: float = Field(3.0, gt=0.0, description="command ramp for the yaw rate [rad/s^2]")
+    linear_accel_m_s2: float = Field(1.0, gt=0.0, description="command ramp for vx and vy [m/s^2]")
+    yaw_accel_rad_s2: float = Field(2.0, gt=0.0, description="command ramp for the yaw rate [rad/s^2]")
     attitude_gain: float = Field(
         1.0, ge=0.0, le=2.0, description="leg-length correction per rad of roll/pitch, times the foot's lever [-]"
     )
