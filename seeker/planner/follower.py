@@ -30,7 +30,7 @@ class FollowerConfig(BaseModel):
     yaw_gain: float = Field(1.5, gt=0, description="yaw rate per rad of heading error [1/s]")
     slow_radius_m: float = Field(0.8, gt=0, description="slow down within this distance of the path end [m]")
     goal_tolerance_m: float = Field(0.35, gt=0, description="path end reached within this distance [m]")
-    turn_in_place_rad: float = Field(1.2, gt=0, description="heading errors above this stop forward motion [rad]")
+    turn_in_place_rad: float = Field(2.2, gt=0, description="heading errors above this (target behind) mostly turn in place [rad]; below it the base also translates (holonomic)")
     body_half_length_m: float = Field(0.53, gt=0, description="footprint half length (x) for the safety check [m] (the MJCF bumper box)")
     body_half_width_m: float = Field(0.22, gt=0, description="footprint half width (y) for the safety check [m] (the MJCF bumper box)")
     safety_margin_m: float = Field(0.08, ge=0, description="clearance kept between footprint and lidar returns [m]")
