@@ -13,7 +13,6 @@
 from __future__ import annotations
 
 import math
-from collections import deque
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -303,37 +302,6 @@ def _disc_around(shape, centres, r: int) -> np.ndarray:
     for cy, cx in centres:
         out |= (yy - cy) ** 2 + (xx - cx) ** 2 <= r * r
     return out
-
-
-def _bfs(mask: np.ndarray, sa, sb) -> np.ndarray | None:
-    """8-connected BFS path of (y, x) cells from sa to sb inside ``mask`` # [m, 2], or None."""
-    h, w = mask.shape
-    if not (mask[sa] and mask[sb]):
-        return None
-    prev = -np.ones(h * w, dtype=np.int64)
-    seen = np.zeros(h * w, dtype=bool)
-    start, goal = sa[0] * w + sa[1], sb[0] * w + sb[1]
-    seen[start] = True
-    queue = deque([start])
-    while queue:
-        c = queue.popleft()
-        if c == goal:
-            break
-        cy, cx = divmod(c, w)
-        for dy, dx in _NEIGH8:
-            ny_, nx_ = cy + dy, cx + dx
-            if 0 <= ny_ < h and 0 <= nx_ < w and mask[ny_, nx_]:
-                n = ny_ * w + nx_
-                if not seen[n]:
-                    seen[n] = True
-                    prev[n] = c
-                    queue.append(n)
-    if not seen[goal]:
-        return None
-    cells = [goal]
-    while cells[-1] != start:
-        cells.append(int(prev[cells[-1]]))
-    return np.stack(np.divmod(np.array(cells[::-1]), w), axis=1)
 
 
 def _cheapest(ok: np.ndarray, dist: np.ndarray, sa, sb, pref_m: float) -> np.ndarray | None:
