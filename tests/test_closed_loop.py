@@ -86,3 +86,28 @@ def test_planar_closed_loop_finds_the_transmitter_in_the_open_room(tmp_path):
     assert summary["status"] == "reached", summary
     assert summary["time_to_source_s"] < 45.0
     assert summary["collisions"] == 0
+
+
+def test_robot_leaves_a_small_room_through_a_narrow_door():
+    """A 5.7 x 5.7 m room with a 1.2 m door (the paper garage's stair cores): the body (1.06 x
+    0.44 m bumper) must line up with the door; the robot must get out, not push the jamb."""
+    lay = Layout(
+        footprint=dict(size_x_m=14.0, size_y_m=40.0),
+        walls=[
+            dict(start_m=(0.3, 34.0), end_m=(6.0, 34.0), thickness_m=0.25),
+            dict(start_m=(6.0, 34.0), end_m=(6.0, 39.7), thickness_m=0.25, openings=[dict(center_m=2.8, width_m=1.2)]),
+        ],
+    )
+    truth = occupancy_grid(lay, 0.05)
+    ag = Seeker(SeekerConfig(planner="frontier", planner_params=dict(latency="zero")),
+                dict(forward_m_s=1.0, backward_m_s=0.5, lateral_m_s=0.4, yaw_rad_s=0.8), seed=0, model=TinyGP())
+    pose, dt = np.array([3.0, 37.0, 0.0]), 0.1
+    ag.reset(make_obs(pose, 0.0, truth, lambda p: 20.0, max_range_m=30.0))
+    t_out = None
+    for k in range(1, 600):
+        cmd = ag.act(make_obs(pose, k * dt, truth, lambda p: 20.0, max_range_m=30.0))
+        pose, _ = step_kinematic(pose, cmd, dt, truth, radius_m=0.3)
+        if pose[0] > 6.6:
+            t_out = k * dt
+            break
+    assert t_out is not None and t_out < 45.0, pose
