@@ -102,10 +102,8 @@ def plan_local(ctx: PlanContext, cfg: PlannerConfig, name: str = "local") -> Pla
     var = np.array([v for _, v in stats])
     t_k = step_time_s * np.arange(1, len(stats) + 1)
     ei = expected_improvement(mu, var, ctx.incumbent, cfg.xi) * w_node[path[1:]]
-    if grad_bonus is not None:
-        # the fitted gradient's linear extrapolation counts as an expected improvement too
-        # (clipped at 0; this is what makes the robot climb once the signal is strong)
-        ei = ei + np.maximum(grad_bonus[path[1:]], 0.0) * w_node[path[1:]]
+    # (the gradient term shapes the search only; selection stays in EI units: adding it here let
+    # the local policy win everywhere near a local maximum and trapped the robot there)
     utility = float(np.sum(front_loading(t_k, cfg.front_loading_tau_s) * ei))
     wps = np.vstack([ctx.pose[None, :2], pos[path]])
     p_succ = ctx.world.path_success_probability(wps)
