@@ -33,7 +33,7 @@ class PlannerConfig(BaseModel):
     cpu_factor: float = Field(1.0, ge=0, description="planning wall time x cpu_factor = sim delay before a plan is active")
     latency: Literal["measured", "zero"] = Field("measured", description="charge measured compute time, or none (deterministic)")
     lawnmower_lane_spacing_m: float = Field(4.0, gt=0.2, description="lawnmower lane spacing [m]")
-    gradient_weight: float = Field(3.0, ge=0, description="local reward per unit of predicted climb along the SNR gradient fitted to recent measurements (model units; 0 disables). It shapes the local search only (not the selection utility): the FG mean is flat between measurements, this is what makes the robot climb")
+    gradient_weight: float = Field(0.0, ge=0, description="local reward per unit of predicted climb along the SNR gradient fitted to recent measurements (model units; 0 disables). It shapes the local search only (not the selection utility). Off by default: 3.0 helped in one garage seed each but missed the open-room test")
     goal_reached_m: float = Field(0.6, gt=0, description="a plan's end counts as reached within this distance [m]")
 
 
