@@ -135,3 +135,31 @@ def test_config_validation():
     assert ag.limits.lateral_m_s == 0.4
     with pytest.raises(RuntimeError, match="reset"):
         ag.act(make_obs(np.zeros(3), 0.0, TRUTH, _snr))
+
+
+def test_metrics_recorder_against_hand_computed_series():
+    from scenarios.metrics import MetricsRecorder
+
+    rec = MetricsRecorder(transmitter_m=(10.0, 0.0, 1.0), goal_radius_m=2.0)
+    xs = [0.0, 4.0, 8.5, 9.0, 3.0]
+    snr = [1.0, float("nan"), 5.0, 3.0, 2.0]
+    fresh = [True, True, True, False, True]  # the NaN sample and the stale one do not count
+    for k, (x, s, f) in enumerate(zip(xs, snr, fresh, strict=True)):
+        rec.record(0.5 * k, (x, 0.0, 0.0), s, f, {"policy": "local", "n_measurements": k})
+    df = rec.frame()
+    np.testing.assert_allclose(df["distance_m"], [10.0, 6.0, 1.5, 1.0, 7.0])
+    np.testing.assert_allclose(df["cumulative_snr"], [1.0, 1.0, 6.0, 6.0, 8.0])
+    np.testing.assert_allclose(df["max_snr_db"], [1.0, 1.0, 5.0, 5.0, 5.0])
+    s = rec.summary(falls=0, collisions=2)
+    assert s["status"] == "reached" and s["time_to_source_s"] == 1.0
+    assert s["min_distance_m"] == 1.0 and s["max_snr_db"] == 5.0 and s["cumulative_snr"] == 8.0
+    assert s["collisions"] == 2
+    with pytest.raises(ValueError, match="status"):
+        rec.summary("lost")
+    with pytest.raises(ValueError, match="pose_true"):
+        rec.record(3.0, (np.nan, 0.0), 1.0, True)
+    assert len(rec.frame()) == 5  # the bad row was not added
+    never = MetricsRecorder((100.0, 100.0))
+    never.record(0.0, (0.0, 0.0), float("nan"), False)
+    assert never.summary()["status"] == "not reached" and never.summary()["time_to_source_s"] is None
+    assert never.summary()["max_snr_db"] is None
