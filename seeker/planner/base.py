@@ -23,7 +23,7 @@ class PlannerConfig(BaseModel):
     beam_width: int = Field(8, ge=1, le=200, description="beam search width of the local tree search")
     xi: float = Field(0.01, ge=0, description="EI exploration term (model units)")
     front_loading_tau_s: float = Field(60.0, gt=0, description="front-loading F(t) = exp(-t / tau) [s]")
-    time_budget_s: float = Field(900.0, gt=0, description="mission time budget T [s]; frontiers beyond it are not planned")
+    time_budget_s: float = Field(600.0, gt=0, description="mission time budget T [s] (keep equal to mission.time_budget_s; the paper scenarios use 600 s); frontiers beyond the remaining time are not planned")
     max_frontiers: int = Field(12, ge=1, le=100, description="frontier candidates kept for the orienteering search")
     selection_hysteresis: float = Field(0.25, ge=0, description="the other policy must beat the active one by this fraction")
     min_policy_dwell_s: float = Field(6.0, ge=0, description="a newly selected policy is kept at least this long [s]")
