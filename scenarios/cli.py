@@ -302,7 +302,7 @@ def map_(
 # ---- bench -----------------------------------------------------------------------------------
 
 
-def _call_bench(kind: str, quick: bool) -> dict:
+def _call_bench(kind: str, quick: bool, png: Path | None = None) -> dict:
     import importlib
     import inspect
 
@@ -319,6 +319,12 @@ def _call_bench(kind: str, quick: bool) -> dict:
         kwargs["quick"] = quick
     elif quick and kind == "radio":
         kwargs = {"size_m": (30.0, 20.0), "resolution_m": 0.5}
+    if png is not None:
+        if "out_png" not in params:
+            err_console.print(f"error: --png is not supported by the {kind} benchmark", style="red")
+            raise typer.Exit(EXIT_USAGE)
+        png.parent.mkdir(parents=True, exist_ok=True)
+        kwargs["out_png"] = str(png)
     return fn(**kwargs)
 
 
@@ -328,10 +334,11 @@ def bench(
     kind: Annotated[BenchKind, typer.Argument(help="sim (physics + gait), radio (ray tracing), inference (belief models)")],
     json_file: Annotated[Path | None, typer.Option("--json", help="write the result as JSON here")] = None,
     quick: Annotated[bool, typer.Option("--quick", help="a short version (smaller sizes, fewer repeats)")] = False,
+    png: Annotated[Path | None, typer.Option("--png", help="inference: write the paper's scaling figure here")] = None,
 ) -> None:
     """Run a benchmark and print its figures (JSON with --json)."""
     t0 = time.perf_counter()
-    res = _call_bench(kind.value, quick)
+    res = _call_bench(kind.value, quick, png)
     res = {"bench": kind.value, "quick": quick, "bench_wall_s": time.perf_counter() - t0, **res}
     table = Table(title=f"bench {kind.value}{' (quick)' if quick else ''}", show_header=False)
     for k, v in _flatten({k: v for k, v in res.items() if not _is_records(v)}).items():

@@ -103,7 +103,7 @@ def test_map_writes_png(tmp_path):
 def test_bench_dispatches_and_writes_json(tmp_path, monkeypatch):
     calls = []
 
-    def fake(kind, quick):
+    def fake(kind, quick, png=None):
         calls.append((kind, quick))
         return {"steps_per_s": 123.5, "nested": {"a": 1}}
 
@@ -115,6 +115,18 @@ def test_bench_dispatches_and_writes_json(tmp_path, monkeypatch):
     data = json.loads(out.read_text())
     assert data["bench"] == "radio" and data["quick"] is True and data["steps_per_s"] == 123.5 and data["nested"] == {"a": 1}
     assert "nested.a" in res.output
+
+
+def test_bench_inference_writes_the_scaling_figure(tmp_path):
+    png = tmp_path / "scaling.png"
+    res = _invoke("bench", "inference", "--quick", "--png", str(png), "--json", str(tmp_path / "s.json"))
+    assert res.exit_code == 0, res.output + res.stderr
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    records = json.loads((tmp_path / "s.json").read_text())["records"]
+    assert {r["model"] for r in records} == {"fg", "gp", "gp_limited"}
+    # --png is refused by benchmarks that draw no figure, before any work is done
+    res = _invoke("bench", "radio", "--png", str(tmp_path / "r.png"))
+    assert res.exit_code == 2 and not (tmp_path / "r.png").exists()
 
 
 def test_view_without_display_explains(tmp_path, monkeypatch):
