@@ -456,6 +456,12 @@ def scenarios_() -> None:
 
 def main() -> None:
     """Console-script entry point (``seeker``)."""
+    # The models factor small matrices (a 30 x 30 local grid, GP Choleskys): a multithreaded BLAS
+    # only adds synchronisation there (measured ~40x slower on 2 cores), and sweep workers run in
+    # parallel anyway. Set before numpy is imported; spawned workers inherit it. A user's own
+    # setting wins.
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
     _quiet_libraries()
     app()
 
