@@ -165,7 +165,9 @@ def test_ctrl_c_leaves_an_interrupted_run_folder(tmp_path):
     out = tmp_path / "sig"
     env = dict(os.environ, RADIO_SEEKER_CACHE=str(tmp_path / "cache"))
     exe = shutil.which("seeker") or str(Path(sys.executable).with_name("seeker"))
-    proc = subprocess.Popen([exe, "run", "open_room", "--set", "mission.time_budget_s=120", "--out", str(out), "--quiet"],
+    # A budget far longer than the test waits, so the run is surely still going at the signal.
+    proc = subprocess.Popen([exe, "run", "open_room", "--set", "mission.time_budget_s=3600",
+                             "--set", "mission.stop_at_source=false", "--out", str(out), "--quiet"],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     tmp = out.with_name("sig.tmp")
     deadline = time.monotonic() + 120
@@ -177,7 +179,7 @@ def test_ctrl_c_leaves_an_interrupted_run_folder(tmp_path):
     assert proc.returncode == 130, err.decode()
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "interrupted"
-    assert 0.0 <= summary["sim_time_s"] < 120.0
+    assert 0.0 <= summary["sim_time_s"] < 3600.0
     assert not tmp.exists()
     load_scenario(out / "config.yaml")
     if summary["sim_time_s"] > 0:
