@@ -60,7 +60,10 @@ def build(scenario: Scenario):
     env_cfg = EnvConfig.model_validate({**scenario.env.model_dump(), "time_limit_s": scenario.mission.time_budget_s})
     robot_cfg = scenario.robot.robot_config()
     env = make_env(layout, robot_cfg, env_cfg, scenario.start_pose(), seeds["env"], snr_sensor=sensor, transmitter_m=tx)
-    agent = Seeker(scenario.seeker, limits=robot_cfg.limits, seed=seeds["agent"])
+    # ... and the planner plans within the same budget (frontiers beyond the time left are not planned)
+    seeker_cfg = scenario.seeker.model_copy(update={"planner_params": scenario.seeker.planner_params.model_copy(
+        update={"time_budget_s": float(scenario.mission.time_budget_s)})})
+    agent = Seeker(seeker_cfg, limits=robot_cfg.limits, seed=seeds["agent"])
     return env, agent, layout, tx
 
 

@@ -150,14 +150,17 @@ class Seeker:
                 self.model_time_s += time.perf_counter() - t
 
     # ---- planning helpers -----------------------------------------------------------------------
-    def _incumbent(self) -> float:
+    def _incumbent(self) -> tuple[float, np.ndarray | None]:
+        """(max posterior mean over the ``incumbent_places`` best measured places, that place)."""
         if not self._meas_v:
-            return -math.inf
+            return -math.inf, None
         v = np.asarray(self._meas_v)
         k = self.config.incumbent_places
         idx = np.argsort(-v)[:k]
-        p = self.model.predict(np.asarray(self._meas_xy)[idx])
-        return float(np.max(p.mean))
+        xy = np.asarray(self._meas_xy)[idx]
+        p = self.model.predict(xy)
+        j = int(np.argmax(p.mean))
+        return float(p.mean[j]), xy[j].copy()
 
     def _gradient(self, xy: np.ndarray) -> np.ndarray | None:
         """Least-squares plane fit of recent measurements within ``gradient_window_m``: [2] slope."""
@@ -180,11 +183,14 @@ class Seeker:
         self.world.sync()  # roadmap update counts as planning time
         local = self.world.local_roadmap(r.pose[:2])
         self.model.set_local_roadmap(local)
+        incumbent, best_xy = self._incumbent()
+        want_grad = cfg.gradient_weight > 0 or (cfg.exploit_gradient_weight > 0 and incumbent >= cfg.exploit_threshold)
         ctx = PlanContext(
             time_s=r.time_s, pose=np.asarray(r.pose, dtype=float), world=self.world, model=self.model, local=local,
-            incumbent=self._incumbent(), time_remaining_s=max(cfg.time_budget_s - (r.time_s - self.t0), 0.0),
-            rng=self.rng, gradient=self._gradient(r.pose[:2]) if cfg.gradient_weight > 0 else None,
-            active_policy=self.active.policy if self.active is not None else None,
+            incumbent=incumbent, time_remaining_s=max(cfg.time_budget_s - (r.time_s - self.t0), 0.0),
+            rng=self.rng, gradient=self._gradient(r.pose[:2]) if want_grad else None,
+            active_policy=self.active.policy if self.active is not None else None, best_xy=best_xy,
+            measured_xy=np.asarray(self._meas_xy) if self._meas_xy else None,
         )
         plan = self.planner.plan(ctx)
         wall = time.perf_counter() - t_wall

@@ -166,3 +166,67 @@ def test_bad_inputs_raise_and_nonfinite_rays_are_skipped():
     assert np.count_nonzero(g.log_odds != before) > 5  # the finite ray was still used
     with pytest.raises(ValueError):
         GridConfig(resolution_m=0.0)
+
+
+# 20 x 12 m room split by a wall at x = 10 with one 1.2 m door centred at y = 5.5: the world-aligned
+# 1 m lattice has rows at y = 5 and 6, both inside the door's obstacle margin (free gap y 5.2-5.8).
+DOOR_LAYOUT = Layout(
+    footprint=dict(size_x_m=20.0, size_y_m=12.0),
+    outer_walls=dict(thickness_m=0.3),
+    walls=[dict(start_m=(10.0, 0.3), end_m=(10.0, 11.7), thickness_m=0.25, openings=[dict(center_m=5.2, width_m=1.2)])],
+)
+DOOR_TRUTH = occupancy_grid(DOOR_LAYOUT, 0.05)
+
+
+def _door_mapped(poses):
+    w = WorldBelief(WorldConfig(), np.array(poses[0][:2]))
+    for p in poses:
+        r, h, d = cast_scan(DOOR_TRUTH, np.array(p), n_rays=720)
+        w.integrate(np.array(p), r, h, d)
+    return w
+
+
+def _door_crossings(lr):
+    a, b = lr.positions_m[lr.edges[:, 0]], lr.positions_m[lr.edges[:, 1]]
+    inside = (np.minimum(a[:, 1], b[:, 1]) > 0.3) & (np.maximum(a[:, 1], b[:, 1]) < 11.7)  # not around the outside
+    return inside & (((a[:, 0] - 10) * (b[:, 0] - 10) < 0) | np.isclose(a[:, 0], 10) | np.isclose(b[:, 0], 10))
+
+
+def test_local_lattice_passes_a_door_between_lattice_rows():
+    from seeker.world.roadmap import RoadmapConfig, build_local_roadmap
+
+    w = _door_mapped([(8.0, 5.5, 0.0), (12.0, 5.5, 0.0), (8.5, 3.0, 0.0), (11.5, 8.0, 0.0)])
+    plain = build_local_roadmap(w.grid, np.array([8.2, 5.4]), RoadmapConfig(snap_radius_frac=0.0))
+    snapped = w.local_roadmap(np.array([8.2, 5.4]))
+    # without snapping no lattice edge gets through the door (the reason for snapping) ...
+    assert not np.any(_door_crossings(plain))
+    # ... with it, edges pass the door and none touches the true wall
+    cross = _door_crossings(snapped)
+    assert np.any(cross)
+    for i, j in snapped.edges[cross]:
+        assert not _door_crosses_truth(snapped.positions_m[i], snapped.positions_m[j])
+    # the nodes that moved are few (the door only), moved at most half a spacing, and lie in the gap
+    moved = np.linalg.norm(snapped.positions_m - plain.positions_m, axis=1) > 1e-9
+    assert 1 <= moved.sum() <= 2
+    assert np.all(np.linalg.norm(snapped.positions_m[moved] - plain.positions_m[moved], axis=1) <= 0.5 + 1e-9)
+    assert np.all(np.abs(snapped.positions_m[moved, 1] - 5.5) < 0.45)
+    # both sides of the wall are now one connected lattice: BFS from the robot's side reaches x > 10
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import breadth_first_order
+
+    n = len(snapped.positions_m)
+    e = snapped.edges
+    g = csr_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+    start = int(np.argmin(np.linalg.norm(snapped.positions_m - [8.0, 5.0], axis=1)))
+    reach = breadth_first_order(g, start, directed=False, return_predecessors=False)
+    assert np.any(snapped.positions_m[reach, 0] > 11.0)
+    # a plain wall moves nothing: the room without the door (left half lattice) is unchanged
+    far = build_local_roadmap(w.grid, np.array([3.0, 3.0]), RoadmapConfig())
+    far0 = build_local_roadmap(w.grid, np.array([3.0, 3.0]), RoadmapConfig(snap_radius_frac=0.0))
+    np.testing.assert_array_equal(far.positions_m, far0.positions_m)
+
+
+def _door_crosses_truth(a, b, step=0.02):
+    n = max(2, int(np.linalg.norm(b - a) / step) + 1)
+    pts = a + (b - a) * np.linspace(0, 1, n)[:, None]
+    return bool(np.any(DOOR_TRUTH.is_occupied(pts)))

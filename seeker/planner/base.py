@@ -34,6 +34,10 @@ class PlannerConfig(BaseModel):
     latency: Literal["measured", "zero"] = Field("measured", description="charge measured compute time, or none (deterministic)")
     lawnmower_lane_spacing_m: float = Field(4.0, gt=0.2, description="lawnmower lane spacing [m]")
     gradient_weight: float = Field(0.0, ge=0, description="local reward per unit of predicted climb along the SNR gradient fitted to recent measurements (model units; 0 disables). It shapes the local search only (not the selection utility). Off by default: 3.0 helped in one garage seed each but missed the open-room test")
+    exploit_threshold: float = Field(1.0, description="exploitation phase once the incumbent (best posterior mean at measured places, model units; 1.0 = 40 dB with the default SNR scale) reaches this: frontier EI is weighted by exp(-d / exploit_radius_m), d = distance from the best measured place, and the local search gets the gradient term at exploit_gradient_weight. Why: a strong signal means the source is near (path loss), so far frontiers, whose large prior variance gives them EI, are unlikely to hold the maximum")
+    exploit_radius_m: float = Field(10.0, gt=0, description="exploitation phase: frontier EI weight length scale around the best measured place [m]")
+    exploit_unmeasured_m: float = Field(2.0, ge=0, description="exploitation phase: known-free global roadmap nodes at least this far from every measurement are global targets too, like frontiers (a room seen by the lidar through its door has no frontier left but has not been measured); 0 disables [m]")
+    exploit_gradient_weight: float = Field(2.0, ge=0, description="exploitation phase: gradient term weight of the local search (see gradient_weight)")
     goal_reached_m: float = Field(0.6, gt=0, description="a plan's end counts as reached within this distance [m]")
 
 
@@ -50,6 +54,8 @@ class PlanContext:
     time_remaining_s: float
     rng: np.random.Generator
     gradient: np.ndarray | None = None  # [2] fitted SNR gradient (model units per m), if any
+    best_xy: np.ndarray | None = None  # [2] measured place with the incumbent value, if any
+    measured_xy: np.ndarray | None = None  # [m, 2] places with an SNR measurement so far, if known
     active_policy: str | None = None
 
 
@@ -68,3 +74,8 @@ class Plan:
     def value(self) -> float:
         """Selection value P(success) * utility."""
         return self.p_success * self.utility
+
+
+def exploiting(ctx: PlanContext, cfg: PlannerConfig) -> bool:
+    """Exploitation phase: the incumbent has reached ``cfg.exploit_threshold``."""
+    return bool(np.isfinite(ctx.incumbent) and ctx.incumbent >= cfg.exploit_threshold)

@@ -12,9 +12,10 @@ import math
 
 import numpy as np
 from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
 
 from seeker.planner.acquisition import expected_improvement, front_loading
-from seeker.planner.base import Plan, PlanContext, PlannerConfig
+from seeker.planner.base import Plan, PlanContext, PlannerConfig, exploiting
 from seeker.world.roadmap import extract_path
 
 
@@ -115,17 +116,41 @@ def frontier_graph(ctx: PlanContext):
     return mat, pos, fr, s, d, pred
 
 
+def global_posterior(ctx: PlanContext, xy_m: np.ndarray):
+    """The global signal posterior at ``xy_m`` [C, 2] (the local roadmap is taken out of the model
+    for the query and put back). Why: near the robot a model may answer from its local graph,
+    where a lattice node without traversable edges (inside a car's margin, say) keeps its weak
+    local prior (variance 10 for the factor graph); a free candidate next to such a node then got
+    a huge EI and lured the global policy into every parking bay."""
+    if ctx.local is None:
+        return ctx.model.predict(xy_m)
+    ctx.model.set_local_roadmap(None)
+    try:
+        return ctx.model.predict(xy_m)
+    finally:
+        ctx.model.set_local_roadmap(ctx.local)
+
+
 def plan_global(ctx: PlanContext, cfg: PlannerConfig, name: str = "global", commit_m: np.ndarray | None = None) -> Plan | None:
     """The best budget-feasible frontier sequence; waypoints lead to its first frontier. None when
     no frontier is reachable within the remaining time. ``commit_m`` [2]: keep that frontier first
     (if it is still one, reachable in the budget)."""
     mat, pos, fr, s, d, pred = frontier_graph(ctx)
     budget = ctx.time_remaining_s
-    cand = np.nonzero(fr & np.isfinite(d) & (d <= budget))[0]
+    targets = fr.copy()
+    exploit = exploiting(ctx, cfg)
+    if exploit and cfg.exploit_unmeasured_m > 0 and ctx.measured_xy is not None and len(ctx.measured_xy):
+        dm, _ = cKDTree(ctx.measured_xy).query(pos)
+        unmeasured = dm >= cfg.exploit_unmeasured_m
+        unmeasured[s] = False
+        targets |= unmeasured
+    cand = np.nonzero(targets & np.isfinite(d) & (d <= budget))[0]
     if len(cand) == 0:
         return None
-    p = ctx.model.predict(pos[cand])
+    p = global_posterior(ctx, pos[cand])
     ei = expected_improvement(p.mean, p.var, ctx.incumbent, cfg.xi) * ctx.world.frontier_weight(pos[cand])
+    if exploit and ctx.best_xy is not None:
+        ei = ei * np.exp(-np.linalg.norm(pos[cand] - ctx.best_xy, axis=1) / cfg.exploit_radius_m)
     # keep the most promising candidates by their single-visit value
     single = front_loading(d[cand], cfg.front_loading_tau_s) * ei
     keep = np.argsort(-single)[: cfg.max_frontiers]

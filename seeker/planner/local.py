@@ -13,7 +13,7 @@ import numpy as np
 
 from seeker.belief.base import LocalRoadmap
 from seeker.planner.acquisition import expected_improvement, front_loading, ucb
-from seeker.planner.base import Plan, PlanContext, PlannerConfig
+from seeker.planner.base import Plan, PlanContext, PlannerConfig, exploiting
 
 
 def adjacency(roadmap: LocalRoadmap) -> list[np.ndarray]:
@@ -64,8 +64,9 @@ def plan_local(ctx: PlanContext, cfg: PlannerConfig, name: str = "local") -> Pla
     spacing = float(np.median(np.linalg.norm(pos[rm.edges[:, 0]] - pos[rm.edges[:, 1]], axis=1))) if rm.edges.size else 1.0
     step_time_s = spacing / ctx.world.config.roadmap.nominal_speed_mps
     grad_bonus = None
-    if cfg.gradient_weight > 0 and ctx.gradient is not None and np.all(np.isfinite(ctx.gradient)):
-        grad_bonus = cfg.gradient_weight * ((pos - ctx.pose[:2]) @ ctx.gradient)  # [n] predicted climb
+    gw = max(cfg.gradient_weight, cfg.exploit_gradient_weight if exploiting(ctx, cfg) else 0.0)
+    if gw > 0 and ctx.gradient is not None and np.all(np.isfinite(ctx.gradient)):
+        grad_bonus = gw * ((pos - ctx.pose[:2]) @ ctx.gradient)  # [n] predicted climb
     w_node = ctx.world.frontier_weight(pos)  # [n] structure prior (1 inside, outside_weight beyond)
     # beam state: (score, path nodes, hyp values, per-step (mean, var))
     beams = [(0.0, [s], [float(base.mean[s])], [])]

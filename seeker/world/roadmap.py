@@ -39,6 +39,7 @@ class RoadmapConfig(BaseModel):
     nominal_speed_mps: float = Field(0.8, gt=0, description="speed used for edge travel times [m/s]")
     min_frontier_cells: int = Field(3, ge=1, description="frontier cells a coarse cell needs to be a frontier node")
     start_link_radius_m: float = Field(4.5, gt=0, description="robot-to-node connection radius when planning [m]")
+    snap_radius_frac: float = Field(0.5, ge=0, le=0.7, description="a local lattice node inside an obstacle margin moves up to this x spacing to free space where that joins otherwise unconnected lattice parts (doorways); 0 disables")
     preferred_clearance_m: float = Field(0.5, ge=0, description="refined paths keep this clearance from obstacles where they can (door centres) [m]")
 
 
@@ -63,10 +64,71 @@ def build_local_roadmap(grid: OccupancyMap, robot_xy_m: np.ndarray, config: Road
         a, b = idx[0 : rows - dy, xa], idx[dy:rows, xb]
         pairs.append(np.stack([a.ravel(), b.ravel()], axis=1))
     e = np.concatenate(pairs)
+    e_all = e
     e = e[trav[e[:, 0]] & trav[e[:, 1]]]
     if len(e):
         e = e[grid.segment_clear(pos[e[:, 0]], pos[e[:, 1]], allow_unknown=True)]
+    if config.snap_radius_frac > 0:
+        pos, e = _snap_passages(grid, pos, trav, e, e_all, config.snap_radius_frac * s)
+        p_occ = grid.occupancy_probability_at(pos, half_width_m=0.25 * s)
     return LocalRoadmap(positions_m=pos, p_occ=np.clip(p_occ, 0.0, 1.0), edges=e.astype(np.int64).reshape(-1, 2), center_m=c, shape=(rows, cols))
+
+
+def _snap_passages(grid: OccupancyMap, pos: np.ndarray, trav: np.ndarray, e: np.ndarray, e_all: np.ndarray,
+                   radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Doorway-aware lattice: a lattice node inside an obstacle margin is moved (within
+    ``radius_m``) to the free cell of most clearance near it, but only where that joins lattice
+    parts that are not connected otherwise (a 1.2 m door between two lattice columns has no node
+    of the world-aligned lattice in its free gap, so the local policy could never pass it; next to
+    a plain wall nothing moves). Returns (positions [n, 2], edges [e, 2])."""
+    from scipy.sparse.csgraph import connected_components
+
+    n = len(pos)
+    blocked = np.nonzero(~trav)[0]
+    if len(blocked) == 0 or len(e) == 0:
+        return pos, e
+    ncomp, lab = connected_components(csr_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)), directed=False)
+    # lattice neighbours of each blocked node (from the full 8-neighbour pair list)
+    src = np.concatenate([e_all[:, 0], e_all[:, 1]])
+    dst = np.concatenate([e_all[:, 1], e_all[:, 0]])
+    res = grid.resolution_m
+    r = max(1, int(math.ceil(radius_m / res)))
+    pad = r + 3
+    pos = pos.copy()
+    new_edges = []
+    for i in blocked:
+        nb = dst[src == i]
+        nb = nb[trav[nb]]
+        if len(np.unique(lab[nb])) < 2:
+            continue  # nothing to join
+        iy, ix = grid.index(pos[i : i + 1])
+        iy, ix = int(iy[0]), int(ix[0])
+        y0, y1, x0, x1 = iy - pad, iy + pad + 1, ix - pad, ix + pad + 1
+        if y0 < 0 or x0 < 0 or y1 > grid.shape[0] or x1 > grid.shape[1]:
+            continue
+        free = ~grid.inflated[y0:y1, x0:x1]
+        if not free.any():
+            continue
+        clear = ndimage.distance_transform_edt(free) * res  # [m] to the nearest margin cell
+        oy, ox = np.mgrid[y0:y1, x0:x1]
+        cc = grid.cell_center(oy.ravel(), ox.ravel()).reshape(y1 - y0, x1 - x0, 2)
+        dist = np.linalg.norm(cc - pos[i], axis=2)
+        ok = free & (dist <= radius_m + 1e-9)
+        if not ok.any():
+            continue
+        score = np.where(ok, np.minimum(clear, 0.4) - 0.05 * dist, -np.inf)
+        q = cc[np.unravel_index(int(np.argmax(score)), score.shape)]
+        links = grid.segment_clear(np.repeat(q[None], len(nb), 0), pos[nb], allow_unknown=True)
+        joined = np.unique(lab[nb[links]])
+        if len(joined) < 2:
+            continue
+        pos[i] = q
+        lab[np.isin(lab, joined)] = joined[0]
+        lab[i] = joined[0]
+        new_edges += [(min(i, j), max(i, j)) for j in nb[links]]
+    if new_edges:
+        e = np.concatenate([e, np.asarray(new_edges, dtype=e.dtype).reshape(-1, 2)])
+    return pos, e
 
 
 class GlobalRoadmap:
