@@ -191,3 +191,52 @@ def test_registry_and_baselines_produce_plans():
         PlannerConfig(beta=-1)
     with pytest.raises(ValueError):
         PlannerConfig(bogus=1)
+
+
+def _room_behind_door():
+    """A 20 x 12 m hall; a wall at x = 12 with one 1.2 m door (y 5.4-6.6) closes a room in the
+    east. Long-range scans from both sides leave no frontier inside the hall and room."""
+    lay = Layout(
+        footprint=dict(size_x_m=20.0, size_y_m=12.0),
+        outer_walls=dict(thickness_m=0.3),
+        walls=[dict(start_m=(12.0, 0.3), end_m=(12.0, 11.7), thickness_m=0.25, openings=[dict(center_m=5.7, width_m=1.2)])],
+    )
+    truth = occupancy_grid(lay, 0.05)
+    w = WorldBelief(WorldConfig(), np.array([6.0, 6.0]))
+    for p in [(3.0, 3.0, 0.0), (3.0, 9.0, 0.0), (8.0, 6.0, 0.0), (10.5, 6.0, 0.0), (13.5, 6.0, 0.0), (16.0, 3.0, 0.0), (16.0, 9.0, 0.0)]:
+        r, h, d = cast_scan(truth, np.array(p), n_rays=720)
+        w.integrate(np.array(p), r, h, d)
+    return w
+
+
+def test_exploitation_targets_the_unmeasured_room_behind_a_strong_door():
+    w = _room_behind_door()
+    gp = TinyGP()
+    # the west hall is measured all over (every 1.5 m), the values rising towards the door; the
+    # room is not
+    for x in np.arange(1.0, 11.01, 1.5):
+        for y in np.arange(1.0, 11.01, 1.5):
+            gp.add_measurement(np.array([x, y]), 0.2 + 0.09 * x - 0.05 * abs(y - 6.0), 0.0)
+    gp.add_measurement(np.array([11.0, 6.0]), 1.2, 0.0)
+    pose = np.array([10.5, 6.0, 0.0])
+    meas = np.array([p for p, _ in gp._pts.values()])
+    inc = float(np.max(gp.predict(meas).mean))
+    assert inc > 1.0  # strong signal at the door
+    ctx = _ctx(w, gp, pose, incumbent=inc)
+    ctx.measured_xy, ctx.best_xy = meas, meas[int(np.argmax(gp.predict(meas).mean))]
+    fr = w.roadmap.frontier_positions()
+    inside_fr = fr[(fr[:, 0] > 0.5) & (fr[:, 0] < 19.5) & (fr[:, 1] > 0.5) & (fr[:, 1] < 11.5)] if len(fr) else fr
+    assert len(inside_fr) == 0, inside_fr  # the room was seen: no frontier left in it
+    plan = plan_global(ctx, PlannerConfig())
+    assert plan is not None
+    # the first target lies in the room (east of the wall), away from every measurement
+    first = plan.targets_m[0]
+    assert first[0] > 12.3, plan.targets_m
+    assert np.min(np.linalg.norm(meas - first, axis=1)) >= 2.0
+    # the path to it goes through the door
+    wp = plan.waypoints_m
+    crossing = [a[1] + (b[1] - a[1]) * (12 - a[0]) / (b[0] - a[0]) for a, b in zip(wp[:-1], wp[1:], strict=True) if (a[0] - 12) * (b[0] - 12) < 0]
+    assert crossing and all(5.4 < y < 6.6 for y in crossing), wp
+    # below the exploitation threshold the unmeasured room is not a global target (frontiers only)
+    off = plan_global(ctx, PlannerConfig(exploit_threshold=10.0))
+    assert off is None or all(np.min(np.linalg.norm(fr - t, axis=1)) < 1e-6 for t in off.targets_m)
