@@ -94,9 +94,9 @@ def collect_runs(root: str | Path) -> pd.DataFrame:
     if not rows:
         raise ReportError(f"{root}: no run folders (no summary.json below it)")
     df = pd.DataFrame(rows)
-    for col, default in (("scenario", "?"), ("model", "?"), ("seed", -1), ("status", "?")):
-        if col not in df.columns:
-            df[col] = default
+    for col, default in (("scenario", "?"), ("model", "?"), ("planner", "?"), ("seed", -1), ("status", "?")):
+        # A missing key (or null: a worker that died before it knew) must not drop the run from a group.
+        df[col] = df[col].fillna(default) if col in df.columns else default
     return df
 
 
@@ -115,11 +115,13 @@ def _final_metrics(runs: pd.DataFrame) -> pd.DataFrame:
 
 
 def summary_table(runs: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
-    """Per (scenario, model): n, final max SNR and cumulative SNR (mean and CI half width),
-    fraction of runs that reached the source, mean real-time factor. Error runs are counted apart."""
+    """Per (scenario, model, planner): n, final max SNR and cumulative SNR (mean and CI half width),
+    fraction of runs that reached the source, time to source over the runs that reached it and over
+    all runs (a run that never reached, or fell, counts as its time budget), falls, mean real-time
+    factor. Error runs are counted apart."""
     df = _final_metrics(runs)
     rows = []
-    for (sc, model), g in df.groupby(["scenario", "model"], sort=True):
+    for (sc, model, planner), g in df.groupby(["scenario", "model", "planner"], sort=True):
         good = g[g["status"] != "error"]
         mx, mx_ci, n = mean_ci(good["final_max_snr_db"].tolist(), confidence)
         cs, cs_ci, _ = mean_ci(good["final_cum_snr_db"].tolist(), confidence)
@@ -127,10 +129,17 @@ def summary_table(runs: pd.DataFrame, confidence: float = 0.95) -> pd.DataFrame:
         rtf = good["real_time_factor"].astype(float).mean() if "real_time_factor" in good.columns and len(good) else math.nan
         tts = good["time_to_source_s"].dropna().astype(float).tolist() if "time_to_source_s" in good.columns else []
         tt, tt_ci, n_tt = mean_ci(tts, confidence)
+        tb, tb_ci = math.nan, math.nan
+        if "time_budget_s" in good.columns and len(good):
+            reached_t = good["time_to_source_s"] if "time_to_source_s" in good.columns else pd.Series(math.nan, index=good.index)
+            budget_counted = reached_t.astype(float).where(reached_t.notna(), good["time_budget_s"].astype(float))
+            tb, tb_ci, _ = mean_ci(budget_counted.tolist(), confidence)
+        falls = int(good["falls"].fillna(0).sum()) if "falls" in good.columns else 0
         rows.append({
-            "scenario": sc, "model": model, "n": n, "n_error": int((g["status"] == "error").sum()),
+            "scenario": sc, "model": model, "planner": planner, "n": n, "n_error": int((g["status"] == "error").sum()),
             "max_snr_db": mx, "max_snr_ci_db": mx_ci, "cum_snr_db": cs, "cum_snr_ci_db": cs_ci,
             "reached_fraction": reached, "time_to_source_s": tt, "time_to_source_ci_s": tt_ci, "n_reached": n_tt,
+            "time_to_source_budget_s": tb, "time_to_source_budget_ci_s": tb_ci, "falls": falls,
             "real_time_factor": rtf,
         })
     return pd.DataFrame(rows)
@@ -147,13 +156,17 @@ def _fmt(v: float, ci: float | None = None, digits: int = 1) -> str:
 def markdown_table(table: pd.DataFrame, confidence: float = 0.95) -> str:
     pct = f"{confidence * 100:g} %"
     head = (
-        f"| scenario | model | n | errors | max SNR [dB] (mean ± {pct} CI) | cumulative SNR [dB] (mean ± {pct} CI) "
-        "| reached | time to source [s] (runs that reached it) | real-time factor |\n|---|---|---|---|---|---|---|---|---|\n"
+        f"| scenario | model | planner | n | errors | max SNR [dB] (mean ± {pct} CI) | cumulative SNR [dB] (mean ± {pct} CI) "
+        "| reached | time to source [s] (runs that reached it) | time to source [s] (unreached = budget) | falls "
+        "| real-time factor |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     body = "".join(
-        f"| {r.scenario} | {MODEL_LABELS.get(r.model, r.model)} | {r.n} | {r.n_error} | {_fmt(r.max_snr_db, r.max_snr_ci_db)} "
+        f"| {r.scenario} | {MODEL_LABELS.get(r.model, r.model)} | {r.planner} | {r.n} | {r.n_error} "
+        f"| {_fmt(r.max_snr_db, r.max_snr_ci_db)} "
         f"| {_fmt(r.cum_snr_db, r.cum_snr_ci_db, 0)} | {_fmt(r.reached_fraction, None, 2)} "
-        f"| {_fmt(r.time_to_source_s, r.time_to_source_ci_s, 0)} | {_fmt(r.real_time_factor, None, 2)} |\n"
+        f"| {_fmt(r.time_to_source_s, r.time_to_source_ci_s, 0)} "
+        f"| {_fmt(r.time_to_source_budget_s, r.time_to_source_budget_ci_s, 0)} | {r.falls} "
+        f"| {_fmt(r.real_time_factor, None, 2)} |\n"
         for r in table.itertuples()
     )
     return head + body

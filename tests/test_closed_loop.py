@@ -81,7 +81,9 @@ def test_planar_closed_loop_finds_the_transmitter_in_the_open_room(tmp_path):
     from scenarios.loader import load_scenario
     from scenarios.runner import run_scenario
 
-    sc = load_scenario("scenarios/open_room.yaml", ["mission.time_budget_s=45", "mission.stop_at_source=true"])
+    # Zero latency: the outcome must not depend on how loaded the test machine is.
+    sc = load_scenario("scenarios/open_room.yaml", ["mission.time_budget_s=45", "mission.stop_at_source=true",
+                                                     "seeker.planner_params.latency=zero"])
     summary = run_scenario(sc, tmp_path / "run", quiet=True)
     assert summary["status"] == "reached", summary
     assert summary["time_to_source_s"] < 45.0

@@ -44,12 +44,13 @@ def _synthetic_sweep(tmp_path, finals: dict[tuple[str, str], list[float]]):
             _metrics(rng, 200, level).to_parquet(d / "metrics.parquet")
             (d / "config.yaml").write_text(cfg)
             (d / "summary.json").write_text(json.dumps({
-                "scenario": scenario, "model": model, "seed": seed, "status": "not reached", "reached": seed <= 1,
-                "time_to_source_s": [12.5, 30.0][seed] if seed <= 1 else None, "real_time_factor": 2.0,
+                "scenario": scenario, "model": model, "planner": "hierarchical", "seed": seed, "status": "not reached",
+                "reached": seed <= 1, "time_to_source_s": [12.5, 30.0][seed] if seed <= 1 else None,
+                "time_budget_s": 60.0, "falls": int(seed == 2), "real_time_factor": 2.0,
             }))
     bad = root / "runs" / "open_room__gp__s9"
     bad.mkdir()
-    (bad / "summary.json").write_text(json.dumps({"scenario": "open_room", "model": "gp", "seed": 9, "status": "error",
+    (bad / "summary.json").write_text(json.dumps({"scenario": "open_room", "model": "gp", "planner": "hierarchical", "seed": 9, "status": "error",
                                                   "error": "ValueError: boom"}))
     return root
 
@@ -121,9 +122,30 @@ def test_report_from_synthetic_sweep(tmp_path):
     assert fg["reached_fraction"] == pytest.approx(2 / 3)
     lo, hi = stats.t.interval(0.95, 1, loc=21.25, scale=stats.sem([12.5, 30.0]))
     assert fg["time_to_source_s"] == pytest.approx(21.25) and fg["time_to_source_ci_s"] == pytest.approx((hi - lo) / 2)
-    assert "| open_room | Factor graph | 3 | 0 |" in md
+    # a run that never reached counts as its budget: fg seeds reached at 12.5 s and 30 s, seed 2 never
+    lo, hi = stats.t.interval(0.95, 2, loc=np.mean([12.5, 30.0, 60.0]), scale=stats.sem([12.5, 30.0, 60.0]))
+    assert fg["time_to_source_budget_s"] == pytest.approx(np.mean([12.5, 30.0, 60.0]))
+    assert fg["time_to_source_budget_ci_s"] == pytest.approx((hi - lo) / 2)
+    assert fg["falls"] == 1 and fg["planner"] == "hierarchical"
+    assert "| open_room | Factor graph | hierarchical | 3 | 0 |" in md
     assert "open_room__gp__s9" in md and "boom" in md  # failed runs are listed
     assert "other_room" in res["map_errors"] or "map_other_room" in res["figures"]
+
+
+def test_report_separates_planners(tmp_path):
+    root = _synthetic_sweep(tmp_path, {("open_room", "fg"): [20.0, 21.0]})
+    other = root / "runs" / "open_room__fg__lawnmower__s0"
+    src = root / "runs" / "open_room__fg__s0"
+    other.mkdir()
+    (other / "config.yaml").write_text((src / "config.yaml").read_text())
+    (other / "metrics.parquet").write_bytes((src / "metrics.parquet").read_bytes())
+    summary = json.loads((src / "summary.json").read_text())
+    (other / "summary.json").write_text(json.dumps({**summary, "planner": "lawnmower", "reached": False, "time_to_source_s": None}))
+    table = make_report(root, maps=False)["table"]
+    lm = table[table["planner"] == "lawnmower"].iloc[0]
+    hi = table[table["planner"] == "hierarchical"].iloc[0]
+    assert lm["n"] == 1 and hi["n"] == 2
+    assert lm["time_to_source_budget_s"] == 60.0 and hi["time_to_source_budget_s"] == pytest.approx(21.25)
 
 
 def test_report_cli_and_empty_folder(tmp_path):
