@@ -4,6 +4,7 @@ path follower drives the real simulator's bases to waypoints."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from _standin import TinyGP, make_obs, step_kinematic
 
 from seeker.agent import Seeker, SeekerConfig
@@ -113,3 +114,36 @@ def test_robot_leaves_a_small_room_through_a_narrow_door():
             t_out = k * dt
             break
     assert t_out is not None and t_out < 45.0, pose
+
+
+def test_transmitter_in_a_sealed_room_ends_not_reached_with_full_metrics(tmp_path, monkeypatch):
+    """A transmitter that cannot be reached (a room with no door): the run explores, ends at the
+    budget with status "not reached" and a complete run folder, and never crashes."""
+    import json
+
+    import pandas as pd
+    import yaml
+
+    from scenarios.loader import load_scenario
+    from scenarios.runner import run_scenario
+
+    monkeypatch.setenv("RADIO_SEEKER_CACHE", str(tmp_path / "cache"))
+    raw = yaml.safe_load(open("scenarios/open_room.yaml"))
+    # Seal the east part of the room: a full-height wall from the south to the north outer wall.
+    raw["layout"]["walls"] = [{"start_m": [8.0, 0.2], "end_m": [8.0, 9.8], "thickness_m": 0.2}]
+    raw["radio"]["transmitter"]["position_m"] = [10.5, 5.0, 1.0]
+    raw["mission"] = {"time_budget_s": 40.0, "goal_radius_m": 2.0, "stop_at_source": True}
+    raw["seeker"]["planner_params"] = {"latency": "zero"}
+    path = tmp_path / "sealed.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    summary = run_scenario(load_scenario(path), tmp_path / "run", quiet=True)
+    assert summary["status"] == "not reached" and summary["time_to_source_s"] is None
+    assert summary["sim_time_s"] == pytest.approx(40.0, abs=0.1)
+    assert summary["min_distance_m"] > 2.0  # the wall at x = 8 keeps it 2.5 m minus its half length away
+    saved = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert saved["status"] == "not reached" and saved["n_measurements"] > 0
+    df = pd.read_parquet(tmp_path / "run" / "metrics.parquet")
+    assert df["time_s"].iloc[-1] == pytest.approx(40.0, abs=0.1)
+    assert df[["x_m", "y_m", "distance_m"]].notna().all().all()
+    # it explored: it did not stand still at the start
+    assert df["x_m"].max() - df["x_m"].min() > 2.0 or df["y_m"].max() - df["y_m"].min() > 2.0
