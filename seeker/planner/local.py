@@ -47,17 +47,25 @@ def start_node(ctx: PlanContext, roadmap: LocalRoadmap, adj: list[np.ndarray]) -
     return cand[0]
 
 
-def plan_local(ctx: PlanContext, cfg: PlannerConfig, name: str = "local") -> Plan | None:
-    """Best discounted-UCB lattice path of ``cfg.horizon_steps`` steps (beam search), or None when
-    the robot has no traversable neighbour. ``utility`` = sum_k F(t_k) EI_k along the path under
-    the same path-conditioned posteriors (the selection currency shared with the global policy)."""
+def lattice_start(ctx: PlanContext) -> tuple[LocalRoadmap, list[np.ndarray], int] | None:
+    """(local roadmap, adjacency, start node) for a lattice search, or None when there is no
+    roadmap or the robot has no traversable neighbour."""
     rm = ctx.local
     if rm is None:
         return None
     adj = adjacency(rm)
     s = start_node(ctx, rm, adj)
-    if s is None:
+    return None if s is None else (rm, adj, s)
+
+
+def plan_local(ctx: PlanContext, cfg: PlannerConfig, name: str = "local") -> Plan | None:
+    """Best discounted-UCB lattice path of ``cfg.horizon_steps`` steps (beam search), or None when
+    the robot has no traversable neighbour. ``utility`` = sum_k F(t_k) EI_k along the path under
+    the same path-conditioned posteriors (the selection currency shared with the global policy)."""
+    start = lattice_start(ctx)
+    if start is None:
         return None
+    rm, adj, s = start
     model = ctx.model
     pos = rm.positions_m
     base = model.predict_local()

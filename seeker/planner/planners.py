@@ -16,7 +16,7 @@ import numpy as np
 from seeker.planner.acquisition import ucb
 from seeker.planner.base import Plan, PlanContext, PlannerConfig
 from seeker.planner.global_policy import plan_global, plan_nearest_frontier, plan_to_point
-from seeker.planner.local import adjacency, plan_local, start_node
+from seeker.planner.local import lattice_start, plan_local
 
 
 def select_plan(candidates: list[Plan | None], active_policy: str | None, hysteresis: float) -> Plan | None:
@@ -101,13 +101,10 @@ class GreedyPlanner(Planner):
     name = "greedy"
 
     def plan(self, ctx: PlanContext) -> Plan | None:
-        rm = ctx.local
-        if rm is None:
+        start = lattice_start(ctx)
+        if start is None:
             return None
-        adj = adjacency(rm)
-        s = start_node(ctx, rm, adj)
-        if s is None:
-            return None
+        rm, adj, s = start
         p = ctx.model.predict_local()
         r = ucb(p.mean, p.var, self.config.beta)
         nb = adj[s]
