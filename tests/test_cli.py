@@ -168,7 +168,10 @@ def test_ctrl_c_leaves_an_interrupted_run_folder(tmp_path):
     # A budget far longer than the test waits, so the run is surely still going at the signal.
     proc = subprocess.Popen([exe, "run", "open_room", "--set", "mission.time_budget_s=3600",
                              "--set", "mission.stop_at_source=false", "--out", str(out), "--quiet"],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            # pytest-xdist workers ignore SIGINT and children inherit that (Python then
+                            # installs no KeyboardInterrupt handler): give the child a terminal's default.
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     tmp = out.with_name("sig.tmp")
     deadline = time.monotonic() + 120
     while not (tmp / "config.yaml").exists() and proc.poll() is None and time.monotonic() < deadline:
