@@ -226,21 +226,8 @@ class PathSolver:
         lam = 299_792_458.0 / scene.frequency_hz
         nu = clearance * np.sqrt(2.0 / lam * (1.0 / np.maximum(d1, 1e-6) + 1.0 / np.maximum(d2, 1e-6)))
         g = -free_space_path_loss_db(np.maximum(dlen, 1e-3), scene.frequency_hz) - _knife_edge_db(nu)
-        k = len(ray)
-        starts = np.concatenate([e, e])
-        ends = np.concatenate([np.broadcast_to(tx, e.shape), r])
         # The diffracting box itself is the edge, not an obstacle of its own legs.
-        loss, crossed = scene.penetration_loss_db(
-            starts, ends, self.polarization, self.penetration_cap_db, self.method, ignore_box=np.concatenate([box, box])
-        )
-        if penetration:
-            g -= np.minimum(loss[:k] + loss[k:], self.penetration_cap_db)
-        else:
-            g = np.where(crossed[:k] | crossed[k:], -np.inf, g)
-        power = np.bincount(ray, weights=10.0 ** (g / 10.0), minlength=n)
-        with np.errstate(divide="ignore"):
-            total = 10.0 * np.log10(power)
-        return np.maximum(total, NO_PATH_DB), k
+        return self._two_leg_sum_db(scene, g, e, tx, r, ray, n, penetration, ignore_box=box)
 
     def _roof_diffraction(self, scene: RadioScene, tx: np.ndarray, rx: np.ndarray, cr, penetration: bool) -> tuple[np.ndarray, int]:
         """Diffraction over the tops of boxes lower than the ceiling (cars, low walls) crossed by the
@@ -345,15 +332,22 @@ class PathSolver:
         refl_loss[diel] = fresnel_reflection_loss_db(scene.eta[box[diel]], cos_i[diel], self.polarization)
         g -= refl_loss
         # Both legs start on the reflecting face and run into its front half-space.
-        starts = np.concatenate([q, q])
-        ends = np.concatenate([np.broadcast_to(tx, q.shape), r])
-        loss, crossed = scene.penetration_loss_db(starts, ends, self.polarization, self.penetration_cap_db, self.method)
-        k = len(idx)
+        return self._two_leg_sum_db(scene, g, q, tx, r, idx, n, penetration)
+
+    def _two_leg_sum_db(self, scene: RadioScene, g, via, tx, rx, owner, n: int, penetration: bool,
+                        ignore_box=None) -> tuple[np.ndarray, int]:
+        """Charge each path ``via`` [k, 3] its penetration on both legs (to ``tx`` and to its receiver
+        ``rx`` [k, 3]), then sum path powers per receiver ``owner`` [k] incoherently: ([n] dB, k)."""
+        k = len(owner)
+        starts = np.concatenate([via, via])
+        ends = np.concatenate([np.broadcast_to(tx, via.shape), rx])
+        kw = {} if ignore_box is None else {"ignore_box": np.concatenate([ignore_box, ignore_box])}
+        loss, crossed = scene.penetration_loss_db(starts, ends, self.polarization, self.penetration_cap_db, self.method, **kw)
         if penetration:
-            g -= np.minimum(loss[:k] + loss[k:], self.penetration_cap_db)
+            g = g - np.minimum(loss[:k] + loss[k:], self.penetration_cap_db)
         else:
             g = np.where(crossed[:k] | crossed[k:], -np.inf, g)
-        power = np.bincount(idx, weights=10.0 ** (g / 10.0), minlength=n)
+        power = np.bincount(owner, weights=10.0 ** (g / 10.0), minlength=n)
         with np.errstate(divide="ignore"):
             total = 10.0 * np.log10(power)
         return np.maximum(total, NO_PATH_DB), k
