@@ -8,6 +8,8 @@ Mass: torso 32.5 kg, each leg 4.5 kg (50.5 kg in all).
 Contact bits (see sim/constants.py): robot geoms that collide have contype=2 conaffinity=1, so
 they touch arena geoms (contype=1 conaffinity=1) but never each other. Only the torso, the
 invisible bumper and the feet collide; the rest of the legs is visual.
+Geom groups: torso 0, leg visuals 1, feet 2, bumper 3 (hidden). The arena uses 0 and 3, so a
+lidar that casts at groups 0 and 3 only never sees the legs (the torso body is excluded by id).
 Names here are mirrored in sim/constants.py; Python code never spells them.
 -->
 <mujoco model="spot">
@@ -26,7 +28,7 @@ Names here are mirrored in sim/constants.py; Python code never spells them.
         <geom contype="2" conaffinity="1" group="0" condim="3" friction="0.6 0.005 0.0001"/>
       </default>
       <default class="foot">
-        <geom type="sphere" size="0.03" contype="2" conaffinity="1" group="0" condim="3"
+        <geom type="sphere" size="0.03" contype="2" conaffinity="1" group="2" condim="3"
               friction="0.9 0.005 0.0001" rgba="0.08 0.08 0.08 1" density="0"/>
       </default>
       <default class="foot_site">

@@ -24,7 +24,7 @@ from pydantic import (
 )
 
 from seeker.agent import SeekerConfig  # belief model, planner, parameters
-from sim.env import EnvConfig  # rates, sensors
+from sim.env import EnvConfig, check_whole_steps  # rates, sensors
 from sim.layout import Layout
 from sim.radio.config import RadioConfig  # transmitter, receiver, shadowing, fading
 from sim.robot import RobotConfig  # base, limits, gait
@@ -166,6 +166,11 @@ class Scenario(_Model):
         else:
             _check_start(layout, self.robot, start)
         _check_seeker(self.seeker)
+        dt = self.env.physics_timestep_s or self.robot.robot_config().default_timestep_s
+        try:
+            check_whole_steps(self.env.control_rate_hz, dt)
+        except ValueError as e:
+            raise ValueError(f"env.control_rate_hz: {e} (env.physics_timestep_s or the robot base's default)") from None
         tx = transmitter_position(self.radio)
         if tx is not None:
             x, y = float(tx[0]), float(tx[1])

@@ -17,21 +17,21 @@ import mujoco
 import numpy as np
 
 from sim.physics import SpotPhysics
-from sim.robot import RobotConfig, attach_robot, build_physics, flat_ground_spec, make_controller
+from sim.robot import LEGGED_TIMESTEP_S, RobotConfig, attach_robot, build_physics, flat_ground_spec, make_controller
 
 _TRACKING_CASES = {"forward": ([1.0, 0.0, 0.0], 0), "lateral": ([0.0, 0.4, 0.0], 1), "yaw": ([0.0, 0.0, 0.8], 2)}
 
 
-def _garage_scene(seed: int):
+def _garage_scene(seed: int, timestep_s: float = LEGGED_TIMESTEP_S):
     """(arena spec, start pose, description): a generated garage, or the flat floor if unavailable."""
     try:
         from sim.garage import arena_spec
         from sim.random_garage import find_free_pose, random_layout
     except ImportError:  # the garage module is optional for this benchmark
-        return flat_ground_spec(), (0.0, 0.0, 0.0), "flat floor"
+        return flat_ground_spec(timestep_s=timestep_s), (0.0, 0.0, 0.0), "flat floor"
     layout = random_layout(seed)
     pose = find_free_pose(layout, np.random.default_rng(seed), radius_m=2.5)
-    return arena_spec(layout), pose, f"random_layout({seed})"
+    return arena_spec(layout, timestep_s), pose, f"random_layout({seed})"
 
 
 def _make_lidar(physics: SpotPhysics):
@@ -51,9 +51,9 @@ def _compile(spec) -> SpotPhysics:
     return physics
 
 
-def _raw_physics_speed(spec_pose, n_steps: int) -> tuple[float, int]:
+def _raw_physics_speed(spec_pose, n_steps: int, config: RobotConfig | None = None) -> tuple[float, int]:
     spec, pose = spec_pose
-    physics = _compile(attach_robot(spec, RobotConfig(), pose))
+    physics = _compile(attach_robot(spec, config or RobotConfig(), pose))
     m, d = physics.model.ptr, physics.data.ptr
     mujoco.mj_step(m, d, 10)  # warm up
     t0 = time.perf_counter()
@@ -151,22 +151,31 @@ def run_sim_bench(
     spec, pose, scene = _garage_scene(scene_seed)
     steps_per_s, ngeom = _raw_physics_speed((spec, pose), raw_steps)
     flat_steps_per_s, _ = _raw_physics_speed((flat_ground_spec(), (0.0, 0.0, 0.0)), raw_steps)
-    dt = 0.002
     result = {
         "scene": scene,
         "scene_ngeom": ngeom,
-        "physics_steps_per_s": steps_per_s,
-        "physics_real_time_factor": steps_per_s * dt,
+        "physics_steps_per_s": steps_per_s,  # legged walker, the garage scene
+        "physics_real_time_factor": steps_per_s * LEGGED_TIMESTEP_S,
         "flat_physics_steps_per_s": flat_steps_per_s,
     }
     for base in ("legged", "planar"):
         config = RobotConfig(base=base)
-        spec, pose, _ = _garage_scene(scene_seed)  # attach consumes the spec: a fresh one per use
+        dt = config.default_timestep_s
+        # attach consumes the spec: a fresh one per use
+        raw, _ = _raw_physics_speed(_garage_scene(scene_seed, dt)[:2], raw_steps, config)
+        spec, pose, _ = _garage_scene(scene_seed, dt)
+        rtf = _closed_loop_rtf(config, spec, pose, rtf_duration_s)
         result[base] = {
-            "real_time_factor": _closed_loop_rtf(config, spec, pose, rtf_duration_s),
+            "real_time_factor": rtf,
+            "physics_timestep_s": dt,
+            "raw_physics_real_time_factor": raw * dt,
+            "closed_loop_over_raw": rtf / (raw * dt),
             "control_rate_hz": config.control_rate_hz,
             "tracking_error": _tracking(config, tracking_duration_s),
             **_falls(config, duration_s, seeds, hold_s),
         }
+        if dt != LEGGED_TIMESTEP_S:  # the same loop at the legged step, for comparison
+            spec, pose, _ = _garage_scene(scene_seed, LEGGED_TIMESTEP_S)
+            result[base]["real_time_factor_at_legged_timestep"] = _closed_loop_rtf(config, spec, pose, rtf_duration_s)
     result["wall_s"] = time.perf_counter() - t0
     return result

@@ -25,6 +25,8 @@ SHANK_BODIES = tuple(f"{leg}_shank" for leg in LEGS)  # body carrying the knee j
 FREE_JOINT = "root"
 PLANAR_JOINTS = ("root_x", "root_y", "root_yaw")
 PLANAR_ACTUATORS = ("vel_x", "vel_y", "vel_yaw")
+# The planar base has no leg joints (the legs are welded at home); their angles [12] live here.
+PLANAR_LEG_ANGLES_NUMERIC = "planar_leg_angles"
 
 # --- Contact bits ---------------------------------------------------------------------------
 # MuJoCo collides geoms a, b when (contype_a & conaffinity_b) or (contype_b & conaffinity_a).

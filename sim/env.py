@@ -24,7 +24,7 @@ from dm_env import specs
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from sim import constants as C
-from sim.garage import PHYSICS_TIMESTEP_S, World, build_world
+from sim.garage import World, build_world
 from sim.layout import Layout
 from sim.sensors import Lidar, LidarConfig, PoseSensor, PoseSensorConfig, SnrSensor
 
@@ -46,7 +46,10 @@ class EnvConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     control_rate_hz: float = Field(20.0, gt=0, description="env.step rate: the seeker's control rate [Hz]")
-    physics_timestep_s: float = Field(PHYSICS_TIMESTEP_S, gt=0, le=0.01, description="MuJoCo time step [s]")
+    physics_timestep_s: float | None = Field(
+        None, gt=0, le=0.01,
+        description="MuJoCo time step [s]; None: the base's default (legged 0.002 s, planar robot.planar.timestep_s)",
+    )
     time_limit_s: float = Field(600.0, gt=0, description="episode length; the episode ends with status time_limit [s]")
     lidar: LidarConfig = Field(default_factory=LidarConfig, description="lidar model")
     pose_sensor: PoseSensorConfig = Field(default_factory=PoseSensorConfig, description="pose sensor noise/drift")
@@ -69,13 +72,18 @@ class EnvConfig(BaseModel):
                 raise ValueError(
                     f"command_min[{i}]={lo} / command_max[{i}]={hi}: need finite lo <= 0 <= hi, lo < hi"
                 )
-        steps = 1.0 / (self.control_rate_hz * self.physics_timestep_s)
-        if abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
-            raise ValueError(
-                f"control_rate_hz={self.control_rate_hz} is not a whole number of physics steps of "
-                f"{self.physics_timestep_s} s"
-            )
+        if self.physics_timestep_s is not None:
+            check_whole_steps(self.control_rate_hz, self.physics_timestep_s)
         return self
+
+
+def check_whole_steps(control_rate_hz: float, timestep_s: float) -> None:
+    """Raise ValueError unless one control period at ``control_rate_hz`` is a whole number of physics steps."""
+    steps = 1.0 / (control_rate_hz * timestep_s)
+    if abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
+        raise ValueError(
+            f"control_rate_hz={control_rate_hz} is not a whole number of physics steps of {timestep_s} s"
+        )
 
 
 class SourceSeekingTask:
@@ -180,10 +188,11 @@ class GarageEnv(dm_env.Environment):
         self.task = SourceSeekingTask(world, self.config, transmitter_m)
         m = self._physics.model.ptr
         dt = float(m.opt.timestep)
-        if abs(dt - self.config.physics_timestep_s) > 1e-12:
+        if self.config.physics_timestep_s is not None and abs(dt - self.config.physics_timestep_s) > 1e-12:
             raise ValueError(
                 f"physics_timestep_s={self.config.physics_timestep_s} differs from the model's timestep {dt}"
             )
+        check_whole_steps(self.config.control_rate_hz, dt)
         self._dt = dt
         self._steps_per_control = int(round(1.0 / (self.config.control_rate_hz * dt)))
         period = float(getattr(self._controller, "control_period_s", dt))

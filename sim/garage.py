@@ -28,7 +28,7 @@ from sim import constants as C
 from sim.layout import Layout, Solid
 from sim.materials import get_material
 
-PHYSICS_TIMESTEP_S = 0.002  # default physics step [s]
+PHYSICS_TIMESTEP_S = 0.002  # default step of a bare arena [s]; worlds use the base's default (RobotConfig)
 ARENA_GEOM_GROUP = 0  # visible solids
 HIDDEN_GEOM_GROUP = 3  # ceiling and floor slab: not drawn by default visual options
 ARENA_CONTYPE = getattr(C, "ARENA_CONTYPE", 1)  # robot geoms: contype 2, conaffinity 1 (models/spot.xml)
@@ -182,12 +182,13 @@ def build_world(
     layout: Layout,
     robot_config: Any = None,
     start_pose=(2.0, 2.0, 0.0),
-    timestep_s: float = PHYSICS_TIMESTEP_S,
+    timestep_s: float | None = None,
     clearance_radius_m: float | None = None,
 ) -> World:
     """Compile the garage with the robot attached at ``start_pose``.
 
-    ``robot_config`` defaults to ``sim.robot.RobotConfig()``. Raises ``StartPoseError`` when the
+    ``robot_config`` defaults to ``sim.robot.RobotConfig()``; ``timestep_s`` [s] to its
+    ``default_timestep_s`` (legged 0.002 s, planar 0.005 s). Raises ``StartPoseError`` when the
     pose is outside the footprint or a disc of the robot's clearance radius there is not free.
     """
     from sim import robot as robot_mod
@@ -197,6 +198,8 @@ def build_world(
         robot_config = robot_mod.RobotConfig()
     radius = robot_radius_m(robot_config) if clearance_radius_m is None else float(clearance_radius_m)
     pose = check_start_pose(layout, start_pose, radius)
+    if timestep_s is None:
+        timestep_s = robot_config.default_timestep_s
     spec = robot_mod.attach_robot(arena_spec(layout, timestep_s), robot_config, pose)
     with warnings.catch_warnings():
         # attach_robot attaches with an empty prefix on purpose (names match sim.constants).

@@ -64,10 +64,18 @@ class SpotPhysics(Physics):
             self._planar_qadr = np.array([m.jnt_qposadr[j] for j in pj])
             self._planar_vadr = np.array([m.jnt_dofadr[j] for j in pj])
             self._planar_act = np.array([_need(m, A, n) for n in C.PLANAR_ACTUATORS])
-        joints = [_need(m, J, n) for n in C.JOINTS]
-        self._joint_qadr = np.array([m.jnt_qposadr[j] for j in joints])  # [12]
-        self._joint_vadr = np.array([m.jnt_dofadr[j] for j in joints])  # [12]
-        self._leg_act = np.array([_need(m, A, n) for n in C.ACTUATORS])  # [12]
+        if self._mode == "legged":
+            joints = [_need(m, J, n) for n in C.JOINTS]
+            self._joint_qadr = np.array([m.jnt_qposadr[j] for j in joints])  # [12]
+            self._joint_vadr = np.array([m.jnt_dofadr[j] for j in joints])  # [12]
+            self._leg_act = np.array([_need(m, A, n) for n in C.ACTUATORS])  # [12]
+        else:  # planar: the legs are welded at home (sim.robot.robot_spec)
+            k = _need(m, mujoco.mjtObj.mjOBJ_NUMERIC, C.PLANAR_LEG_ANGLES_NUMERIC)
+            a, n = int(m.numeric_adr[k]), int(m.numeric_size[k])
+            if n != len(C.JOINTS):
+                raise ValueError(f"numeric {C.PLANAR_LEG_ANGLES_NUMERIC!r} has {n} values, need {len(C.JOINTS)}")
+            self._welded_angles = np.array(m.numeric_data[a:a + n], dtype=float)  # [12]
+            self._leg_act = np.zeros(0, dtype=int)
         self._foot_site = np.array([_need(m, S, n) for n in C.FOOT_SITES])  # [4]
         self._foot_geom = np.array([_need(m, G, n) for n in C.FOOT_GEOMS])  # [4]
         self._imu = _need(m, S, C.IMU_SITE)
@@ -93,7 +101,7 @@ class SpotPhysics(Physics):
 
     @property
     def leg_actuator_ids(self) -> np.ndarray:
-        """Actuator ids of the 12 leg position actuators [12], order ``constants.ACTUATORS``."""
+        """Actuator ids of the 12 leg position actuators [12], order ``constants.ACTUATORS``; [0] in planar mode."""
         return self._leg_act.copy()
 
     @property
@@ -192,11 +200,15 @@ class SpotPhysics(Physics):
 
     # --- legs ------------------------------------------------------------------------------------
     def joint_angles(self) -> np.ndarray:
-        """Leg joint angles [12] rad, order ``constants.JOINTS``."""
+        """Leg joint angles [12] rad, order ``constants.JOINTS`` (planar: the welded home angles)."""
+        if self._mode == "planar":
+            return self._welded_angles.copy()
         return self._d.qpos[self._joint_qadr].copy()
 
     def joint_velocities(self) -> np.ndarray:
-        """Leg joint velocities [12] rad/s, order ``constants.JOINTS``."""
+        """Leg joint velocities [12] rad/s, order ``constants.JOINTS`` (planar: zeros)."""
+        if self._mode == "planar":
+            return np.zeros(len(C.JOINTS))
         return self._d.qvel[self._joint_vadr].copy()
 
     def foot_positions(self) -> np.ndarray:

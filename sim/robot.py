@@ -28,6 +28,7 @@ from sim.gait import GaitConfig, LegGeometry, TrotGait
 from sim.physics import SpotPhysics
 
 SPOT_MAX_SPEED_M_S = 1.6  # Boston Dynamics spec sheet
+LEGGED_TIMESTEP_S = 0.002  # physics step the trot's foot contacts are stable at [s]
 
 
 class _Frozen(BaseModel):
@@ -67,6 +68,9 @@ class PlanarConfig(_Frozen):
     yaw_torque_n_m: float = Field(300.0, gt=0.0, description="torque limit of the yaw actuator [N m]")
     linear_accel_m_s2: float = Field(1.5, gt=0.0, description="command ramp for vx and vy [m/s^2]")
     yaw_accel_rad_s2: float = Field(3.0, gt=0.0, description="command ramp for the yaw rate [rad/s^2]")
+    # Without leg contacts the stiff part is the implicit velocity actuator and the box contacts
+    # (solref time constant 0.02 s), stable up to 0.01 s; 0.005 s keeps wall contacts crisp.
+    timestep_s: float = Field(0.005, gt=0.0, le=0.01, description="default physics step of the planar base [s]")
 
 
 class RobotConfig(_Frozen):
@@ -96,6 +100,11 @@ class RobotConfig(_Frozen):
     def control_period_s(self) -> float:
         return 1.0 / self.control_rate_hz
 
+    @property
+    def default_timestep_s(self) -> float:
+        """Physics step for this base when the environment does not set one [s]."""
+        return LEGGED_TIMESTEP_S if self.base == "legged" else self.planar.timestep_s
+
 
 # --- model construction ----------------------------------------------------------------------------
 
@@ -109,8 +118,9 @@ def robot_spec(config: RobotConfig | None = None, start_pose_xy_yaw=(0.0, 0.0, 0
 
     Legged: free joint ``constants.FREE_JOINT``. Planar: slide x, slide y, hinge yaw joints
     (``constants.PLANAR_JOINTS``) with velocity actuators (``constants.PLANAR_ACTUATORS``), the
-    torso at standing height, the legs held at home and the feet not colliding (the torso and the
-    bumper still do). Raises ValueError for a non-finite pose.
+    torso at standing height, the legs welded at their home angles (no leg joints or actuators;
+    the angles are kept in the numeric ``constants.PLANAR_LEG_ANGLES_NUMERIC``) and the feet not
+    colliding (the torso and the bumper still do). Raises ValueError for a non-finite pose.
     """
     config = config or RobotConfig()
     x, y, yaw = _check_pose(start_pose_xy_yaw)
@@ -127,12 +137,13 @@ def robot_spec(config: RobotConfig | None = None, start_pose_xy_yaw=(0.0, 0.0, 0
         key.qpos = [x, y, h, *_yaw_quat(yaw), *legs_q]
         key.ctrl = legs_ctrl
         return spec
+    leg_angles = _bake_home_legs(spec)
     spec.delete(spec.joint(C.FREE_JOINT))
     body.pos = [0.0, 0.0, config.gait.standing_height_m]
     body.quat = [1.0, 0.0, 0.0, 0.0]
     axes = ([1, 0, 0], [0, 1, 0], [0, 0, 1])
     types = (mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_HINGE)
-    # The torso has no other joint, so these come first in qpos (x, y, yaw, then the legs).
+    # The torso has no other joint, so these are the whole of qpos (x, y, yaw).
     for name, ax, jt in zip(C.PLANAR_JOINTS, axes, types, strict=True):
         body.add_joint(name=name, type=jt, axis=ax)
     pc = config.planar
@@ -145,9 +156,38 @@ def robot_spec(config: RobotConfig | None = None, start_pose_xy_yaw=(0.0, 0.0, 0
     for g in C.FOOT_GEOMS:
         spec.geom(g).contype = 0
         spec.geom(g).conaffinity = 0
-    key.qpos = [x, y, yaw, *legs_q]
-    key.ctrl = [*legs_ctrl, 0.0, 0.0, 0.0]
+    spec.add_numeric(name=C.PLANAR_LEG_ANGLES_NUMERIC, data=leg_angles, size=len(leg_angles))
+    key.qpos = [x, y, yaw]
+    key.ctrl = [0.0, 0.0, 0.0]
     return spec
+
+
+def _bake_home_legs(spec: mujoco.MjSpec) -> list[float]:
+    """Weld the legs of ``spec`` (the walker as loaded) at their ``home`` angles: each leg body
+    gets its home pose relative to its parent, the 12 leg joints and actuators are deleted.
+
+    The planar base carries the body, so leg dofs only cost simulation time. Returns the home
+    angles [12] in ``constants.JOINTS`` order.
+    """
+    m = mujoco.MjModel.from_xml_path(str(SPOT_XML))  # compiling ``spec`` itself would spoil its attach
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, C.HOME_KEYFRAME))
+    mujoco.mj_kinematics(m, d)
+    angles = [float(d.qpos[m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)]]) for j in C.JOINTS]
+    for name in (*C.HIP_BODIES, *C.THIGH_BODIES, *C.SHANK_BODIES):
+        b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)
+        p = int(m.body_parentid[b])
+        rot_p = d.xmat[p].reshape(3, 3)
+        q_inv, q_rel = np.empty(4), np.empty(4)
+        mujoco.mju_negQuat(q_inv, d.xquat[p])
+        mujoco.mju_mulQuat(q_rel, q_inv, d.xquat[b])
+        spec.body(name).pos = (rot_p.T @ (d.xpos[b] - d.xpos[p])).tolist()
+        spec.body(name).quat = q_rel.tolist()
+    for j in C.JOINTS:
+        spec.delete(spec.joint(j))
+    for a in C.ACTUATORS:
+        spec.delete(spec.actuator(a))
+    return angles
 
 
 def _check_pose(pose) -> tuple[float, float, float]:
@@ -167,12 +207,13 @@ def attach_robot(arena_spec: mujoco.MjSpec, config: RobotConfig | None, start_po
     """
     config = config or RobotConfig()
     robot = robot_spec(config, start_pose_xy_yaw)
+    robot.option.timestep = arena_spec.option.timestep  # the arena's step wins; say so without a warning
     frame = arena_spec.worldbody.add_frame()
     arena_spec.attach(robot, frame=frame, prefix="")
     return arena_spec
 
 
-def flat_ground_spec(size_m: float = 50.0, timestep_s: float = 0.002) -> mujoco.MjSpec:
+def flat_ground_spec(size_m: float = 50.0, timestep_s: float = LEGGED_TIMESTEP_S) -> mujoco.MjSpec:
     """A floor-only arena (plane ``constants.FLOOR_GEOM`` at z = 0, friction 1), for tests and benchmarks."""
     spec = mujoco.MjSpec()
     spec.option.timestep = timestep_s
@@ -186,9 +227,12 @@ def flat_ground_spec(size_m: float = 50.0, timestep_s: float = 0.002) -> mujoco.
 
 def build_physics(arena_spec: mujoco.MjSpec | None, config: RobotConfig | None = None,
                   start_pose_xy_yaw=(0.0, 0.0, 0.0)) -> SpotPhysics:
-    """Compile ``arena_spec`` (default: ``flat_ground_spec()``) with the walker and reset it to home."""
+    """Compile ``arena_spec`` (default: ``flat_ground_spec`` at ``config.default_timestep_s``) with the
+    walker and reset it to home."""
     config = config or RobotConfig()
-    spec = attach_robot(arena_spec if arena_spec is not None else flat_ground_spec(), config, start_pose_xy_yaw)
+    if arena_spec is None:
+        arena_spec = flat_ground_spec(timestep_s=config.default_timestep_s)
+    spec = attach_robot(arena_spec, config, start_pose_xy_yaw)
     with warnings.catch_warnings():  # the robot is attached without a name prefix on purpose
         warnings.filterwarnings("ignore", message=".*empty prefix.*")
         physics = SpotPhysics.from_model(spec.compile())
@@ -267,7 +311,7 @@ class LeggedController:
 
 
 class PlanarController:
-    """World-frame velocity actuators from the ramped body-frame command; legs held at home."""
+    """World-frame velocity actuators from the ramped body-frame command (the legs are welded)."""
 
     def __init__(self, config: RobotConfig):
         if config.base != "planar":
@@ -276,17 +320,13 @@ class PlanarController:
         self.control_period_s = config.control_period_s
         self.clipped_count = 0
         self._cmd = np.zeros(3)
-        self._home = None
         self._act = None
 
     def reset(self, physics: SpotPhysics) -> None:
         if physics.base_mode != "planar":
             raise ValueError("PlanarController.reset: physics is in legged mode")
         self._act = physics.planar_actuator_ids
-        self._leg_act = physics.leg_actuator_ids
         m = physics.model.ptr
-        key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, C.HOME_KEYFRAME)
-        self._home = m.key_ctrl[key, self._leg_act].copy() if key >= 0 else physics.joint_angles()
         self._cmd[:] = 0.0
         self.clipped_count = 0
         # Heading lead: the world-frame velocity is held for a control period and the actuator
@@ -308,7 +348,6 @@ class PlanarController:
         c, s = math.cos(yaw), math.sin(yaw)
         ctrl = physics.data.ptr.ctrl
         ctrl[self._act] = (c * vx - s * vy, s * vx + c * vy, wz)
-        ctrl[self._leg_act] = self._home
         return cmd
 
 

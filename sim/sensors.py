@@ -38,6 +38,10 @@ class LidarConfig(_Config):
     noise_std_m: float = Field(0.01, ge=0, description="Gaussian range noise on every return [m]")
     dropout_probability: float = Field(0.0, ge=0, le=1, description="probability that a ray gives no return")
     rate_hz: float = Field(10.0, gt=0, description="scan rate [Hz]")
+    geom_groups: tuple[int, ...] | None = Field(
+        (0, 3),
+        description="MuJoCo geom groups the rays test (None: all); the arena is in 0 and 3, the robot's legs in 1 and 2",
+    )
     stabilized: bool = Field(
         True,
         description="cast in the yaw-only (gravity-levelled) frame of the site instead of its full orientation",
@@ -49,6 +53,17 @@ class LidarConfig(_Config):
         for a in v:
             if not (math.isfinite(a) and -90.0 < a < 90.0):
                 raise ValueError(f"vertical angle {a!r} deg must lie in (-90, 90)")
+        return v
+
+    @field_validator("geom_groups")
+    @classmethod
+    def _check_groups(cls, v):
+        if v is not None:
+            if not v:
+                raise ValueError("geom_groups: give at least one group, or null for all")
+            for g in v:
+                if not 0 <= g < mujoco.mjNGROUP:
+                    raise ValueError(f"geom group {g!r} must lie in [0, {mujoco.mjNGROUP - 1}]")
         return v
 
     @field_validator("horizontal_resolution_deg")
@@ -133,6 +148,11 @@ class Lidar:
         n = len(self.directions)
         self._geomid = np.zeros(n, dtype=np.int32)
         self._dist = np.zeros(n, dtype=np.float64)
+        if config.geom_groups is None:
+            self._geomgroup = None
+        else:
+            self._geomgroup = np.zeros(mujoco.mjNGROUP, dtype=np.uint8)
+            self._geomgroup[list(config.geom_groups)] = 1
         self.scans = 0
 
     @property
@@ -155,7 +175,7 @@ class Lidar:
         world_dirs = np.ascontiguousarray(self.directions @ rot.T)  # [n, 3]
         n = self.n_rays
         mujoco.mj_multiRay(
-            self._model, data, origin, world_dirs.reshape(-1), None, True, self._root,
+            self._model, data, origin, world_dirs.reshape(-1), self._geomgroup, True, self._root,
             self._geomid, self._dist, None, n, self.config.max_range_m,
         )
         out = np.where(self._geomid >= 0, self._dist, np.inf)  # [n]
@@ -171,7 +191,7 @@ class Lidar:
                 step = dist + 1e-4
                 travelled += step
                 pnt = pnt + world_dirs[i] * step
-                dist = mujoco.mj_ray(self._model, data, pnt, world_dirs[i], None, 1, self._root, gid)
+                dist = mujoco.mj_ray(self._model, data, pnt, world_dirs[i], self._geomgroup, 1, self._root, gid)
                 g = int(gid[0])
             out[i] = travelled + dist if g >= 0 and not self._own_geom[g] else np.inf
         return out

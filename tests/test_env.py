@@ -214,7 +214,9 @@ def test_no_collisions_in_free_motion():
 
 def test_bad_configs_and_start_pose():
     with pytest.raises(ValidationError, match="control_rate_hz"):
-        EnvConfig(control_rate_hz=30.0)
+        EnvConfig(control_rate_hz=30.0, physics_timestep_s=0.002)
+    with pytest.raises(ValueError, match="control_rate_hz=30.0 is not a whole number of physics steps of 0.005"):
+        make_env(ROOM, PLANAR, EnvConfig(control_rate_hz=30.0), start_pose=(4.0, 4.0, 0.0))  # planar default step
     with pytest.raises(ValidationError, match="command_min"):
         EnvConfig(command_min=(0.1, -0.1, -0.1), command_max=(0.5, 0.1, 0.1))
     with pytest.raises(StartPoseError, match="start_pose"):

@@ -88,7 +88,7 @@ def test_base_velocity_matches_finite_differences():
     ctl.reset(ph)
     for _ in range(60):
         ctl.apply(ph, [0.6, 0.2, 0.4])
-        ph.step(10)
+        ph.step(_n_sub(ph, ctl))
     dt = ph.model.opt.timestep
     p0, yaw0 = ph.base_position(), ph.base_yaw()
     v = ph.base_velocity()
@@ -108,7 +108,7 @@ def test_gait_state_agrees_with_the_single_getters(base):
     ctl.reset(ph)
     for _ in range(40):
         ctl.apply(ph, [0.5, -0.2, 0.6])
-        ph.step(10)
+        ph.step(_n_sub(ph, ctl))
     v, rp, up = ph.gait_state()
     np.testing.assert_allclose(v, ph.base_velocity(), atol=1e-12)
     np.testing.assert_allclose(rp, ph.roll_pitch(), atol=1e-12)
@@ -186,21 +186,27 @@ def test_planar_tracks_commands(cmd, axis):
     poses = []
     for _ in range(150):
         ctl.apply(ph, cmd)
-        ph.step(10)
+        ph.step(_n_sub(ph, ctl))
         poses.append(ph.base_pose())
     poses = np.array(poses)
     v = ph.base_velocity()
     assert v[axis] == pytest.approx(cmd[axis], rel=0.05)
     # legs hold the home pose, the body keeps its height
-    np.testing.assert_allclose(ph.joint_angles(), ph.model.key_qpos[0, 3:], atol=0.05)
+    legged_home = build_physics(None, RobotConfig()).model.key_qpos[0, 7:]
+    np.testing.assert_allclose(ph.joint_angles(), legged_home, atol=1e-12)
     assert ph.torso_height() == pytest.approx(0.48, abs=1e-9)
     if axis == 2:  # heading integrates the yaw rate
         dyaw = np.unwrap(poses[:, 2])
         assert (dyaw[-1] - dyaw[-51]) / 1.0 == pytest.approx(0.8, rel=0.05)
 
 
-def _walled_arena(wall_x_m: float):
-    spec = flat_ground_spec()
+def _n_sub(ph, ctl) -> int:
+    """Physics steps per controller period (the bases run at different physics steps)."""
+    return int(round(ctl.control_period_s / ph.model.opt.timestep))
+
+
+def _walled_arena(wall_x_m: float, timestep_s: float):
+    spec = flat_ground_spec(timestep_s=timestep_s)
     g = spec.worldbody.add_geom(name="garage/wall", type=mujoco.mjtGeom.mjGEOM_BOX,
                                 size=[0.1, 3.0, 1.0], pos=[wall_x_m + 0.1, 0.0, 1.0])
     g.contype, g.conaffinity = C.ARENA_CONTYPE, C.ARENA_CONAFFINITY
@@ -212,13 +218,13 @@ def test_wall_stops_the_robot(base):
     """Walking at 1 m/s into a 0.2 m box wall: the torso front stays at the wall face (no tunnelling)."""
     wall_x = 1.5
     cfg = RobotConfig(base=base)
-    ph = build_physics(_walled_arena(wall_x), cfg)
+    ph = build_physics(_walled_arena(wall_x, cfg.default_timestep_s), cfg)
     ctl = make_controller(cfg)
     ctl.reset(ph)
     xs, touching = [], set()
     for _ in range(250):  # 5 s: 1.5 m would be crossed after ~2 s
         ctl.apply(ph, [1.0, 0.0, 0.0])
-        ph.step(10)
+        ph.step(_n_sub(ph, ctl))
         xs.append(ph.base_position()[0])
         touching |= {ph.model.geom(c.geom[i]).name for c in ph.data.contact[: ph.data.ncon] for i in (0, 1)}
     bumper_half_x = ph.model.geom(C.BUMPER_GEOM).size[0]
@@ -237,3 +243,21 @@ def test_attach_robot_to_arena_keeps_names_and_pose():
     assert ph.model.geom(C.FLOOR_GEOM).id >= 0
     ph2 = SpotPhysics.from_xml_string(robot_spec(RobotConfig(base="planar")).to_xml())
     assert ph2.base_mode == "planar"
+
+
+def test_planar_legs_are_welded_at_the_legged_home_pose():
+    """The planar walker has no leg dofs, and its feet, sites and geoms sit where the legged
+    walker's are at its home keyframe (same start pose)."""
+    pose = (0.7, -1.2, 2.1)
+    legged = build_physics(None, RobotConfig(), pose)
+    planar = build_physics(None, RobotConfig(base="planar"), pose)
+    assert planar.model.nv == 3 and planar.model.nu == 3 and planar.leg_actuator_ids.size == 0
+    rel = [ph.foot_positions() - ph.base_position() for ph in (legged, planar)]
+    # the legged torso rests a little below the nominal standing height (stance settles in the keyframe)
+    np.testing.assert_allclose(rel[1][:, :2], rel[0][:, :2], atol=1e-9)
+    np.testing.assert_allclose(planar.foot_positions()[:, 2], legged.foot_positions()[:, 2], atol=2e-3)
+    np.testing.assert_allclose(planar.joint_angles(), legged.joint_angles(), atol=1e-12)
+    assert np.all(planar.joint_velocities() == 0.0)
+    for name in C.SHANK_BODIES:
+        b = mujoco.mj_name2id(legged.model.ptr, mujoco.mjtObj.mjOBJ_BODY, name)
+        np.testing.assert_allclose(planar.data.ptr.xquat[b], legged.data.ptr.xquat[b], atol=1e-9)

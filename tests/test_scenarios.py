@@ -182,6 +182,7 @@ def test_apply_overrides_leaves_the_input_unchanged():
         ("seeker.planner=astar", "seeker.planner", "astar"),
         ("seeker.model_params.k_globl=3", "seeker.model_params", "k_globl = 3"),
         ("robot.start.y_m=2.8", "robot.start", "(6.0, 2.8)"),
+        ("env.control_rate_hz=30", "env.control_rate_hz", "30.0"),  # 16.7 legged physics steps
     ],
 )
 def test_bad_override_names_field_and_value(override, field, value):

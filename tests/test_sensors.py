@@ -89,11 +89,13 @@ def test_max_range_gives_no_return(room_world):
     np.testing.assert_allclose(ranges[hit], expected[hit], atol=1e-9)
 
 
-def test_own_body_is_excluded(room_world):
+@pytest.mark.parametrize("groups", [(0, 3), None])  # group filter, or the re-cast past own geoms
+def test_own_body_is_excluded(room_world, groups):
     """A steep ring looks down past the torso and legs: with exclusion every ray reaches the floor
     at h / sin(60 deg); without it, some rays stop on the robot."""
     m, d, pos, _ = _site(room_world)
-    cfg = LidarConfig(vertical_angles_deg=(-60.0,), noise_std_m=0.0, horizontal_resolution_deg=2.0)
+    cfg = LidarConfig(vertical_angles_deg=(-60.0,), noise_std_m=0.0, horizontal_resolution_deg=2.0,
+                      geom_groups=groups)
     expected = pos[2] / math.sin(math.radians(60.0))
     ranges, hit = Lidar(cfg, m, np.random.default_rng(0)).scan(d)
     assert hit.all()
@@ -128,6 +130,8 @@ def test_dropout_zero_and_one(room_world):
     (dict(max_range_m=-1.0), "max_range_m"),
     (dict(rate_hz=0.0), "rate_hz"),
     (dict(unknown=1), "unknown"),
+    (dict(geom_groups=(0, 6)), "geom group 6"),
+    (dict(geom_groups=()), "at least one group"),
 ])
 def test_lidar_config_validation(kwargs, needle):
     with pytest.raises(ValidationError) as err:
