@@ -17,7 +17,14 @@ import mujoco
 import numpy as np
 
 from sim.physics import SpotPhysics
-from sim.robot import LEGGED_TIMESTEP_S, RobotConfig, attach_robot, build_physics, flat_ground_spec, make_controller
+from sim.robot import (
+    LEGGED_TIMESTEP_S,
+    RobotConfig,
+    attach_robot,
+    build_physics,
+    flat_ground_spec,
+    make_controller,
+)
 
 _TRACKING_CASES = {"forward": ([1.0, 0.0, 0.0], 0), "lateral": ([0.0, 0.4, 0.0], 1), "yaw": ([0.0, 0.0, 0.8], 2)}
 
