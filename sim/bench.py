@@ -78,12 +78,14 @@ def _closed_loop_rtf(config: RobotConfig, spec, pose, duration_s: float) -> floa
     lidar_every = max(1, int(round(config.control_rate_hz / lidar_hz))) if lidar is not None else 0
     cmd = np.array([0.5, 0.0, 0.4])  # a ~1.25 m circle, inside the free disc around the start
     n = int(round(duration_s / ctl.control_period_s))
+    m, d = physics.model.ptr, physics.data.ptr
     t0 = time.perf_counter()
-    for k in range(n):
+    for k in range(n):  # stepped as sim.env.GarageEnv steps it: raw mj_step, kinematics before a scan
         ctl.apply(physics, cmd)
-        physics.step(n_sub)
+        mujoco.mj_step(m, d, n_sub)
         if lidar_every and k % lidar_every == 0:
-            lidar.scan(physics.data.ptr)
+            mujoco.mj_kinematics(m, d)
+            lidar.scan(d)
     return physics.data.time / (time.perf_counter() - t0)
 
 

@@ -150,19 +150,15 @@ def leg_ik(geom: LegGeometry, foot_m: np.ndarray) -> tuple[np.ndarray, np.ndarra
     Knee-backward branch. Unreachable targets are clamped to the workspace boundary (the
     second return value [4] bool flags them) rather than producing NaN.
     """
-    q = np.empty((4, 3))
-    clamped = np.zeros(4, dtype=bool)
-    for leg in range(4):
-        q[leg, 0], q[leg, 1], q[leg, 2], clamped[leg] = _ik_leg(geom, leg, foot_m[leg])
-    return q, clamped
-
-
-def _ik_leg(geom: LegGeometry, leg: int, foot) -> tuple[float, float, float, bool]:
-    # Scalar math: for 4 legs, numpy's per-call overhead costs more than the arithmetic.
     l1, l2 = geom.thigh_m, geom.shank_m
-    hip = geom.hip_offset_m[leg]
-    px, py, pz = float(foot[0] - hip[0]), float(foot[1] - hip[1]), float(foot[2] - hip[2])
-    d = float(geom.lateral_m[leg])
+    rows = [_ik_leg(l1, l2, h, d, f)
+            for h, d, f in zip(geom.hip_offset_m.tolist(), geom.lateral_m.tolist(), np.asarray(foot_m).tolist(), strict=True)]
+    return np.array([r[:3] for r in rows]), np.array([r[3] for r in rows], dtype=bool)
+
+
+def _ik_leg(l1: float, l2: float, hip, d: float, foot) -> tuple[float, float, float, bool]:
+    # Scalar math on Python floats: for 4 legs, numpy's per-call overhead costs more than the arithmetic.
+    px, py, pz = foot[0] - hip[0], foot[1] - hip[1], foot[2] - hip[2]
     zp2 = py * py + pz * pz - d * d
     clamped = zp2 < 1e-6
     zp = -math.sqrt(max(zp2, 1e-6))
@@ -179,34 +175,34 @@ def _ik_leg(geom: LegGeometry, leg: int, foot) -> tuple[float, float, float, boo
 
 def leg_jacobian(geom: LegGeometry, q: np.ndarray) -> np.ndarray:
     """d(foot position, torso frame)/d(hx, hy, kn): [4, 3 (xyz), 3 (joints)]."""
-    J = np.empty((4, 3, 3))
-    for leg in range(4):
-        _jacobian_leg(geom, leg, float(q[leg, 0]), float(q[leg, 1]), float(q[leg, 2]), J[leg])
-    return J
-
-
-def _jacobian_leg(geom: LegGeometry, leg: int, q1: float, q2: float, q3: float, out: np.ndarray) -> None:
     l1, l2 = geom.thigh_m, geom.shank_m
+    return np.array([_jacobian_leg(l1, l2, d, *qq)
+                     for d, qq in zip(geom.lateral_m.tolist(), np.asarray(q).tolist(), strict=True)])
+
+
+def _jacobian_leg(l1: float, l2: float, d: float, q1: float, q2: float, q3: float) -> list[list[float]]:
     s2, c2 = math.sin(q2), math.cos(q2)
     s23, c23 = math.sin(q2 + q3), math.cos(q2 + q3)
     xp = -l1 * s2 - l2 * s23
     zp = -l1 * c2 - l2 * c23
-    d = float(geom.lateral_m[leg])
     c1, s1 = math.cos(q1), math.sin(q1)
     py = d * c1 - zp * s1
     pz = d * s1 + zp * c1
     a3, b3 = -l2 * c23, l2 * s23
     # d/dq1 = (0, -pz, py); d/dq2 of (x', z') = (z', -x') and d/dq3 = (a3, b3), each rotated by
-    # Rx(q1): (a, 0, b) -> (a, -b s1, b c1).
-    out[0, 0], out[1, 0], out[2, 0] = 0.0, -pz, py
-    out[0, 1], out[1, 1], out[2, 1] = zp, xp * s1, -xp * c1
-    out[0, 2], out[1, 2], out[2, 2] = a3, -b3 * s1, b3 * c1
+    # Rx(q1): (a, 0, b) -> (a, -b s1, b c1). Rows x, y, z; columns hx, hy, kn.
+    return [[0.0, zp, a3], [-pz, xp * s1, -b3 * s1], [py, -xp * c1, b3 * c1]]
 
 
 def _ik_and_jacobian(geom: LegGeometry, foot_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``leg_ik`` and ``leg_jacobian`` at its solution in one pass (the controller's hot path)."""
-    q, _ = leg_ik(geom, foot_m)
-    return q, leg_jacobian(geom, q)
+    l1, l2 = geom.thigh_m, geom.shank_m
+    qs, js = [], []
+    for h, d, f in zip(geom.hip_offset_m.tolist(), geom.lateral_m.tolist(), foot_m.tolist(), strict=True):
+        q1, q2, q3, _ = _ik_leg(l1, l2, h, d, f)
+        qs.append((q1, q2, q3))
+        js.append(_jacobian_leg(l1, l2, d, q1, q2, q3))
+    return np.array(qs), np.array(js)
 
 
 # Diagonal pairs (fl, hr) and (fr, hl) half a cycle apart.
@@ -281,7 +277,8 @@ class TrotGait:
         cfg = self.config
         # Command ramps: bounded accelerations keep the body from pitching on steps.
         a = self._accel * dt_s
-        self._cmd += np.clip(command - self._cmd, -a, a)
+        # np.minimum/np.maximum: the same values as np.clip at a third of its call overhead.
+        self._cmd += np.minimum(np.maximum(command - self._cmd, -a), a)
         # Measured velocity, low-passed: the trot's own oscillation would otherwise drive placement.
         if not self._filter_init:
             self._v_filt[:] = velocity_m_s[:2]
@@ -294,7 +291,8 @@ class TrotGait:
         # Stall guard: a body held back (a wall) must not make the gait push ever harder. It only
         # shrinks the command toward zero (never past it, never above the operator's command).
         e = cfg.max_velocity_error_m_s
-        np.clip(self._cmd[:2], np.minimum(v_filt - e, 0.0), np.maximum(v_filt + e, 0.0), out=self._cmd[:2])
+        c2 = self._cmd[:2]
+        np.minimum(np.maximum(c2, np.minimum(v_filt - e, 0.0), out=c2), np.maximum(v_filt + e, 0.0), out=c2)
         vx, vy, wz = self._cmd.tolist()
 
         eps = cfg.stop_speed_m_s
@@ -313,7 +311,8 @@ class TrotGait:
         if self._running and cfg.velocity_integral_gain > 0.0:
             # Cancels the small steady speed bias of the trot; clamped so it cannot wind up.
             self._v_int += cfg.velocity_integral_gain * dt_s * (self._cmd[:2] - v_filt)
-            np.clip(self._v_int, -cfg.velocity_integral_max_m_s, cfg.velocity_integral_max_m_s, out=self._v_int)
+            vm = cfg.velocity_integral_max_m_s
+            np.minimum(np.maximum(self._v_int, -vm, out=self._v_int), vm, out=self._v_int)
             w_max = cfg.yaw_integral_max_rad_s
             self._w_int = min(w_max, max(-w_max, self._w_int + cfg.yaw_integral_gain * dt_s * (wz - self._w_filt)))
         elif not self._running:
@@ -342,7 +341,7 @@ class TrotGait:
             off *= np.minimum(1.0, cfg.max_step_offset_m / np.maximum(norm, 1e-9))[:, None]
             land = nom[:, :2] + off
             s = (leg_phase - cfg.duty) / (1.0 - cfg.duty)  # [4] swing progress (negative in stance)
-            w = 0.5 - 0.5 * np.cos(np.pi * np.clip(s / cfg.swing_reach_fraction, 0.0, 1.0))
+            w = 0.5 - 0.5 * np.cos(np.pi * np.minimum(np.maximum(s / cfg.swing_reach_fraction, 0.0), 1.0))
             lift = self._lift[:, :2]
             swing_xy = lift + (land - lift) * w[:, None]
             swing_z = nom[:, 2] + cfg.clearance_m * (0.5 - 0.5 * np.cos(2.0 * np.pi * s))
