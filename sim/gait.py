@@ -2,9 +2,9 @@
 
 No learned weights. The gait works in the torso frame (x forward, y left, z up) and produces
 12 joint position targets (order ``constants.JOINTS``) for the model's position actuators.
-Gait state is vectorised over the four legs (order ``constants.LEGS``) in preallocated arrays;
-the IK and Jacobian loop over the legs in scalar math, which for four legs beats numpy's
-per-call overhead (the controller's cost per 50 Hz tick is ~0.1 ms).
+Gait state is kept per leg (order ``constants.LEGS``) and updated, with the IK and Jacobian,
+in scalar math on Python floats, which for four legs beats numpy's
+per-call overhead (the controller costs ~0.05 ms per 50 Hz tick here).
 
 Leg model (per leg, in the hip frame: origin at the hx joint, axes of the torso):
 ``p = Rx(q_hx) @ (x', d, z')`` with ``x' = -l1 sin(q_hy) - l2 sin(q_hy + q_kn)``,
@@ -232,6 +232,11 @@ class TrotGait:
         self._perp = np.array([-1.0, 1.0])  # (x, y)[::-1] * perp = (-y, x): omega x r
         self._nom_perp = self._nominal[:, 1::-1] * self._perp  # [4, 2]
         self._all_stance = np.ones(4, dtype=bool)
+        self._nominal_list = [tuple(r) for r in self._nominal.tolist()]
+        self._hip_list = g.hip_offset_m.tolist()
+        self._lateral_list = g.lateral_m.tolist()
+        self._kp_list = self._kp.tolist()
+        self._phase_offset = _LEG_PHASE_OFFSET.tolist()
         self._feet = np.zeros((4, 3))  # [4, 3] current foot targets, torso frame
         self._lift = np.zeros((4, 3))  # [4, 3] foot target at lift-off
         self.reset()
@@ -246,6 +251,9 @@ class TrotGait:
         self._feet[:] = self._nominal
         self._lift[:] = self._nominal
         self._stance = np.ones(4, dtype=bool)
+        self._feet_list = [tuple(r) for r in self._nominal.tolist()]  # scalar mirrors for update()
+        self._lift_list = list(self._feet_list)
+        self._stance_list = [True] * 4
         self._phase = 0.0
         self._running = False
         self._cmd = np.zeros(3)  # ramped command (vx, vy, yaw rate)
@@ -321,50 +329,73 @@ class TrotGait:
         wz_st = wz + self._w_int  # stance-foot rotation rate
         v_st = self._cmd[:2] + self._v_int  # [2] stance-foot speed
 
-        feet = self._feet
-        nom = self._nominal
-        # Stance feet slide backward in the torso frame at v + omega x r.
-        stance_xy = feet[:, :2] - (v_st * dt_s + feet[:, 1::-1] * self._perp * (wz_st * dt_s))  # [4, 2]
-        if self._running:
-            leg_phase = (self._phase + _LEG_PHASE_OFFSET) % 1.0  # [4]
-            stance = leg_phase < cfg.duty  # [4]
-            lift_off = self._stance & ~stance
-            if lift_off.any():
-                self._lift[lift_off] = feet[lift_off]
-            half_t = 0.5 * cfg.duty * cfg.period_s
-            # Raibert landing point: nominal + (v + omega x r) T_stance / 2 + k (v_meas - v_cmd).
-            # The velocity error is taken at each hip, so yaw-rate errors move the feet too.
-            off = (v_st * half_t + self._nom_perp * (wz * half_t)
-                   + cfg.raibert_gain_s * (v_filt - self._cmd[:2])
-                   + self._nom_perp * (cfg.raibert_yaw_gain_s * (self._w_filt - wz)))  # [4, 2]
-            norm = np.sqrt((off * off).sum(axis=1))
-            off *= np.minimum(1.0, cfg.max_step_offset_m / np.maximum(norm, 1e-9))[:, None]
-            land = nom[:, :2] + off
-            s = (leg_phase - cfg.duty) / (1.0 - cfg.duty)  # [4] swing progress (negative in stance)
-            w = 0.5 - 0.5 * np.cos(np.pi * np.minimum(np.maximum(s / cfg.swing_reach_fraction, 0.0), 1.0))
-            lift = self._lift[:, :2]
-            swing_xy = lift + (land - lift) * w[:, None]
-            swing_z = nom[:, 2] + cfg.clearance_m * (0.5 - 0.5 * np.cos(2.0 * np.pi * s))
-            feet[:, :2] = np.where(stance[:, None], stance_xy, swing_xy)
-            feet[:, 2] = np.where(stance, nom[:, 2], swing_z)
-        else:
-            stance = self._all_stance
-            feet[:, :2] = stance_xy
-            feet[:, 2] = nom[:, 2]
-        self._stance = stance
-
-        # Leg-length correction for roll and pitch (body frame, keeps the restoring stiffness).
-        roll, pitch = roll_pitch_rad[0], roll_pitch_rad[1]
-        target = self._target_buf
-        target[:] = feet
-        target[:, 2] += cfg.attitude_gain * (roll * feet[:, 1] - pitch * feet[:, 0])
-        q, J = _ik_and_jacobian(self.geom, target)
+        # Per leg in scalar math (four legs: numpy's per-call overhead would cost more than the arithmetic).
+        half_t = 0.5 * cfg.duty * cfg.period_s
+        duty, swing_len, reach = cfg.duty, 1.0 - cfg.duty, cfg.swing_reach_fraction
+        kr, kry, max_off, clear = cfg.raibert_gain_s, cfg.raibert_yaw_gain_s, cfg.max_step_offset_m, cfg.clearance_m
+        vsx, vsy = v_st.tolist()
+        vfx, vfy = v_filt.tolist()
+        cmx, cmy = self._cmd[:2].tolist()
+        w_dt, w_half = wz_st * dt_s, wz * half_t
+        w_err = kry * (self._w_filt - wz)
+        running = self._running
+        phase = self._phase
+        roll, pitch = float(roll_pitch_rad[0]), float(roll_pitch_rad[1])
+        att = cfg.attitude_gain
+        l1, l2 = self.geom.thigh_m, self.geom.shank_m
+        feet = self._feet_list
+        lift = self._lift_list
+        prev_stance = self._stance_list
+        stance = [True] * 4
+        qs, js = [], []
+        for i in range(4):
+            fx, fy, fz = feet[i]
+            nx, ny, nz = self._nominal_list[i]
+            # Stance feet slide backward in the torso frame at v + omega x r.
+            sx, sy = fx - (vsx * dt_s + -fy * w_dt), fy - (vsy * dt_s + fx * w_dt)
+            if running:
+                lp = (phase + self._phase_offset[i]) % 1.0
+                st = lp < duty
+                if prev_stance[i] and not st:
+                    lift[i] = (fx, fy, fz)
+                # Raibert landing point: nominal + (v + omega x r) T_stance / 2 + k (v_meas - v_cmd).
+                # The velocity error is taken at each hip, so yaw-rate errors move the feet too.
+                px, py = -ny, nx  # omega x r at the nominal foot, per unit rate
+                ox = vsx * half_t + px * w_half + kr * (vfx - cmx) + px * w_err
+                oy = vsy * half_t + py * w_half + kr * (vfy - cmy) + py * w_err
+                k = min(1.0, max_off / max(math.sqrt(ox * ox + oy * oy), 1e-9))
+                lx, ly = nx + ox * k, ny + oy * k
+                sw = (lp - duty) / swing_len  # swing progress (negative in stance)
+                if st:
+                    fx, fy, fz = sx, sy, nz
+                else:
+                    w = 0.5 - 0.5 * math.cos(math.pi * min(max(sw / reach, 0.0), 1.0))
+                    x0, y0, _ = lift[i]
+                    fx, fy = x0 + (lx - x0) * w, y0 + (ly - y0) * w
+                    fz = nz + clear * (0.5 - 0.5 * math.cos(2.0 * math.pi * sw))
+                stance[i] = st
+            else:
+                fx, fy, fz = sx, sy, nz
+            feet[i] = (fx, fy, fz)
+            # Leg-length correction for roll and pitch (body frame, keeps the restoring stiffness).
+            target = (fx, fy, fz + att * (roll * fy - pitch * fx))
+            q1, q2, q3, _ = _ik_leg(l1, l2, self._hip_list[i], self._lateral_list[i], target)
+            qs.append([q1, q2, q3])
+            js.append(_jacobian_leg(l1, l2, self._lateral_list[i], q1, q2, q3))
+        self._stance_list = stance
+        self._stance = np.array(stance)
+        self._feet[:] = feet
+        self._lift[:] = lift
         if cfg.gravity_feedforward:
             # Shared by the scheduled stance legs (gating it on measured contact fell within seconds).
-            n_stance = int(np.count_nonzero(stance))
+            n_stance = sum(stance)
             if n_stance:
-                f = gravity_body * (self.geom.total_mass_kg * GRAVITY_M_S2 / n_stance)  # [3]
-                tau = -np.matmul(f, J)  # [4, 3] = -J^T f per leg
-                q += np.where(stance[:, None], tau / self._kp, 0.0)
-        self._targets[:] = q.reshape(12)
+                gx, gy, gz = (gravity_body * (self.geom.total_mass_kg * GRAVITY_M_S2 / n_stance)).tolist()
+                for i in range(4):
+                    if stance[i]:
+                        jx, jy, jz = js[i]
+                        kp = self._kp_list[i]
+                        for j in range(3):
+                            qs[i][j] += -(gx * jx[j] + gy * jy[j] + gz * jz[j]) / kp[j]  # -J^T f / kp
+        self._targets[:] = [v for row in qs for v in row]
         return self._targets
