@@ -235,9 +235,11 @@ def _finish(scenario, tmp: Path, end, wall, env, agent, recorder, video_rec, rr_
     if recorder is not None:
         try:
             recorder.frame().to_parquet(tmp / "metrics.parquet", index=False)
-            falls = int(end == "fallen")
+            # every fall counts, the ones the robot got up from too (env.recovery)
+            falls = max(int(stats.get("falls", 0)), int(end == "fallen"))
             summary.update(recorder.summary(status if status in ("reached", "not reached", "fallen", "interrupted", "error") else None,
                                             falls=falls, collisions=int(stats.get("collisions", 0))))
+            summary["recoveries"] = int(stats.get("recoveries", 0))
         except Exception as e:  # noqa: BLE001 - a partial run still gets its summary
             notes.append(f"metrics not written: {type(e).__name__}: {e}")
     for name, sink in (("video", video_rec), ("recording", rr_log)):
@@ -270,6 +272,8 @@ def _finish(scenario, tmp: Path, end, wall, env, agent, recorder, video_rec, rr_
     if env is not None:
         summary["env_stats"] = stats
         summary["env_status"] = env.status
+        # resets, falls, recoveries and the end (collisions are counted in env_stats)
+        summary["events"] = [{"time_s": t, "kind": kind, **info} for t, kind, info in env.events if kind != "collision"]
     if agent is not None and getattr(agent, "world", None) is not None:
         try:
             tel = agent.telemetry()

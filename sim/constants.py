@@ -78,3 +78,4 @@ OBS_LIDAR_FRESH = "lidar_fresh"  # [] bool: the scan was taken during this contr
 OBS_SNR = "snr_db"  # [] dB at the antenna site; NaN when no sample this step or a dropout
 OBS_SNR_FRESH = "snr_fresh"  # [] bool: a new SNR sample was taken during this control step
 OBS_ANTENNA_HEIGHT = "antenna_height_m"  # [] antenna height above the floor [m]
+OBS_RECOVERING = "recovering"  # [] bool: the robot is getting up after a fall; commands are ignored meanwhile

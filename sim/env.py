@@ -9,6 +9,9 @@ Action: body-frame velocity command ``[vx m/s, vy m/s, yaw_rate rad/s]`` (headin
 actions raise ``ValueError``; actions beyond ``action_spec()`` are clipped and counted in ``stats``.
 Observation: a dict keyed by ``sim.constants.OBS_*`` (see ``observation_spec()``).
 Reward: the SNR sample [dB] taken during the step when one was (finite), else 0.
+Falls end the episode (status ``fallen``) unless ``EnvConfig.recovery.enabled``: then the robot
+gets up (``sim.recovery``), commands being ignored meanwhile, and ``fall`` / ``recovered`` events
+and ``stats["falls"]`` / ``stats["recoveries"]`` record it.
 Randomness: one seed; every episode draws its sensor generators from ``SeedSequence(seed)``.
 """
 
@@ -26,6 +29,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from sim import constants as C
 from sim.garage import World, build_world
 from sim.layout import Layout
+from sim.recovery import DONE, FAILED, RecoveryConfig, SelfRighting
 from sim.sensors import Lidar, LidarConfig, PoseSensor, PoseSensorConfig, SnrSensor
 
 STATUS_NOT_STARTED = "not_started"
@@ -61,6 +65,10 @@ class EnvConfig(BaseModel):
         None, description="upper action bound (vx [m/s], vy [m/s], yaw_rate [rad/s]); None: the robot's limits"
     )
     terminate_on_fall: bool = Field(True, description="end the episode (status fallen) when the robot falls")
+    recovery: RecoveryConfig = Field(
+        default_factory=RecoveryConfig,
+        description="get up after a fall (legged base): the episode goes on, the fall and the recovery are events",
+    )
 
     @model_validator(mode="after")
     def _check(self) -> EnvConfig:
@@ -134,9 +142,13 @@ class SourceSeekingTask:
         self._touching = set(now)
         return events
 
-    def termination(self, physics, time_s: float) -> str | None:
-        """The episode's end status now, or None while it runs."""
-        if self._config.terminate_on_fall and physics.fallen(self._world.robot_config):
+    def has_fallen(self, physics) -> bool:
+        """A fall that ends the episode unless the robot gets up (``terminate_on_fall``)."""
+        return self._config.terminate_on_fall and physics.fallen(self._world.robot_config)
+
+    def termination(self, physics, time_s: float, fall_handled: bool = False) -> str | None:
+        """The episode's end status now, or None while it runs (``fall_handled``: a recovery has it)."""
+        if not fall_handled and self.has_fallen(physics):
             return STATUS_FALLEN
         if time_s >= self._config.time_limit_s - 1e-9:
             return STATUS_TIME_LIMIT
@@ -202,6 +214,10 @@ class GarageEnv(dm_env.Environment):
         self._lidar_period_s = 1.0 / self.config.lidar.rate_hz
         self._snr_period_s = 1.0 / self.config.snr_rate_hz
         self._lidar = Lidar(self.config.lidar, m, np.random.default_rng(0))  # rng replaced per episode
+        rc = world.robot_config
+        self._righting = (SelfRighting(self.config.recovery, rc.gait.standing_height_m, period)
+                          if self.config.recovery.enabled and self._physics.base_mode == "legged" else None)
+        self._recovering = False
         self._pose_sensor = PoseSensor(self.config.pose_sensor, np.random.default_rng(0))
         self._lo, self._hi = _command_bounds(self.config, world.robot_config)
         self._command = np.zeros(3)
@@ -260,6 +276,7 @@ class GarageEnv(dm_env.Environment):
             C.OBS_SNR: specs.Array((), f, C.OBS_SNR),
             C.OBS_SNR_FRESH: specs.Array((), b, C.OBS_SNR_FRESH),
             C.OBS_ANTENNA_HEIGHT: specs.Array((), f, C.OBS_ANTENNA_HEIGHT),
+            C.OBS_RECOVERING: specs.Array((), b, C.OBS_RECOVERING),
         }
 
     # ---- episode ---------------------------------------------------------------------------------
@@ -286,7 +303,9 @@ class GarageEnv(dm_env.Environment):
         self.stats = {
             "steps": 0, "clipped_actions": 0, "collisions": 0, "lidar_scans": 0, "snr_samples": 0,
             "distance_travelled_m": 0.0, "min_distance_to_transmitter_m": float("nan"),
+            "falls": 0, "recoveries": 0, "recovery_time_s": 0.0,
         }
+        self._recovering = False
         self._last_xy = self._physics.base_position()[:2]
         self._scan = None
         self._snr_value = float("nan")
@@ -315,7 +334,10 @@ class GarageEnv(dm_env.Environment):
         end = self._k + self._steps_per_control
         while self._k < end:
             if self._k >= self._next_ctrl:
-                self._controller.apply(self._physics, self._command)
+                if self._recovering:
+                    self._recovery_tick()
+                else:
+                    self._controller.apply(self._physics, self._command)
                 self._ctrl_i += 1
                 self._next_ctrl = self._event_step(self._ctrl_i, self._ctrl_period_s)
             nxt = min(end, self._next_ctrl, self._next_lidar, self._next_snr)
@@ -332,7 +354,9 @@ class GarageEnv(dm_env.Environment):
         mujoco.mj_forward(m, d)  # observation quantities consistent with qpos at time_s
         obs = self._observation()
         bad = _bad_state_count(d) > self._bad_state
-        status = STATUS_PHYSICS_ERROR if bad else self.task.termination(self._physics, self.time_s)
+        status = STATUS_PHYSICS_ERROR if bad else self._fall_status()
+        if status is None:
+            status = self.task.termination(self._physics, self.time_s, fall_handled=True)
         if status is None:
             return dm_env.transition(self._reward(), obs)
         self.status = status
@@ -343,6 +367,35 @@ class GarageEnv(dm_env.Environment):
         return dm_env.termination(self._reward(), obs)
 
     # ---- internals -------------------------------------------------------------------------------
+    def _fall_status(self) -> str | None:
+        """STATUS_FALLEN when a fall ends the episode; starts a recovery when one may get the robot up."""
+        if self._recovering:
+            return STATUS_FALLEN if self._righting.status == FAILED else None
+        if not self.task.has_fallen(self._physics):
+            return None
+        self.stats["falls"] += 1
+        pose = tuple(float(v) for v in self._physics.base_pose())
+        if self._righting is None or self.stats["recoveries"] >= self.config.recovery.max_recoveries:
+            return STATUS_FALLEN
+        self.events.append((self.time_s, "fall", {"pose_true": pose, "tilt_rad": self._physics.torso_tilt_rad()}))
+        self._righting.start(self._physics)
+        self._recovering = True
+        self._recovery_t0 = self.time_s
+        return None
+
+    def _recovery_tick(self) -> None:
+        """One controller tick of the self-righting routine; hands back to the base controller when up."""
+        r = self._righting
+        status = r.step(self._physics)
+        if status == DONE:
+            self._recovering = False
+            self.stats["recoveries"] += 1
+            took = self.time_s - self._recovery_t0
+            self.stats["recovery_time_s"] += took
+            self.events.append((self.time_s, "recovered", {"after_s": took, "maneuvers": r.maneuvers}))
+            self._controller.reset(self._physics)
+            self._controller.apply(self._physics, self._command)
+
     def _event_step(self, i: int, period_s: float) -> int:
         """Physics step index of the i-th tick of a periodic event (rounded to the step)."""
         return int(math.floor(i * period_s / self._dt + 0.5))
@@ -400,6 +453,7 @@ class GarageEnv(dm_env.Environment):
             C.OBS_SNR: np.asarray(self._snr_value, dtype=np.float64),
             C.OBS_SNR_FRESH: np.asarray(self._snr_fresh),
             C.OBS_ANTENNA_HEIGHT: np.asarray(p.antenna_position()[2], dtype=np.float64),
+            C.OBS_RECOVERING: np.asarray(self._recovering),
         }
 
 

@@ -52,8 +52,11 @@ def test_scenario_runs_headless_planar(name, tmp_path, radio_cache, monkeypatch)
 
 @pytest.mark.slow
 def test_one_legged_run(tmp_path, radio_cache, monkeypatch):
-    summary, df = _run(tmp_path, radio_cache, monkeypatch, "garage_b", "--base", "legged", "--set", "mission.time_budget_s=30")
+    summary, df = _run(tmp_path, radio_cache, monkeypatch, "garage_b", "--base", "legged", "--set", "mission.time_budget_s=30",
+                       "--set", "env.recovery.enabled=true")
     assert summary["base"] == "legged"
     assert summary["status"] in ("reached", "not reached"), summary
-    assert summary["falls"] == 0
+    assert summary["falls"] == 0 and summary["recoveries"] == 0
+    kinds = [e["kind"] for e in summary["events"]]
+    assert kinds[0] == "reset" and "fall" not in kinds
     assert _path_length_m(df) > 5.0, "the legged seeker barely moved in 30 s"
