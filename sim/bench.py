@@ -16,6 +16,7 @@ import warnings
 import mujoco
 import numpy as np
 
+from sim import constants as C
 from sim.physics import SpotPhysics
 from sim.robot import (
     LEGGED_TIMESTEP_S,
@@ -137,6 +138,38 @@ def _falls(config: RobotConfig, duration_s: float, seeds: int, hold_s: float) ->
             "command_hold_s": hold_s}
 
 
+def _recovery(config: RobotConfig, trials: int, seed: int = 0) -> dict:
+    """Self-righting from ``trials`` falls: dropped from 0.4 m at a random roll and pitch, settled 2 s."""
+    from sim.recovery import DONE, RUNNING, RecoveryConfig, SelfRighting
+
+    rng = np.random.default_rng(seed)
+    physics = build_physics(None, config)
+    m, d = physics.model.ptr, physics.data.ptr
+    n_sub = int(round(config.control_period_s / m.opt.timestep))
+    times, failed = [], []
+    for _ in range(trials):
+        roll, pitch = float(rng.uniform(-math.pi, math.pi)), float(rng.uniform(-0.4, 0.4))
+        physics.reset_home()
+        q = np.empty(4)
+        mujoco.mju_euler2Quat(q, np.array([roll, pitch, 0.0]), "xyz")
+        physics.named.data.qpos[C.FREE_JOINT][2] = 0.4
+        physics.named.data.qpos[C.FREE_JOINT][3:7] = q
+        mujoco.mj_forward(m, d)
+        mujoco.mj_step(m, d, int(2.0 / m.opt.timestep))
+        righting = SelfRighting(RecoveryConfig(enabled=True), config.gait.standing_height_m, config.control_period_s)
+        righting.start(physics)
+        t0, status = d.time, RUNNING
+        while status == RUNNING and d.time - t0 < 60.0:
+            status = righting.step(physics)
+            mujoco.mj_step(m, d, n_sub)
+        if status == DONE:
+            times.append(float(d.time - t0))
+        else:
+            failed.append([round(math.degrees(roll)), round(math.degrees(pitch))])
+    return {"trials": trials, "recovered": len(times), "median_time_s": float(np.median(times)) if times else None,
+            "max_time_s": max(times) if times else None, "failed_roll_pitch_deg": failed}
+
+
 def run_sim_bench(
     duration_s: float = 600.0,
     seeds: int = 5,
@@ -183,6 +216,8 @@ def run_sim_bench(
             "tracking_error": _tracking(config, tracking_duration_s),
             **_falls(config, duration_s, seeds, hold_s),
         }
+        if base == "legged":
+            result[base]["recovery"] = _recovery(config, 4 if quick else 20)
         if dt != LEGGED_TIMESTEP_S:  # the same loop at the legged step, for comparison
             spec, pose, _ = _garage_scene(scene_seed, LEGGED_TIMESTEP_S)
             result[base]["real_time_factor_at_legged_timestep"] = _closed_loop_rtf(config, spec, pose, rtf_duration_s)
