@@ -16,7 +16,6 @@ import warnings
 import mujoco
 import numpy as np
 
-from sim import constants as C
 from sim.physics import SpotPhysics
 from sim.robot import (
     LEGGED_TIMESTEP_S,
@@ -140,7 +139,7 @@ def _falls(config: RobotConfig, duration_s: float, seeds: int, hold_s: float) ->
 
 def _recovery(config: RobotConfig, trials: int, seed: int = 0) -> dict:
     """Self-righting from ``trials`` falls: dropped from 0.4 m at a random roll and pitch, settled 2 s."""
-    from sim.recovery import DONE, RUNNING, RecoveryConfig, SelfRighting
+    from sim.recovery import DONE, RUNNING, RecoveryConfig, SelfRighting, drop
 
     rng = np.random.default_rng(seed)
     physics = build_physics(None, config)
@@ -149,13 +148,7 @@ def _recovery(config: RobotConfig, trials: int, seed: int = 0) -> dict:
     times, failed = [], []
     for _ in range(trials):
         roll, pitch = float(rng.uniform(-math.pi, math.pi)), float(rng.uniform(-0.4, 0.4))
-        physics.reset_home()
-        q = np.empty(4)
-        mujoco.mju_euler2Quat(q, np.array([roll, pitch, 0.0]), "xyz")
-        physics.named.data.qpos[C.FREE_JOINT][2] = 0.4
-        physics.named.data.qpos[C.FREE_JOINT][3:7] = q
-        mujoco.mj_forward(m, d)
-        mujoco.mj_step(m, d, int(2.0 / m.opt.timestep))
+        drop(physics, roll, pitch)
         righting = SelfRighting(RecoveryConfig(enabled=True), config.gait.standing_height_m, config.control_period_s)
         righting.start(physics)
         t0, status = d.time, RUNNING

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 
+import mujoco
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -136,3 +137,19 @@ class SelfRighting:
             self.last_maneuver = "stand_up"
             self._moves = [(tuck, 0.6), (home, 1.5), (home, rest / 2)]
         self.maneuvers += 1
+
+
+def drop(physics, roll_rad: float, pitch_rad: float = 0.0, height_m: float = 0.4, settle_s: float = 2.0) -> None:
+    """Make a fall to recover from (tests, benchmarks): reset to home, lift the walker to ``height_m``
+    at (``roll_rad``, ``pitch_rad``) and let it drop and come to rest for ``settle_s`` [s]."""
+    if physics.base_mode != "legged":
+        raise ValueError("drop needs the legged base")
+    m, d = physics.model.ptr, physics.data.ptr
+    physics.reset_home()
+    q = np.empty(4)
+    mujoco.mju_euler2Quat(q, np.array([roll_rad, pitch_rad, 0.0]), "xyz")
+    free = physics.named.data.qpos[C.FREE_JOINT]
+    free[2] = height_m
+    free[3:7] = q
+    mujoco.mj_forward(m, d)
+    mujoco.mj_step(m, d, int(round(settle_s / m.opt.timestep)))

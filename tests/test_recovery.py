@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 
-import mujoco
 import numpy as np
 import pytest
 from pydantic import ValidationError
@@ -13,24 +12,12 @@ from pydantic import ValidationError
 from sim import constants as C
 from sim.env import STATUS_FALLEN, STATUS_RUNNING, EnvConfig, make_env
 from sim.layout import Footprint, Layout
-from sim.recovery import DONE, FAILED, RUNNING, RecoveryConfig, SelfRighting
+from sim.recovery import DONE, FAILED, RUNNING, RecoveryConfig, SelfRighting, drop
 from sim.robot import RobotConfig, build_physics, make_controller
 
 LEGGED = RobotConfig()
 ENABLED = RecoveryConfig(enabled=True)
 ROOM = Layout(footprint=Footprint(size_x_m=12.0, size_y_m=10.0))
-
-
-def _drop(ph, roll_rad: float, pitch_rad: float = 0.0, settle_s: float = 2.0) -> None:
-    """Put the robot 0.4 m up at (roll, pitch), legs at home, and let it fall and come to rest."""
-    m, d = ph.model.ptr, ph.data.ptr
-    ph.reset_home()
-    q = np.empty(4)
-    mujoco.mju_euler2Quat(q, np.array([roll_rad, pitch_rad, 0.0]), "xyz")
-    ph.named.data.qpos[C.FREE_JOINT][2] = 0.4
-    ph.named.data.qpos[C.FREE_JOINT][3:7] = q
-    mujoco.mj_forward(m, d)
-    mujoco.mj_step(m, d, int(settle_s / m.opt.timestep))
 
 
 def _run_righting(ph, config=ENABLED, limit_s=30.0) -> tuple[str, SelfRighting]:
@@ -50,7 +37,7 @@ def _run_righting(ph, config=ENABLED, limit_s=30.0) -> tuple[str, SelfRighting]:
 @pytest.mark.parametrize("roll_deg", [95.0, -100.0, 175.0, -150.0, 30.0])
 def test_gets_up_from_side_back_and_belly(roll_deg):
     ph = build_physics(None, LEGGED)
-    _drop(ph, math.radians(roll_deg), pitch_rad=0.2)
+    drop(ph, math.radians(roll_deg), pitch_rad=0.2)
     assert ph.fallen(LEGGED) or roll_deg == 30.0  # 30 deg: it lands on its feet or belly
     status, r = _run_righting(ph)
     assert status == DONE, f"not up after {r.maneuvers} maneuvers (last {r.last_maneuver})"
@@ -73,7 +60,7 @@ def test_random_falls_recovered():
     ph = build_physics(None, LEGGED)
     failures = []
     for roll, pitch in zip(rng.uniform(-math.pi, math.pi, 12), rng.uniform(-0.4, 0.4, 12), strict=True):
-        _drop(ph, roll, pitch)
+        drop(ph, roll, pitch)
         status, _ = _run_righting(ph)
         if status != DONE:
             failures.append((round(math.degrees(roll)), round(math.degrees(pitch))))
@@ -82,7 +69,7 @@ def test_random_falls_recovered():
 
 def test_gives_up_after_max_maneuvers():
     ph = build_physics(None, LEGGED)
-    _drop(ph, math.pi)  # on its back: one whip only gets it onto a side
+    drop(ph, math.pi)  # on its back: one whip only gets it onto a side
     status, r = _run_righting(ph, RecoveryConfig(enabled=True, max_maneuvers=1))
     assert status == FAILED and r.maneuvers == 1 and r.last_maneuver == "back_whip"
 
@@ -94,6 +81,8 @@ def test_recovery_config_is_validated():
         RecoveryConfig(side_tilt_rad=2.0)
     with pytest.raises(ValueError, match="legged"):
         SelfRighting(RecoveryConfig(), 0.48, 0.02).start(build_physics(None, RobotConfig(base="planar")))
+    with pytest.raises(ValueError, match="legged"):
+        drop(build_physics(None, RobotConfig(base="planar")), 1.0)
 
 
 def _knock_over(env, roll=1.5):
