@@ -146,13 +146,9 @@ class SourceSeekingTask:
         """A fall that ends the episode unless the robot gets up (``terminate_on_fall``)."""
         return self._config.terminate_on_fall and physics.fallen(self._world.robot_config)
 
-    def termination(self, physics, time_s: float, fall_handled: bool = False) -> str | None:
-        """The episode's end status now, or None while it runs (``fall_handled``: a recovery has it)."""
-        if not fall_handled and self.has_fallen(physics):
-            return STATUS_FALLEN
-        if time_s >= self._config.time_limit_s - 1e-9:
-            return STATUS_TIME_LIMIT
-        return None
+    def out_of_time(self, time_s: float) -> bool:
+        """The episode's time limit is reached at ``time_s`` [s]."""
+        return time_s >= self._config.time_limit_s - 1e-9
 
     def distance_to_transmitter_m(self, position_m: np.ndarray) -> float:
         """Euclidean distance [m] from ``position_m`` [3] to the transmitter; NaN when none is set."""
@@ -355,8 +351,8 @@ class GarageEnv(dm_env.Environment):
         obs = self._observation()
         bad = _bad_state_count(d) > self._bad_state
         status = STATUS_PHYSICS_ERROR if bad else self._fall_status()
-        if status is None:
-            status = self.task.termination(self._physics, self.time_s, fall_handled=True)
+        if status is None and self.task.out_of_time(self.time_s):
+            status = STATUS_TIME_LIMIT
         if status is None:
             return dm_env.transition(self._reward(), obs)
         self.status = status
