@@ -137,7 +137,7 @@ def robot_spec(config: RobotConfig | None = None, start_pose_xy_yaw=(0.0, 0.0, 0
         key.qpos = [x, y, h, *_yaw_quat(yaw), *legs_q]
         key.ctrl = legs_ctrl
         return spec
-    leg_angles = _bake_home_legs(spec)
+    _bake_home_legs(spec)
     spec.delete(spec.joint(C.FREE_JOINT))
     body.pos = [0.0, 0.0, config.gait.standing_height_m]
     body.quat = [1.0, 0.0, 0.0, 0.0]
@@ -156,24 +156,22 @@ def robot_spec(config: RobotConfig | None = None, start_pose_xy_yaw=(0.0, 0.0, 0
     for g in C.FOOT_GEOMS:
         spec.geom(g).contype = 0
         spec.geom(g).conaffinity = 0
-    spec.add_numeric(name=C.PLANAR_LEG_ANGLES_NUMERIC, data=leg_angles, size=len(leg_angles))
+    spec.add_numeric(name=C.PLANAR_LEG_ANGLES_NUMERIC, data=legs_q, size=len(legs_q))
     key.qpos = [x, y, yaw]
     key.ctrl = [0.0, 0.0, 0.0]
     return spec
 
 
-def _bake_home_legs(spec: mujoco.MjSpec) -> list[float]:
+def _bake_home_legs(spec: mujoco.MjSpec) -> None:
     """Weld the legs of ``spec`` (the walker as loaded) at their ``home`` angles: each leg body
     gets its home pose relative to its parent, the 12 leg joints and actuators are deleted.
 
-    The planar base carries the body, so leg dofs only cost simulation time. Returns the home
-    angles [12] in ``constants.JOINTS`` order.
+    The planar base carries the body, so leg dofs only cost simulation time.
     """
     m = mujoco.MjModel.from_xml_path(str(SPOT_XML))  # compiling ``spec`` itself would spoil its attach
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, C.HOME_KEYFRAME))
     mujoco.mj_kinematics(m, d)
-    angles = [float(d.qpos[m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)]]) for j in C.JOINTS]
     for name in (*C.HIP_BODIES, *C.THIGH_BODIES, *C.SHANK_BODIES):
         b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)
         p = int(m.body_parentid[b])
@@ -187,7 +185,6 @@ def _bake_home_legs(spec: mujoco.MjSpec) -> list[float]:
         spec.delete(spec.joint(j))
     for a in C.ACTUATORS:
         spec.delete(spec.actuator(a))
-    return angles
 
 
 def _check_pose(pose) -> tuple[float, float, float]:
