@@ -55,14 +55,14 @@ class RecoveryConfig(BaseModel):
     side_tilt_rad: float = Field(math.radians(45), gt=0, lt=math.pi / 2, description="tilt above which it lies on a side")
 
 
-def _legs(per_leg_left: dict[bool, tuple], lower_is_left: bool | None) -> np.ndarray:
-    """12 targets: ``per_leg_left[is_lower]`` for each leg (or [None] for all), hx mirrored on the right."""
+def _side_targets(lower: tuple, upper: tuple, lower_is_left: bool) -> np.ndarray:
+    """12 targets: ``lower`` on the legs of the side the robot lies on, ``upper`` on the others;
+    written for left legs, hx mirrored on the right ones."""
     out = np.empty((4, 3))
     for i, name in enumerate(C.LEGS):
         left = name[1] == "l"
-        key = None if lower_is_left is None else (left == lower_is_left)
-        q = np.array(per_leg_left[key], dtype=float)
-        if not left and lower_is_left is not None:
+        q = np.array(lower if left == lower_is_left else upper, dtype=float)
+        if not left:
             q[0] = -q[0]
         out[i] = np.clip(q, _JOINT_LO, _JOINT_HI)
     return out.reshape(12)
@@ -126,12 +126,13 @@ class SelfRighting:
         home, tuck, rest = np.tile(_HOME, 4), np.tile(_TUCK, 4), c.settle_s
         if tilt > c.back_tilt_rad:
             self.last_maneuver = "back_whip"
-            self._moves = [(_legs({None: q}, None), 0.15) for q in _BACK_WHIP] + [(home, 0.5), (home, rest)]
+            # the same targets on all four legs (hx not mirrored): they all swing to one side
+            self._moves = [(np.tile(q, 4), 0.15) for q in _BACK_WHIP] + [(home, 0.5), (home, rest)]
         elif tilt > c.side_tilt_rad:
             self.last_maneuver = "side_roll"
             # roll > 0: the left side is up, so the right legs are the lower ones
             lower_is_left = bool(physics.roll_pitch()[0] < 0)
-            self._moves = [(_legs({True: lo, False: up}, lower_is_left), 0.8) for lo, up in _SIDE_ROLL]
+            self._moves = [(_side_targets(lo, up, lower_is_left), 0.8) for lo, up in _SIDE_ROLL]
             self._moves += [(tuck, 0.6), (tuck, rest / 2)]
         else:
             self.last_maneuver = "stand_up"
