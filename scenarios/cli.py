@@ -19,6 +19,7 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 app = typer.Typer(
@@ -113,9 +114,10 @@ def _quiet_libraries() -> None:
 
 
 def _fmt(v) -> str:
+    """A table cell: floats to 4 significant digits, text escaped (a "[s]" in it is not rich markup)."""
     if isinstance(v, float):
         return "n/a" if not math.isfinite(v) else f"{v:.4g}"
-    return "n/a" if v is None else str(v)
+    return "n/a" if v is None else escape(str(v))
 
 
 # ---- run -------------------------------------------------------------------------------------
@@ -263,13 +265,15 @@ def report(
         out_console.print(res["report"])
         return
     table = Table(title="summary (final values; ± 95 % CI, Student t)")
-    for col in ("scenario", "model", "n", "errors", "max SNR [dB]", "cumulative SNR", "reached"):
-        table.add_column(col)
+    for col in ("scenario", "model", "planner", "n", "errors", "max SNR [dB]", "cumulative SNR", "reached",
+                "time to source [s] (unreached = budget)", "falls"):
+        table.add_column(escape(col))  # "[dB]" is not markup
     from scenarios.report import _fmt as f
 
     for r in res["table"].itertuples():
-        table.add_row(r.scenario, str(r.model), str(r.n), str(r.n_error), f(r.max_snr_db, r.max_snr_ci_db),
-                      f(r.cum_snr_db, r.cum_snr_ci_db, 0), f(r.reached_fraction, None, 2))
+        table.add_row(r.scenario, str(r.model), str(r.planner), str(r.n), str(r.n_error), f(r.max_snr_db, r.max_snr_ci_db),
+                      f(r.cum_snr_db, r.cum_snr_ci_db, 0), f(r.reached_fraction, None, 2),
+                      f(r.time_to_source_budget_s, r.time_to_source_budget_ci_s, 0), str(r.falls))
     out_console.print(table)
     for k, p in res["figures"].items():
         out_console.print(f"{k}: {p}")
@@ -446,11 +450,11 @@ def scenarios_() -> None:
 
     table = Table(title="scenarios")
     for col in ("name", "base", "model", "budget [s]", "description"):
-        table.add_column(col)
+        table.add_column(escape(col))
     for name in list_scenarios():
         raw, _ = load_raw(name)
         table.add_row(name, str(raw.get("robot", {}).get("base", "legged")), str(raw.get("seeker", {}).get("model", "fg")),
-                      _fmt(raw.get("mission", {}).get("time_budget_s")), str(raw.get("description", "")))
+                      _fmt(raw.get("mission", {}).get("time_budget_s")), _fmt(raw.get("description", "")))
     out_console.print(table)
 
 

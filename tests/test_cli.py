@@ -32,6 +32,7 @@ def _invoke(*args):
 def test_scenarios_lists_every_packaged_scenario():
     res = _invoke("scenarios")
     assert res.exit_code == 0
+    assert "budget [s]" in res.output
     for name in list_scenarios():
         assert name in res.output
 

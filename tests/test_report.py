@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from rich.console import Console
 from scipy import stats
 from typer.testing import CliRunner
 
@@ -148,10 +149,13 @@ def test_report_separates_planners(tmp_path):
     assert lm["time_to_source_budget_s"] == 60.0 and hi["time_to_source_budget_s"] == pytest.approx(21.25)
 
 
-def test_report_cli_and_empty_folder(tmp_path):
+def test_report_cli_and_empty_folder(tmp_path, monkeypatch):
     root = _synthetic_sweep(tmp_path, {("open_room", "fg"): [20.0, 21.0]})
+    monkeypatch.setattr(cli, "out_console", Console(width=250))  # wide enough that no header wraps
     res = CliRunner().invoke(cli.app, ["report", str(root), "--out", str(tmp_path / "rep"), "--no-maps"])
     assert res.exit_code == 0, res.output
+    # the printed table names the planner, and units in brackets survive (they are not rich markup)
+    assert "planner" in res.output and "hierarchical" in res.output and "max SNR [dB]" in res.output
     assert (tmp_path / "rep" / "report.md").is_file() and (tmp_path / "rep" / "sim_results.png").is_file()
     assert not (tmp_path / "rep" / "map_open_room.png").exists()
     (tmp_path / "empty").mkdir()
