@@ -274,6 +274,11 @@ def _finish(scenario, tmp: Path, end, wall, env, agent, recorder, video_rec, rr_
         summary["env_status"] = env.status
         # resets, falls, recoveries and the end (collisions are counted in env_stats)
         summary["events"] = [{"time_s": t, "kind": kind, **info} for t, kind, info in env.events if kind != "collision"]
+        hits: dict[str, int] = {}
+        for _, kind, info in env.events:
+            if kind == "collision":
+                hits[info["obstacle"]] = hits.get(info["obstacle"], 0) + 1
+        summary["collisions_by_obstacle"] = dict(sorted(hits.items(), key=lambda kv: -kv[1]))
     if agent is not None and getattr(agent, "world", None) is not None:
         try:
             tel = agent.telemetry()

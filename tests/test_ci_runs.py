@@ -44,6 +44,7 @@ def test_scenario_runs_headless_planar(name, tmp_path, radio_cache, monkeypatch)
     summary, df = _run(tmp_path, radio_cache, monkeypatch, name, "--base", "planar", "--set", "mission.time_budget_s=60")
     assert summary["status"] in ("reached", "not reached"), summary
     assert summary["falls"] == 0
+    assert sum(summary["collisions_by_obstacle"].values()) == summary["collisions"]
     assert summary["sim_time_s"] == pytest.approx(60.0, abs=0.1) or summary["status"] == "reached"
     assert summary["n_measurements"] > 100
     assert np.isfinite(summary["max_snr_db"]) and np.isfinite(summary["min_distance_m"])

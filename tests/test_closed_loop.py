@@ -88,7 +88,7 @@ def test_planar_closed_loop_finds_the_transmitter_in_the_open_room(tmp_path):
     summary = run_scenario(sc, tmp_path / "run", quiet=True)
     assert summary["status"] == "reached", summary
     assert summary["time_to_source_s"] < 45.0
-    assert summary["collisions"] == 0
+    assert summary["collisions"] == 0 and summary["collisions_by_obstacle"] == {}
 
 
 def test_robot_leaves_a_small_room_through_a_narrow_door():
