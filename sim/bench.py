@@ -2,9 +2,12 @@
 
 ``run_sim_bench(...)`` returns a JSON-able dict:
 ``{"physics_steps_per_s", "physics_real_time_factor", "scene", "legged": {...}, "planar": {...}}``
-where each base has ``real_time_factor`` (controller + lidar at its rate, garage scene),
+where each base has ``real_time_factor`` (controller + lidar at its rate, garage scene, at the
+base's ``physics_timestep_s``), ``raw_physics_real_time_factor`` and ``closed_loop_over_raw``,
 ``tracking_error`` (fractions, flat floor), ``falls`` (random piecewise-constant commands within
-the limits, flat floor) and the run sizes. Wall-clock figures depend on the machine's load.
+the limits, flat floor) and the run sizes; the legged base adds ``recovery`` (self-righting from
+random falls), the planar base ``real_time_factor_at_legged_timestep``. Wall-clock figures
+depend on the machine's load.
 """
 
 from __future__ import annotations
