@@ -225,20 +225,13 @@ class TrotGait:
         self._nominal[:, 1] += g.lateral_m
         self._nominal[:, 0] += g.com_offset_m[0] * config.com_centering
         self._nominal[:, 2] = g.foot_radius_m - config.standing_height_m
-        self._kp = g.kp.reshape(4, 3)
         self._targets = np.zeros(12)
-        self._target_buf = np.zeros((4, 3))
         self._accel = np.array([config.linear_accel_m_s2, config.linear_accel_m_s2, config.yaw_accel_rad_s2])
-        self._perp = np.array([-1.0, 1.0])  # (x, y)[::-1] * perp = (-y, x): omega x r
-        self._nom_perp = self._nominal[:, 1::-1] * self._perp  # [4, 2]
-        self._all_stance = np.ones(4, dtype=bool)
         self._nominal_list = [tuple(r) for r in self._nominal.tolist()]
         self._hip_list = g.hip_offset_m.tolist()
         self._lateral_list = g.lateral_m.tolist()
-        self._kp_list = self._kp.tolist()
+        self._kp_list = g.kp.reshape(4, 3).tolist()
         self._phase_offset = _LEG_PHASE_OFFSET.tolist()
-        self._feet = np.zeros((4, 3))  # [4, 3] current foot targets, torso frame
-        self._lift = np.zeros((4, 3))  # [4, 3] foot target at lift-off
         self.reset()
 
     @property
@@ -248,11 +241,8 @@ class TrotGait:
 
     def reset(self) -> None:
         """Stand: all feet at the nominal pose, gait stopped, ramps and filters at zero."""
-        self._feet[:] = self._nominal
-        self._lift[:] = self._nominal
-        self._stance = np.ones(4, dtype=bool)
-        self._feet_list = [tuple(r) for r in self._nominal.tolist()]  # scalar mirrors for update()
-        self._lift_list = list(self._feet_list)
+        self._feet_list = list(self._nominal_list)  # current foot targets [4] of (x, y, z), torso frame
+        self._lift_list = list(self._nominal_list)  # foot target at lift-off, per leg
         self._stance_list = [True] * 4
         self._phase = 0.0
         self._running = False
@@ -383,9 +373,6 @@ class TrotGait:
             qs.append([q1, q2, q3])
             js.append(_jacobian_leg(l1, l2, self._lateral_list[i], q1, q2, q3))
         self._stance_list = stance
-        self._stance = np.array(stance)
-        self._feet[:] = feet
-        self._lift[:] = lift
         if cfg.gravity_feedforward:
             # Shared by the scheduled stance legs (gating it on measured contact fell within seconds).
             n_stance = sum(stance)
