@@ -85,6 +85,18 @@ def check_hypotheticals(hyp_m, hyp_values) -> tuple[np.ndarray, np.ndarray]:
     return pts, vals
 
 
+def check_prediction_inputs(stats: ModelStats, query_m, hyp_m, hyp_values) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Validate a ``predict`` call's inputs: (query [Q, 2], hypotheticals [H, 2], values [H]);
+    a rejected call is counted in ``stats.rejected_inputs`` before the error propagates."""
+    try:
+        q = _check_points("query_m", query_m, allow_none=False)
+        hyp, vals = check_hypotheticals(hyp_m, hyp_values)
+    except BeliefInputError:
+        stats.rejected_inputs += 1
+        raise
+    return q, hyp, vals
+
+
 def check_measurement(position_m, value, time_s) -> tuple[np.ndarray, float, float]:
     """Validate one measurement; returns (position [2], value, time)."""
     pos = np.asarray(position_m, dtype=float).reshape(-1)
@@ -566,12 +578,7 @@ class FactorGraphModel:
         """Posterior mean / variance [Q] at ``query_m`` [Q, 2]: from the local graph within
         ``local_snap_m`` of a roadmap node, else from the global graph (see module docstring)."""
         t0 = time.perf_counter()
-        try:
-            q = _check_points("query_m", query_m, allow_none=False)
-            hyp, vals = check_hypotheticals(hypothetical_m, hypothetical_values)
-        except BeliefInputError:
-            self._stats.rejected_inputs += 1
-            raise
+        q, hyp, vals = check_prediction_inputs(self._stats, query_m, hypothetical_m, hypothetical_values)
         mean = np.empty(len(q))
         var = np.empty(len(q))
         outside = np.ones(len(q), dtype=bool)

@@ -20,7 +20,7 @@ from scipy.spatial.distance import cdist
 
 from seeker.belief.base import BeliefInputError, LocalRoadmap, ModelStats, Prediction
 from seeker.belief.config import GPConfig
-from seeker.belief.factor_graph import _check_points, check_hypotheticals, check_measurement
+from seeker.belief.factor_graph import _check_points, check_measurement, check_prediction_inputs
 
 
 class GPModel:
@@ -223,12 +223,7 @@ class GPModel:
     def predict(self, query_m, hypothetical_m=None, hypothetical_values=None) -> Prediction:
         """Posterior mean / variance [Q] at ``query_m`` [Q, 2] given optional hypotheticals."""
         t0 = time.perf_counter()
-        try:
-            q = _check_points("query_m", query_m, allow_none=False)
-            hyp, vals = check_hypotheticals(hypothetical_m, hypothetical_values)
-        except BeliefInputError:
-            self._stats.rejected_inputs += 1
-            raise
+        q, hyp, vals = check_prediction_inputs(self._stats, query_m, hypothetical_m, hypothetical_values)
         mean, var = self._posterior(q, hyp, vals)
         self._stats.predict_calls += 1
         self._stats.predict_time_s += time.perf_counter() - t0
