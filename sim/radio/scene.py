@@ -17,6 +17,10 @@ from sim.radio.em import slab_transmission_loss_db
 
 _EPS_M = 1e-4  # step past a hit surface, and the margin kept from segment end points [m]
 _MAX_LAYERS = 64  # most surfaces one segment can cross (entry + exit per box)
+_EDGE_PROBE_M = 0.02  # radius of the circle probed around a vertical edge for a free side [m]
+_EDGE_PROBE_DIRS = 16  # probe directions on that circle
+VERTICAL_KINDS = ("wall", "outer_wall", "pillar", "car")  # kinds whose vertical edges can diffract
+CORNER_SIGNS_XY = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])  # the 4 vertical edges of a box # [4, 2]
 
 # Box corner signs and the 12 triangles (2 per face), face f = 2 * axis + (0: -side, 1: +side).
 _CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)  # [8, 3]
@@ -89,6 +93,7 @@ class RadioScene:
         self.eta = np.array([mt.relative_permittivity(self.frequency_hz) for mt in mats], dtype=complex)  # [M]
         self.conductor = np.array([mt.perfect_conductor for mt in mats], dtype=bool)  # [M]
         self._embree = None
+        self._free_edges: np.ndarray | None = None
 
     @classmethod
     def from_layout(cls, layout: Layout, frequency_hz: float) -> RadioScene:
@@ -120,6 +125,37 @@ class RadioScene:
             if np.all(np.abs(local) < self.half_sizes_m[i] - 1e-9):
                 return i
         return None
+
+    def vertical(self) -> np.ndarray:
+        """Boxes standing upright whose vertical edges can diffract (walls, pillars, cars) # [M] bool."""
+        return np.array([s.kind in VERTICAL_KINDS and s.pitch_rad == 0.0 for s in self.solids], dtype=bool)
+
+    def edge_corners_xy(self, boxes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World x and y of the 4 vertical edges (``CORNER_SIGNS_XY`` order) of ``boxes`` [C] -> ([C, 4], [C, 4])."""
+        half, rot, cen = self.half_sizes_m[boxes], self.rotations[boxes], self.centers_m[boxes]
+        local = CORNER_SIGNS_XY[None] * half[:, None, :2]  # [C, 4, 2]
+        cx = cen[:, None, 0] + rot[:, None, 0, 0] * local[..., 0] + rot[:, None, 0, 1] * local[..., 1]
+        cy = cen[:, None, 1] + rot[:, None, 1, 0] * local[..., 0] + rot[:, None, 1, 1] * local[..., 1]
+        return cx, cy
+
+    def free_edges(self) -> np.ndarray:
+        """Which vertical box edges are free wedges of the union of all solids # [M, 4] bool.
+
+        An edge diffracts only where the solids around it leave more than half of a small circle
+        (at the edge's mid-height) free: a lone box corner leaves 3/4, a wall ending flush on
+        another wall's face leaves 1/2 (flat) or 1/4 (inner corner), so touching solids act as one
+        outline whatever their order in the layout."""
+        if self._free_edges is None:
+            m = self.n_boxes
+            cx, cy = self.edge_corners_xy(np.arange(m))  # [M, 4]
+            ang = 2.0 * np.pi * (np.arange(_EDGE_PROBE_DIRS) + 0.5) / _EDGE_PROBE_DIRS
+            px = cx[..., None] + _EDGE_PROBE_M * np.cos(ang)  # [M, 4, D]
+            py = cy[..., None] + _EDGE_PROBE_M * np.sin(ang)
+            pz = np.broadcast_to(self.centers_m[:, 2, None, None], px.shape)
+            probe = np.stack([px, py, pz], axis=-1).reshape(-1, 3)
+            free = ~self.inside_solid(probe).reshape(m, 4, _EDGE_PROBE_DIRS)
+            self._free_edges = free.mean(axis=2) > 0.5 + 0.5 / _EDGE_PROBE_DIRS
+        return self._free_edges
 
     # ---- faces (reflectors) ------------------------------------------------------------------
     def faces(self) -> dict[str, np.ndarray]:

@@ -17,12 +17,13 @@ import numpy as np
 
 from sim.radio.config import RadioConfigError, ReceiverConfig, TransmitterConfig
 from sim.radio.em import free_space_path_loss_db, fresnel_reflection_loss_db
-from sim.radio.scene import RadioScene
+from sim.radio.scene import CORNER_SIGNS_XY, RadioScene
 
 NO_PATH_DB = -250.0  # path gain reported where no path reaches the point (all blocked) [dB]
 _SIDE_EPS_M = 1e-6  # a point this close to a face plane is not in front of it
 _MAX_DIFFRACTION_BLOCKERS = 3  # diffraction is traced for direct rays blocked by at most this many boxes
 _CHUNK = 16384  # receivers per reflection batch (bounds memory)
+_EDGE_OFFSET_M = 1e-3  # a diffraction point's distance from its box corner [m]
 
 
 @dataclass(frozen=True)
@@ -186,7 +187,7 @@ class PathSolver:
         (rays blocked by at most ``_MAX_DIFFRACTION_BLOCKERS`` boxes);
         legs pay the penetration of the other solids. Incoherent sum [n] dB, number of paths."""
         n = len(rx)
-        vertical = np.array([s.kind in ("wall", "outer_wall", "pillar", "car") and s.pitch_rad == 0.0 for s in scene.solids], dtype=bool)
+        vertical = scene.vertical()
         if cr.ray.size == 0 or not vertical.any():
             return np.full(n, NO_PATH_DB), 0
         keep = vertical[cr.box]
@@ -197,19 +198,28 @@ class PathSolver:
         ray0, box0 = cr.ray[keep], cr.box[keep]
         if ray0.size == 0:
             return np.full(n, NO_PATH_DB), 0
-        signs = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])  # [4, 2]
-        half, rot, cen = scene.half_sizes_m[box0], scene.rotations[box0], scene.centers_m[box0]
-        local = signs[None] * half[:, None, :2]  # [C, 4, 2]
-        cx = cen[:, None, 0] + rot[:, None, 0, 0] * local[..., 0] + rot[:, None, 0, 1] * local[..., 1]
-        cy = cen[:, None, 1] + rot[:, None, 1, 0] * local[..., 0] + rot[:, None, 1, 1] * local[..., 1]
+        cx, cy = scene.edge_corners_xy(box0)  # [C, 4]
         r0 = rx[ray0]
         dx, dy = r0[:, 0] - tx[0], r0[:, 1] - tx[1]
         side = dx[:, None] * (cy - tx[1]) - dy[:, None] * (cx - tx[0])  # signed offset of each corner
-        pick = np.stack([side.argmax(axis=1), side.argmin(axis=1)], axis=1)  # [C, 2]
-        ray, box = np.repeat(ray0, 2), np.repeat(box0, 2)
-        cidx = np.repeat(np.arange(ray0.size), 2)
-        k_corner = pick.ravel()
+        rank = np.argsort(side, axis=1)
+        # Per side of the direct ray, the outermost corner (the edge) and the next one out: a box's
+        # end face is a pair of edges, the Tx leg leaves from the pair's corner nearer the Tx and
+        # the Rx leg from the other, so a thin screen acts as one knife edge and no leg cuts back
+        # through the box.
+        pick = rank[:, [3, 0]]  # [C, 2]
+        pair = rank[:, [2, 1]]  # [C, 2]
+        # An outermost corner that touches another solid is no edge of the merged outline: the
+        # wave has to go around that solid, whose own corners are traced when it blocks the ray.
+        pick_ok = scene.free_edges()[box0[:, None], pick].ravel()
+        ray, box = np.repeat(ray0, 2)[pick_ok], np.repeat(box0, 2)[pick_ok]
+        cidx = np.repeat(np.arange(ray0.size), 2)[pick_ok]
+        k_corner, k_pair = pick.ravel()[pick_ok], pair.ravel()[pick_ok]
         ex, ey = cx[cidx, k_corner], cy[cidx, k_corner]
+        e_main, e_pair = self._edge_points(scene, box, k_corner, ex, ey), self._edge_points(scene, box, k_pair, cx[cidx, k_pair], cy[cidx, k_pair])
+        near_tx = np.hypot(*(e_main[:, :2] - tx[:2]).T) <= np.hypot(*(e_pair[:, :2] - tx[:2]).T)
+        via_tx = np.where(near_tx[:, None], e_main, e_pair)
+        via_rx = np.where(near_tx[:, None], e_pair, e_main)
         half, cen = scene.half_sizes_m[box], scene.centers_m[box]
         r = rx[ray]
         # Edge point on the shortest Tx-edge-Rx path: z interpolated by horizontal distances.
@@ -218,6 +228,7 @@ class PathSolver:
         z = tx[2] + (r[:, 2] - tx[2]) * h1 / np.maximum(h1 + h2, 1e-12)
         z = np.clip(z, cen[:, 2] - half[:, 2], cen[:, 2] + half[:, 2])
         e = np.column_stack([ex, ey, z])
+        via_tx[:, 2] = via_rx[:, 2] = z
         d1 = np.linalg.norm(e - tx, axis=1)
         d2 = np.linalg.norm(r - e, axis=1)
         direct = r - tx
@@ -226,8 +237,7 @@ class PathSolver:
         lam = 299_792_458.0 / scene.frequency_hz
         nu = clearance * np.sqrt(2.0 / lam * (1.0 / np.maximum(d1, 1e-6) + 1.0 / np.maximum(d2, 1e-6)))
         g = -free_space_path_loss_db(np.maximum(dlen, 1e-3), scene.frequency_hz) - _knife_edge_db(nu)
-        # The diffracting box itself is the edge, not an obstacle of its own legs.
-        return self._two_leg_sum_db(scene, g, e, tx, r, ray, n, penetration, ignore_box=box)
+        return self._two_leg_sum_db(scene, g, via_tx, tx, r, ray, n, penetration, via_rx=via_rx)
 
     def _roof_diffraction(self, scene: RadioScene, tx: np.ndarray, rx: np.ndarray, cr, penetration: bool) -> tuple[np.ndarray, int]:
         """Diffraction over the tops of boxes lower than the ceiling (cars, low walls) crossed by the
@@ -239,7 +249,7 @@ class PathSolver:
         m = scene.n_boxes
         if cr.ray.size == 0 or m == 0:
             return np.full(n, NO_PATH_DB), 0
-        vertical = np.array([s.kind in ("wall", "outer_wall", "pillar", "car") and s.pitch_rad == 0.0 for s in scene.solids], dtype=bool)
+        vertical = scene.vertical()
         top = scene.centers_m[:, 2] + scene.half_sizes_m[:, 2]
         if not vertical.any():
             return np.full(n, NO_PATH_DB), 0
@@ -334,15 +344,27 @@ class PathSolver:
         # Both legs start on the reflecting face and run into its front half-space.
         return self._two_leg_sum_db(scene, g, q, tx, r, idx, n, penetration)
 
+    @staticmethod
+    def _edge_points(scene: RadioScene, box: np.ndarray, corner: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Points just outside vertical edges ``corner`` [K] of ``box`` [K] at (x, y) [K], along the
+        corner's outward diagonal, so legs from them pay for every solid they cross, their own box
+        included # [K, 3] (z left 0 for the caller)."""
+        rot = scene.rotations[box]
+        sgn = CORNER_SIGNS_XY[corner]  # [K, 2]
+        out_x = rot[:, 0, 0] * sgn[:, 0] + rot[:, 0, 1] * sgn[:, 1]
+        out_y = rot[:, 1, 0] * sgn[:, 0] + rot[:, 1, 1] * sgn[:, 1]
+        step = _EDGE_OFFSET_M / np.sqrt(2.0)
+        return np.column_stack([x + step * out_x, y + step * out_y, np.zeros_like(x)])
+
     def _two_leg_sum_db(self, scene: RadioScene, g, via, tx, rx, owner, n: int, penetration: bool,
-                        ignore_box=None) -> tuple[np.ndarray, int]:
-        """Charge each path ``via`` [k, 3] its penetration on both legs (to ``tx`` and to its receiver
-        ``rx`` [k, 3]), then sum path powers per receiver ``owner`` [k] incoherently: ([n] dB, k)."""
+                        via_rx: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+        """Charge each path its penetration on both legs (``via`` [k, 3] to ``tx``, and ``via_rx``
+        [k, 3], default ``via``, to its receiver ``rx`` [k, 3]), then sum path powers per receiver
+        ``owner`` [k] incoherently: ([n] dB, k)."""
         k = len(owner)
-        starts = np.concatenate([via, via])
+        starts = np.concatenate([via, via if via_rx is None else via_rx])
         ends = np.concatenate([np.broadcast_to(tx, via.shape), rx])
-        kw = {} if ignore_box is None else {"ignore_box": np.concatenate([ignore_box, ignore_box])}
-        loss, crossed = scene.penetration_loss_db(starts, ends, self.polarization, self.penetration_cap_db, self.method, **kw)
+        loss, crossed = scene.penetration_loss_db(starts, ends, self.polarization, self.penetration_cap_db, self.method)
         if penetration:
             g = g - np.minimum(loss[:k] + loss[k:], self.penetration_cap_db)
         else:
