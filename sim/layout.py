@@ -25,8 +25,16 @@ class LayoutError(ValueError):
     """A layout that does not fit; the message names the field and the value."""
 
 
+# The largest layout accepted: solids after expansion (pillar grids and car rows counted one by
+# one). Checks and builds are near-linear; the limit keeps a typo (a count of 10**6) from hanging.
+MAX_SOLIDS = 20_000
+# Car yaw convention, for ``cars[]`` and ``car_rows[]`` alike: the car's long axis, degrees
+# counter-clockwise from +x (world frame); 90 = nose north, a bay across a row that runs along x.
+CAR_YAW_DEG = 90.0
+
+
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 def _check_material(v: str) -> str:
@@ -100,10 +108,10 @@ class Wall(_Model):
 
 
 class Car(_Model):
-    """A parked car as a box: ``center_m`` on the floor, ``yaw_deg`` of its long axis from x."""
+    """A parked car as a box: ``center_m`` on the floor, ``yaw_deg`` its long axis (``CAR_YAW_DEG``)."""
 
     center_m: tuple[float, float]
-    yaw_deg: float = 0.0
+    yaw_deg: float = Field(CAR_YAW_DEG, description="car long axis, degrees counter-clockwise from +x")
     size_m: tuple[float, float, float] = Field((4.5, 1.8, 1.5), description="length, width, height [m]")
     material: MaterialName = "metal"
 
@@ -115,7 +123,7 @@ class CarRow(_Model):
     direction_deg: float = 0.0
     count: int = Field(ge=0)
     spacing_m: float = Field(2.6, gt=0)
-    yaw_deg: float = Field(90.0, description="car long axis relative to x [deg]")
+    yaw_deg: float = Field(CAR_YAW_DEG, description="every car's long axis, degrees counter-clockwise from +x (not from the row)")
     size_m: tuple[float, float, float] = (4.5, 1.8, 1.5)
     material: MaterialName = "metal"
     skip: list[int] = Field(default_factory=list, description="empty bays (indices)")
@@ -147,6 +155,7 @@ class Solid:
     ``center_m`` [3] world position, ``half_size_m`` [3] half extents in the box frame,
     ``yaw_rad`` about z then ``pitch_rad`` about the box's own y axis.
     ``thickness_m`` is the radio thickness (the wall's thickness; a pillar's side).
+    ``source`` names the layout field it came from (``car_rows[2] bay 5``), for messages.
     """
 
     name: str
@@ -157,6 +166,7 @@ class Solid:
     thickness_m: float
     yaw_rad: float = 0.0
     pitch_rad: float = 0.0
+    source: str = ""
 
     def rotation(self) -> np.ndarray:
         """Box-to-world rotation matrix # [3, 3]."""
@@ -186,11 +196,11 @@ class Layout(_Model):
     name: str = "garage"
     footprint: Footprint = Field(default_factory=Footprint)
     outer_walls: OuterWalls = Field(default_factory=OuterWalls)
-    pillars: list[PillarGrid] = Field(default_factory=list)
-    walls: list[Wall] = Field(default_factory=list)
-    cars: list[Car] = Field(default_factory=list)
-    car_rows: list[CarRow] = Field(default_factory=list)
-    ramps: list[Ramp] = Field(default_factory=list)
+    pillars: list[PillarGrid] = Field(default_factory=list, max_length=MAX_SOLIDS)
+    walls: list[Wall] = Field(default_factory=list, max_length=MAX_SOLIDS)
+    cars: list[Car] = Field(default_factory=list, max_length=MAX_SOLIDS)
+    car_rows: list[CarRow] = Field(default_factory=list, max_length=MAX_SOLIDS)
+    ramps: list[Ramp] = Field(default_factory=list, max_length=MAX_SOLIDS)
 
     @model_validator(mode="after")
     def _check_fit(self) -> Layout:
@@ -250,12 +260,11 @@ def _expand(layout: Layout) -> list[Solid]:
     fx, fy, h = fp.size_x_m, fp.size_y_m, fp.ceiling_height_m
     st = fp.slab_thickness_m
     out: list[Solid] = [
-        Solid("floor", "floor", (fx / 2, fy / 2, -st / 2), (fx / 2, fy / 2, st / 2), fp.floor_material, st)
+        Solid("floor", "floor", (fx / 2, fy / 2, -st / 2), (fx / 2, fy / 2, st / 2), fp.floor_material, st, source="footprint")
     ]
     if fp.ceiling:
-        out.append(
-            Solid("ceiling", "ceiling", (fx / 2, fy / 2, h + st / 2), (fx / 2, fy / 2, st / 2), fp.ceiling_material, st)
-        )
+        out.append(Solid("ceiling", "ceiling", (fx / 2, fy / 2, h + st / 2), (fx / 2, fy / 2, st / 2), fp.ceiling_material, st,
+                         source="footprint"))
     t = ow.thickness_m
     # Outer walls, inside the footprint; south/north span the full width, west/east fit between.
     sides = {
@@ -269,7 +278,7 @@ def _expand(layout: Layout) -> list[Solid]:
         if side in ("west", "east"):  # positions are from the footprint corner; the wall starts at y = t
             openings = [Opening(center_m=o.center_m - t, width_m=o.width_m) for o in openings]
         for k, seg in enumerate(_wall_segments(a, b, openings, f"outer_walls.openings.{side}")):
-            out.append(_wall_solid(f"outer_{side}_{k}", "outer_wall", a, b, seg, t, h, ow.material))
+            out.append(_wall_solid(f"outer_{side}_{k}", "outer_wall", a, b, seg, t, h, ow.material, f"outer_walls ({side})"))
     for i, g in enumerate(layout.pillars):
         skip = set(map(tuple, g.skip))
         for ix in range(g.count[0]):
@@ -278,30 +287,26 @@ def _expand(layout: Layout) -> list[Solid]:
                     continue
                 cx, cy = g.origin_m[0] + ix * g.spacing_m[0], g.origin_m[1] + iy * g.spacing_m[1]
                 s = g.size_m / 2
-                out.append(Solid(f"pillar_{i}_{ix}_{iy}", "pillar", (cx, cy, h / 2), (s, s, h / 2), g.material, g.size_m))
+                out.append(Solid(f"pillar_{i}_{ix}_{iy}", "pillar", (cx, cy, h / 2), (s, s, h / 2), g.material, g.size_m,
+                                 source=f"pillars[{i}] pillar ({ix}, {iy})"))
     for i, w in enumerate(layout.walls):
         wh = w.height_m or h
         for k, seg in enumerate(_wall_segments(w.start_m, w.end_m, list(w.openings), f"walls[{i}]")):
-            out.append(_wall_solid(f"wall_{i}_{k}", "wall", w.start_m, w.end_m, seg, w.thickness_m, wh, w.material))
-    cars = list(layout.cars)
-    for r in layout.car_rows:
+            out.append(_wall_solid(f"wall_{i}_{k}", "wall", w.start_m, w.end_m, seg, w.thickness_m, wh, w.material, f"walls[{i}]"))
+    cars = [(f"car_{i}", f"cars[{i}]", c) for i, c in enumerate(layout.cars)]
+    for j, r in enumerate(layout.car_rows):
         d = math.radians(r.direction_deg)
+        skip = set(r.skip)
         for k in range(r.count):
-            if k in r.skip:
+            if k in skip:
                 continue
-            cars.append(
-                Car(
-                    center_m=(r.start_m[0] + k * r.spacing_m * math.cos(d), r.start_m[1] + k * r.spacing_m * math.sin(d)),
-                    yaw_deg=r.yaw_deg,
-                    size_m=r.size_m,
-                    material=r.material,
-                )
-            )
-    for i, c in enumerate(cars):
+            center = (r.start_m[0] + k * r.spacing_m * math.cos(d), r.start_m[1] + k * r.spacing_m * math.sin(d))
+            car = Car(center_m=center, yaw_deg=r.yaw_deg, size_m=r.size_m, material=r.material)
+            cars.append((f"car_row{j}_bay{k}", f"car_rows[{j}] bay {k}", car))
+    for name, source, c in cars:
         L, W, H = c.size_m
-        out.append(
-            Solid(f"car_{i}", "car", (c.center_m[0], c.center_m[1], H / 2), (L / 2, W / 2, H / 2), c.material, W, math.radians(c.yaw_deg))
-        )
+        out.append(Solid(name, "car", (c.center_m[0], c.center_m[1], H / 2), (L / 2, W / 2, H / 2), c.material, W,
+                         math.radians(c.yaw_deg), source=source))
     for i, r in enumerate(layout.ramps):
         slope = r.slope_rad
         half_len = math.hypot(r.length_m, r.rise_m) / 2
@@ -314,81 +319,95 @@ def _expand(layout: Layout) -> list[Solid]:
         out.append(
             Solid(
                 f"ramp_{i}", "ramp", (cx, cy, cz), (half_len, r.width_m / 2, r.thickness_m / 2),
-                r.material, r.thickness_m, math.radians(r.yaw_deg), -slope,
+                r.material, r.thickness_m, math.radians(r.yaw_deg), -slope, source=f"ramps[{i}]",
             )
         )
     return out
 
 
-def _wall_solid(name, kind, start, end, seg, thickness, height, material) -> Solid:
+def _wall_solid(name, kind, start, end, seg, thickness, height, material, source) -> Solid:
     (x0, y0), (x1, y1) = start, end
     length = math.dist(start, end)
     ux, uy = (x1 - x0) / length, (y1 - y0) / length
     mid = (seg[0] + seg[1]) / 2
     return Solid(
         name, kind, (x0 + ux * mid, y0 + uy * mid, height / 2), ((seg[1] - seg[0]) / 2, thickness / 2, height / 2),
-        material, thickness, math.atan2(uy, ux),
+        material, thickness, math.atan2(uy, ux), source=source,
     )
 
 
 # ---- validation ----------------------------------------------------------------------------
 
+# Kinds checked against each other; ramps are drivable slabs and only have to fit the footprint.
+_OBSTACLES = ("outer_wall", "wall", "pillar", "car")
+_AREA_EPS_M2 = 1e-6  # touching solids share an edge (zero area); anything above overlaps
+
+
+def count_solids(layout: Layout) -> int:
+    """How many solids ``layout.solids()`` would make, counted without building them."""
+    n = 2 + 4 * (1 + max((len(v) for v in layout.outer_walls.openings.values()), default=0))
+    n += sum(g.count[0] * g.count[1] for g in layout.pillars)
+    n += sum(1 + len(w.openings) for w in layout.walls)
+    n += len(layout.cars) + sum(r.count for r in layout.car_rows) + len(layout.ramps)
+    return n
+
 
 def check_layout(layout: Layout) -> None:
-    """Raise ``LayoutError`` naming the field and value when the layout does not fit together."""
+    """Raise ``LayoutError`` naming the field and value when the layout does not fit together:
+    every solid inside the footprint, no two obstacles overlapping (walls may meet or cross at a
+    junction), at most ``MAX_SOLIDS`` solids. Near-linear in the number of solids (STRtree)."""
+    from shapely import STRtree
     from shapely.geometry import Polygon, box
 
     fp = layout.footprint
     t = layout.outer_walls.thickness_m
     if 2 * t >= min(fp.size_x_m, fp.size_y_m):
         raise LayoutError(f"outer_walls.thickness_m={t} leaves no interior in a {fp.size_x_m} x {fp.size_y_m} m footprint")
+    n = count_solids(layout)
+    if n > MAX_SOLIDS:
+        raise LayoutError(f"layout: {n} solids (pillars, walls, cars, ramps) exceed the limit of {MAX_SOLIDS}")
     for i, w in enumerate(layout.walls):
         if math.dist(w.start_m, w.end_m) < 1e-6:
             raise LayoutError(f"walls[{i}]: start_m == end_m == {w.start_m}: zero-length wall")
     inside = box(0.0, 0.0, fp.size_x_m, fp.size_y_m).buffer(1e-6)
-    solids = _expand(layout)
-    named = {
-        "pillar": lambda s: _field_of_pillar(s.name),
-        "wall": lambda s: f"walls[{s.name.split('_')[1]}]",
-        "car": lambda s: f"cars/car_rows (solid {s.name})",
-        "ramp": lambda s: f"ramps[{s.name.split('_')[1]}]",
-    }
-    polys = {s.name: (s, Polygon(s.footprint_polygon())) for s in solids if s.kind in named}
-    for s, p in polys.values():
+    solids = [s for s in _expand(layout) if s.kind in _OBSTACLES or s.kind == "ramp"]
+    polys = [Polygon(s.footprint_polygon()) for s in solids]
+    for s, p in zip(solids, polys, strict=True):
         if not inside.contains(p):
-            c = tuple(round(v, 2) for v in s.center_m[:2])
-            raise LayoutError(f"{named[s.kind](s)}: {s.name} at {c} m lies outside the footprint {fp.size_x_m} x {fp.size_y_m} m")
-    pillars = [(s, p) for s, p in polys.values() if s.kind == "pillar"]
-    others = [(s, p) for s, p in polys.values() if s.kind in ("wall", "car")]
-    outer = [Polygon(s.footprint_polygon()) for s in solids if s.kind == "outer_wall"]
-    for s, p in pillars:
-        for o, q in others:
-            if p.intersection(q).area > 1e-6:
-                c = tuple(round(v, 2) for v in s.center_m[:2])
-                raise LayoutError(f"{named['pillar'](s)}: pillar {s.name} at {c} m intersects {o.kind} {o.name} ({named[o.kind](o)})")
-        for q in outer:
-            if p.intersection(q).area > 1e-6:
-                c = tuple(round(v, 2) for v in s.center_m[:2])
-                raise LayoutError(f"{named['pillar'](s)}: pillar {s.name} at {c} m intersects the outer wall")
-    cars = [(s, p) for s, p in polys.values() if s.kind == "car"]
-    walls = [(s, p) for s, p in polys.values() if s.kind == "wall"]
-    for s, p in cars:
-        for o, q in walls:
-            if p.intersection(q).area > 1e-6:
-                c = tuple(round(v, 2) for v in s.center_m[:2])
-                raise LayoutError(f"{named['car'](s)}: car at {c} m intersects {o.name} ({named['wall'](o)})")
-    # Cars must not overlap each other (a spatial index keeps this cheap for hundreds of cars).
-    if len(cars) > 1:
-        from shapely import STRtree
-
-        tree = STRtree([p for _, p in cars])
-        for i, j in zip(*tree.query([p for _, p in cars], predicate="intersects"), strict=True):
-            if i < j and cars[i][1].intersection(cars[j][1]).area > 1e-6:
-                (a, _), (b, _) = cars[i], cars[j]
-                ca, cb = (tuple(round(v, 2) for v in x.center_m[:2]) for x in (a, b))
-                raise LayoutError(f"{named['car'](a)}: car at {ca} m overlaps car {b.name} at {cb} m")
+            raise LayoutError(f"{s.source}: {s.name} at {_xy(s)} m lies outside the footprint {fp.size_x_m} x {fp.size_y_m} m")
+    obstacles = [(s, p) for s, p in zip(solids, polys, strict=True) if s.kind in _OBSTACLES]
+    tree = STRtree([p for _, p in obstacles])
+    left, right = tree.query([p for _, p in obstacles], predicate="intersects")
+    for i, j in sorted(zip(left.tolist(), right.tolist(), strict=True)):
+        if i >= j:
+            continue
+        (a, pa), (b, pb) = obstacles[i], obstacles[j]
+        if a.kind == "outer_wall" and b.kind == "outer_wall":
+            continue  # the four sides meet at the corners by construction
+        overlap = pa.intersection(pb)
+        if overlap.area <= _AREA_EPS_M2 or _is_junction(a, b, overlap):
+            continue
+        if _KIND_ORDER[b.kind] < _KIND_ORDER[a.kind]:
+            a, b = b, a  # name the solid the user placed (a car, not the wall it hits) first
+        other = f"{b.kind} {b.name}" if a.kind == b.kind else b.name
+        verb = "overlaps" if a.kind == b.kind else "intersects"
+        where = "the outer wall" if b.kind == "outer_wall" else f"{other} ({b.source})"
+        raise LayoutError(f"{a.source}: {a.kind} {a.name} at {_xy(a)} m {verb} {where} at {_xy(b)} m")
 
 
-def _field_of_pillar(name: str) -> str:
-    _, i, ix, iy = name.split("_")
-    return f"pillars[{i}] (pillar ({ix}, {iy}))"
+_KIND_ORDER = {"car": 0, "pillar": 1, "wall": 2, "outer_wall": 3}
+
+
+def _is_junction(a: Solid, b: Solid, overlap) -> bool:
+    """Walls meeting at a corner, a T or a cross share a patch about as long as they are thick;
+    a longer shared stretch is two walls on top of each other."""
+    if {a.kind, b.kind} - {"wall", "outer_wall"}:
+        return False
+    rect = overlap.minimum_rotated_rectangle
+    xs, ys = rect.exterior.coords.xy
+    longest = max(math.dist((xs[k], ys[k]), (xs[k + 1], ys[k + 1])) for k in range(len(xs) - 1))
+    return longest <= 2.0 * max(a.thickness_m, b.thickness_m) + 1e-6
+
+
+def _xy(s: Solid) -> tuple[float, float]:
+    return (round(s.center_m[0], 2), round(s.center_m[1], 2))

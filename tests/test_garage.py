@@ -184,7 +184,7 @@ def test_robot_geoms_collide_with_every_solid():
     [
         (dict(pillars=[PillarGrid(origin_m=(6.0, 11.0), spacing_m=(8, 6), count=(1, 1))],
               walls=[Wall(start_m=(2.0, 11.0), end_m=(12.0, 11.0))]), "pillars[0]"),
-        (dict(cars=[Car(center_m=(19.0, 5.0))]), "lies outside the footprint"),
+        (dict(cars=[Car(center_m=(19.0, 5.0), yaw_deg=0.0)]), "lies outside the footprint"),
         (dict(pillars=[PillarGrid(origin_m=(25.0, 5.0), spacing_m=(8, 6), count=(1, 1))]), "outside the footprint"),
         (dict(walls=[Wall(start_m=(2.0, 2.0), end_m=(2.0, 2.0))]), "zero-length wall"),
         (dict(cars=[Car(center_m=(5.0, 5.0)), Car(center_m=(6.0, 5.5))]), "overlaps car car_1"),
