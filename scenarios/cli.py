@@ -254,31 +254,41 @@ def sweep(
 def report(
     directory: Annotated[Path, typer.Argument(help="a sweep folder (or any folder of run folders)")],
     out: Annotated[Path | None, typer.Option(help="report folder (default: DIR/report)")] = None,
-    maps: Annotated[bool, typer.Option(help="draw ground-truth SNR maps with trajectories")] = True,
+    maps: Annotated[bool, typer.Option(help="draw ground-truth SNR maps and the unreached runs' trajectories")] = True,
+    csv: Annotated[Path | None, typer.Option(help="also write the per-run table (one row per run) here")] = None,
+    seed: Annotated[int, typer.Option(help="seed of the bootstrap intervals")] = 0,
     quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
 ) -> None:
-    """The paper's figures and a summary table (mean, 95 % CI) as PNGs and report.md."""
-    from scenarios.report import make_report
+    """The paper's figures, per-model statistics with 95 % bootstrap intervals, the claims' verdicts,
+    a per-run CSV and report.md. Unreadable runs are skipped with a warning; a file that cannot be
+    written exits 1 naming it."""
+    from scenarios.report import make_report, summary_rows
 
-    res = make_report(directory, out, maps=maps)
+    try:
+        res = make_report(directory, out, csv=csv, maps=maps, seed=seed)
+    except OSError as e:  # disk full, permission denied (reading problems are ReportErrors or skipped runs)
+        err_console.print(f"error: cannot write the report: {e.filename or out or directory}: {e.strerror or e}",
+                          style="red", highlight=False, soft_wrap=True)
+        raise typer.Exit(EXIT_RUN_FAILED) from None
+    for run_dir, why in res["skipped"]:
+        err_console.print(f"warning: skipped {run_dir}: {why}", style="yellow", highlight=False, soft_wrap=True)
     if quiet:
         out_console.print(res["report"])
         return
-    table = Table(title="summary (final values; ± 95 % CI, Student t)")
-    for col in ("scenario", "model", "planner", "n", "errors", "max SNR [dB]", "cumulative SNR", "reached",
-                "time to source [s] (unreached = budget)", "falls"):
+    header, rows = summary_rows(res["tables"]["models"])
+    table = Table(title="per model: mean [95 % bootstrap interval]")
+    for col in header:
         table.add_column(escape(col))  # "[dB]" is not markup
-    from scenarios.report import _fmt as f
-
-    for r in res["table"].itertuples():
-        table.add_row(r.scenario, str(r.model), str(r.planner), str(r.n), str(r.n_error), f(r.max_snr_db, r.max_snr_ci_db),
-                      f(r.cum_snr_db, r.cum_snr_ci_db, 0), f(r.reached_fraction, None, 2),
-                      f(r.time_to_source_budget_s, r.time_to_source_budget_ci_s, 0), str(r.falls))
+    for row in rows:
+        table.add_row(*(escape(c) for c in row))
     out_console.print(table)
+    for r in res["tables"]["claims"].itertuples():
+        out_console.print(escape(f"claim {r.claim} ({r.scenario}, {r.comparison}): {r.verdict}"), highlight=False)
     for k, p in res["figures"].items():
         out_console.print(f"{k}: {p}")
     for sc, e in res["map_errors"].items():
         err_console.print(f"no map for {sc}: {e}", style="yellow")
+    out_console.print(f"csv: {', '.join(res['csv'])}")
     out_console.print(f"report: {res['report']}")
 
 
