@@ -78,6 +78,11 @@ class OccupancyMap:
         """Known free cells # [ny, nx] bool."""
         return self.observed & (self.log_odds < self.config.free_log_odds)
 
+    def known_traversable(self, window: tuple[int, int, int, int]) -> np.ndarray:
+        """Known-free cells outside every obstacle margin in the window (iy0, iy1, ix0, ix1) # [h, w] bool."""
+        iy0, iy1, ix0, ix1 = window
+        return self.observed[iy0:iy1, ix0:ix1] & (self.log_odds[iy0:iy1, ix0:ix1] < self.config.free_log_odds) & ~self.inflated[iy0:iy1, ix0:ix1]
+
     def probability(self) -> np.ndarray:
         """Occupancy probability # [ny, nx]; 0.5 where unobserved."""
         return 1.0 / (1.0 + np.exp(-self.log_odds.astype(float)))
@@ -86,7 +91,11 @@ class OccupancyMap:
     def integrate_scan(self, pose: np.ndarray, ranges_m: np.ndarray, hit: np.ndarray, directions: np.ndarray) -> tuple[int, int, int, int] | None:
         """Mark one scan (lidar at the pose, directions in the body-yaw frame). Returns the touched
         cell window (iy0, iy1, ix0, ix1) (half-open) or None if nothing was marked. Non-finite
-        ranges are skipped and counted in ``n_invalid_rays``."""
+        ranges are skipped and counted in ``n_invalid_rays``.
+
+        Each ray clears the cells of its samples every half cell up to its free length and marks
+        the cell of its return; all rays are traversed at once (ragged sample arrays, cells
+        de-duplicated by marking a scratch grid), so a cell seen by many rays is updated once."""
         cfg = self.config
         pose = np.asarray(pose, dtype=float)
         ranges_m = np.asarray(ranges_m, dtype=float)
@@ -102,48 +111,71 @@ class OccupancyMap:
             return None
         c, s = math.cos(pose[2]), math.sin(pose[2])
         dw = d2[use] / horiz[use, None]
-        dw = np.stack([c * dw[:, 0] - s * dw[:, 1], s * dw[:, 0] + c * dw[:, 1]], axis=1)  # [R, 2] world
-        r = ranges_m[use] * horiz[use]  # horizontal range
+        dwx, dwy = c * dw[:, 0] - s * dw[:, 1], s * dw[:, 0] + c * dw[:, 1]  # [R] world direction
+        r = ranges_m[use] * horiz[use]  # [R] horizontal range
         h = hit[use]
         free_len = np.where(h, r - 0.75 * self.resolution_m, np.minimum(r, cfg.no_return_clear_m))
         free_len = np.maximum(free_len, 0.0)
         step = 0.5 * self.resolution_m
-        n_s = int(math.ceil(free_len.max() / step)) + 1 if free_len.size else 1
-        t = np.arange(n_s) * step  # [S]
-        mask = t[None, :] < free_len[:, None]  # [R, S]
-        pts = pose[None, None, :2] + dw[:, None, :] * t[None, :, None]  # [R, S, 2]
-        fy, fx = self.index(pts[mask])
-        ok = self.inside(fy, fx)
-        free_flat = np.unique(fy[ok] * self.shape[1] + fx[ok])
-        ends = pose[None, :2] + dw[h] * r[h, None]
-        hy, hx = self.index(ends)
-        ok = self.inside(hy, hx)
-        hit_flat = np.unique(hy[ok] * self.shape[1] + hx[ok])
-        free_flat = np.setdiff1d(free_flat, hit_flat, assume_unique=True)
-        lo = self.log_odds.reshape(-1)
-        lo[free_flat] -= cfg.log_odds_miss
-        lo[hit_flat] += cfg.log_odds_hit
-        touched = np.concatenate([free_flat, hit_flat])
-        if touched.size == 0:
+        t = np.arange(int(math.ceil(free_len.max() / step)) + 1) * step  # [S] sample distances
+        n_samples = np.searchsorted(t, free_len, side="left")  # [R] samples with t < free length
+        ray = np.repeat(np.arange(len(r)), n_samples)  # [N] ragged: one entry per free sample
+        first = np.cumsum(n_samples) - n_samples
+        ts = t[np.arange(len(ray)) - first[ray]]  # [N]
+        fy, fx = self._cells(pose, dwx[ray], dwy[ray], ts)  # [N] each
+        hy, hx = self._cells(pose, dwx[h], dwy[h], r[h])
+        if fy.size + hy.size == 0:
             return None
+        iy0, iy1 = int(min(fy.min(initial=self.shape[0]), hy.min(initial=self.shape[0]))), int(max(fy.max(initial=-1), hy.max(initial=-1))) + 1
+        ix0, ix1 = int(min(fx.min(initial=self.shape[1]), hx.min(initial=self.shape[1]))), int(max(fx.max(initial=-1), hx.max(initial=-1))) + 1
+        # de-duplicate by marking a window-sized scratch grid: 1 = ray passed, 2 = return (wins)
+        wx = ix1 - ix0
+        mark = np.zeros((iy1 - iy0, wx), dtype=np.uint8)
+        flat = mark.reshape(-1)
+        flat[(fy - iy0) * wx + (fx - ix0)] = 1
+        flat[(hy - iy0) * wx + (hx - ix0)] = 2
+        lo = self.log_odds[iy0:iy1, ix0:ix1]
+        lo[mark == 1] -= cfg.log_odds_miss
+        lo[mark == 2] += cfg.log_odds_hit
+        touched = mark > 0
         lo[touched] = np.clip(lo[touched], -cfg.log_odds_clamp, cfg.log_odds_clamp)
-        self.observed.reshape(-1)[touched] = True
+        self.observed[iy0:iy1, ix0:ix1] |= touched
         self.n_scans += 1
-        ty, tx = np.divmod(touched, self.shape[1])
-        window = (int(ty.min()), int(ty.max()) + 1, int(tx.min()), int(tx.max()) + 1)
+        window = (iy0, iy1, ix0, ix1)
         self._update_derived(window)
         return window
 
+    def _cells(self, pose: np.ndarray, dx: np.ndarray, dy: np.ndarray, dist_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(iy, ix) of the in-map cells of the points pose + d * dist (# [N] each)."""
+        x = dx * dist_m
+        x += pose[0]
+        x -= self.origin_m[0]
+        x /= self.resolution_m
+        y = dy * dist_m
+        y += pose[1]
+        y -= self.origin_m[1]
+        y /= self.resolution_m
+        ix, iy = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
+        ok = self.inside(iy, ix)
+        return (iy, ix) if ok.all() else (iy[ok], ix[ok])
+
     def _update_derived(self, window: tuple[int, int, int, int]) -> None:
-        """Recompute ``occupied`` in the window and ``inflated`` where it may have changed."""
+        """Recompute ``occupied`` in the window and ``inflated`` around the cells whose occupancy
+        flipped (most scans only confirm what is known: then nothing is dilated)."""
         iy0, iy1, ix0, ix1 = window
-        self.occupied[iy0:iy1, ix0:ix1] = self.log_odds[iy0:iy1, ix0:ix1] > self.config.occupied_log_odds
+        occ = self.log_odds[iy0:iy1, ix0:ix1] > self.config.occupied_log_odds
+        flipped = occ != self.occupied[iy0:iy1, ix0:ix1]
+        if not flipped.any():
+            return
+        self.occupied[iy0:iy1, ix0:ix1] = occ
         m = self._inflate_cells
         if self._disc is None:
-            self.inflated[iy0:iy1, ix0:ix1] = self.occupied[iy0:iy1, ix0:ix1]
+            self.inflated[iy0:iy1, ix0:ix1] = occ
             return
+        rows, cols = np.nonzero(flipped.any(axis=1))[0], np.nonzero(flipped.any(axis=0))[0]
+        iy0, iy1, ix0, ix1 = iy0 + int(rows[0]), iy0 + int(rows[-1]) + 1, ix0 + int(cols[0]), ix0 + int(cols[-1]) + 1
         ny, nx = self.shape
-        # cells within m of the window may change; they depend on occupancy within 2m of it
+        # cells within m of a flipped cell may change; they depend on occupancy within 2m of it
         a0, a1, b0, b1 = max(iy0 - m, 0), min(iy1 + m, ny), max(ix0 - m, 0), min(ix1 + m, nx)
         w0, w1, v0, v1 = max(iy0 - 2 * m, 0), min(iy1 + 2 * m, ny), max(ix0 - 2 * m, 0), min(ix1 + 2 * m, nx)
         dil = ndimage.binary_dilation(self.occupied[w0:w1, v0:v1], structure=self._disc)
@@ -163,17 +195,18 @@ class OccupancyMap:
         f = obs & (lo < self.config.free_log_odds) & ~self.inflated[a0:a1, b0:b1] & adj
         return f[iy0 - a0 : iy1 - a0, ix0 - b0 : ix1 - b0]
 
-    def segment_clear(self, a_m: np.ndarray, b_m: np.ndarray, allow_unknown: bool = True, skip_start_m: float = 0.0) -> np.ndarray:
+    def segment_clear(self, a_m: np.ndarray, b_m: np.ndarray, allow_unknown: bool = True, skip_start_m: float = 0.0,
+                      n_samples: int | None = None) -> np.ndarray:
         """For segments a->b (# [N, 2] each) True where every sampled cell is traversable: not
-        inflated and (``allow_unknown`` or known free). Samples every half cell; the first
-        ``skip_start_m`` of each segment is not checked (the robot may start inside the margin).
-        Out-of-map cells are blocked."""
+        inflated and (``allow_unknown`` or known free). Samples every half cell of the longest
+        segment, or ``n_samples`` evenly per segment; the first ``skip_start_m`` of each segment
+        is not checked (the robot may start inside the margin). Out-of-map cells are blocked."""
         a = np.atleast_2d(np.asarray(a_m, dtype=float))
         b = np.atleast_2d(np.asarray(b_m, dtype=float))
         if len(a) == 0:
             return np.zeros(0, dtype=bool)
         length = np.linalg.norm(b - a, axis=1)
-        n = int(math.ceil(length.max() / (0.5 * self.resolution_m))) + 1
+        n = n_samples if n_samples is not None else int(math.ceil(length.max() / (0.5 * self.resolution_m))) + 1
         u = np.linspace(0.0, 1.0, max(n, 2))  # [S]
         pts = a[:, None, :] + (b - a)[:, None, :] * u[None, :, None]  # [N, S, 2]
         iy, ix = self.index(pts.reshape(-1, 2))

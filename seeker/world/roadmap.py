@@ -23,7 +23,10 @@ from scipy.sparse.csgraph import dijkstra
 from seeker.belief.base import LocalRoadmap
 from seeker.world.grid import OccupancyMap
 
-_NEIGH8 = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]  # (dy, dx)
+_NEIGH8 = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]  # (dy, dx); 7 - d reverses d
+_NEIGH8_ARR = np.array(_NEIGH8)  # [8, 2]
+_DIR_INDEX = np.full((3, 3), -1, dtype=np.int64)  # [dy + 1, dx + 1] -> d
+_DIR_INDEX[tuple((_NEIGH8_ARR + 1).T)] = np.arange(8)
 _DETOUR = 1.4  # travel-time factor of an edge without a straight line between its nodes
 
 
@@ -149,34 +152,46 @@ class GlobalRoadmap:
         d = (oy + 0.5 - self.k / 2) ** 2 + (ox + 0.5 - self.k / 2) ** 2
         order = np.argsort(d.ravel(), kind="stable")
         self._offs = np.stack([oy.ravel()[order], ox.ravel()[order]], axis=1)  # [k*k, 2]
+        self._offs_flat = self._offs[:, 0] * self.k + self._offs[:, 1]
+        self._ok = np.zeros(grid.shape, dtype=bool)  # known-traversable cells as of the last update
+        # every edge samples its segment as densely as the longest possible one (two diagonal
+        # coarse cells apart), so an edge's value does not depend on which edges share its batch
+        self._edge_samples = int(math.ceil(math.hypot(2 * self.k - 1, 2 * self.k - 1) * 2)) + 1
 
     # ---- incremental update ---------------------------------------------------------------------
     def update(self, window: tuple[int, int, int, int] | None) -> None:
-        """Recompute nodes, frontier flags and edges in the coarse cells overlapping the fine
-        ``window`` (grown by the inflation margin) and the edges of their neighbours."""
+        """Bring the roadmap up to date after scans that touched the fine ``window``: frontier flags
+        in the coarse cells overlapping it (grown by the inflation margin); nodes and edges only of
+        the coarse cells whose known-traversable cells changed (an edge depends on nothing else)."""
         if window is None:
             return
-        m = self.grid._inflate_cells + 1
+        g, k = self.grid, self.k
+        m = g._inflate_cells + 1
         iy0, iy1, ix0, ix1 = window
-        cy0, cy1 = max((iy0 - m) // self.k, 0), min((iy1 + m - 1) // self.k + 1, self.cshape[0])
-        cx0, cx1 = max((ix0 - m) // self.k, 0), min((ix1 + m - 1) // self.k + 1, self.cshape[1])
-        self._update_nodes(cy0, cy1, cx0, cx1)
-        self._update_edges(max(cy0 - 1, 0), min(cy1 + 1, self.cshape[0]), max(cx0 - 1, 0), min(cx1 + 1, self.cshape[1]))
+        cy0, cy1 = max((iy0 - m) // k, 0), min((iy1 + m - 1) // k + 1, self.cshape[0])
+        cx0, cx1 = max((ix0 - m) // k, 0), min((ix1 + m - 1) // k + 1, self.cshape[1])
+        fy0, fy1, fx0, fx1 = cy0 * k, min(cy1 * k, g.shape[0]), cx0 * k, min(cx1 * k, g.shape[1])
+        ok = g.known_traversable((fy0, fy1, fx0, fx1))
+        diff = ok != self._ok[fy0:fy1, fx0:fx1]
+        self._ok[fy0:fy1, fx0:fx1] = ok
+        pad = ((0, (cy1 - cy0) * k - ok.shape[0]), (0, (cx1 - cx0) * k - ok.shape[1]))
+        ok, diff = np.pad(ok, pad), np.pad(diff, pad)
+        self._update_nodes(cy0, cy1, cx0, cx1, ok)
+        changed = np.argwhere(diff.reshape(cy1 - cy0, k, cx1 - cx0, k).any(axis=(1, 3))) + (cy0, cx0)  # [M, 2]
+        self._update_edges(changed)
         self.version += 1
 
-    def _update_nodes(self, cy0, cy1, cx0, cx1) -> None:
+    def _update_nodes(self, cy0, cy1, cx0, cx1, ok: np.ndarray) -> None:
+        """Nodes and frontier flags of coarse cells [cy0, cy1) x [cx0, cx1); ``ok`` is their
+        known-traversable fine mask, zero-padded to whole coarse cells."""
         g, k = self.grid, self.k
         fy0, fy1 = cy0 * k, min(cy1 * k, g.shape[0])
         fx0, fx1 = cx0 * k, min(cx1 * k, g.shape[1])
-        ok = g.observed[fy0:fy1, fx0:fx1] & (g.log_odds[fy0:fy1, fx0:fx1] < g.config.free_log_odds) & ~g.inflated[fy0:fy1, fx0:fx1]
         fr = g.frontier_cells((fy0, fy1, fx0, fx1))
-        pad_y, pad_x = (cy1 - cy0) * k - ok.shape[0], (cx1 - cx0) * k - ok.shape[1]
-        ok = np.pad(ok, ((0, pad_y), (0, pad_x)))
-        fr = np.pad(fr, ((0, pad_y), (0, pad_x)))
+        fr = np.pad(fr, ((0, ok.shape[0] - fr.shape[0]), (0, ok.shape[1] - fr.shape[1])))
         ny, nx = cy1 - cy0, cx1 - cx0
         blocks = ok.reshape(ny, k, nx, k).transpose(0, 2, 1, 3).reshape(ny, nx, k * k)
-        flat_order = self._offs[:, 0] * k + self._offs[:, 1]
-        ordered = blocks[:, :, flat_order]  # [ny, nx, k*k] in centre-distance order
+        ordered = blocks[:, :, self._offs_flat]  # [ny, nx, k*k] in centre-distance order
         has = ordered.any(axis=2)
         first = ordered.argmax(axis=2)
         oy, ox = self._offs[first, 0], self._offs[first, 1]
@@ -187,43 +202,65 @@ class GlobalRoadmap:
         nfr = fr.reshape(ny, k, nx, k).sum(axis=(1, 3))
         self.frontier[cy0:cy1, cx0:cx1] = has & (nfr >= self.config.min_frontier_cells)
 
-    def _update_edges(self, cy0, cy1, cx0, cx1) -> None:
-        a_list, b_list, where = [], [], []
-        for d, (dy, dx) in enumerate(_NEIGH8):
-            for cy in range(cy0, cy1):
-                ny_ = cy + dy
-                if not (0 <= ny_ < self.cshape[0]):
-                    self.edge_time[cy, cx0:cx1, d] = np.inf
-                    continue
-                for cx in range(cx0, cx1):
-                    nx_ = cx + dx
-                    self.edge_time[cy, cx, d] = np.inf
-                    if not (0 <= nx_ < self.cshape[1]):
-                        continue
-                    a, b = self.node_xy[cy, cx], self.node_xy[ny_, nx_]
-                    if np.isnan(a[0]) or np.isnan(b[0]):
-                        continue
-                    a_list.append(a)
-                    b_list.append(b)
-                    where.append((cy, cx, d))
-        if not where:
+    def _update_edges(self, cells: np.ndarray) -> None:
+        """Recompute every edge that depends on a coarse cell in ``cells`` # [M, 2]: its 8 edges,
+        and the diagonals of the 2 x 2 blocks around it (a diagonal edge's segment and window
+        cover all four cells of its block). Both directions are stored."""
+        if len(cells) == 0:
             return
-        a, b = np.array(a_list), np.array(b_list)
-        clear = self.grid.segment_clear(a, b, allow_unknown=False)
-        t = np.linalg.norm(b - a, axis=1) / self.config.nominal_speed_mps
-        # no straight line (a door, a corner): connected through free cells inside the two coarse
-        # cells' window? Then the edge exists with a detour factor; ``refine_path`` finds the way.
-        for k in np.nonzero(~clear)[0]:
-            if self._window_connected(a[k], b[k]):
-                clear[k] = True
-                t[k] *= _DETOUR
-        for (cy, cx, d), c, tt in zip(where, clear, t, strict=True):
-            if c:
-                self.edge_time[cy, cx, d] = tt
-        # keep symmetric: the reverse edge of every updated cell's neighbour
-        for (cy, cx, d), c, tt in zip(where, clear, t, strict=True):
-            dy, dx = _NEIGH8[d]
-            self.edge_time[cy + dy, cx + dx, 7 - d] = tt if c else np.inf
+        diag = _NEIGH8_ARR[[0, 2, 5, 7]]  # [4, 2]
+        # own edges (cell, d), and the anti-diagonal of each block: from cell + (dy, 0) along (-dy, dx)
+        src = np.concatenate([np.repeat(cells, 8, axis=0), (cells[:, None, :] + diag * (1, 0)).reshape(-1, 2)])
+        step = np.concatenate([np.tile(_NEIGH8_ARR, (len(cells), 1)), np.tile(diag * (-1, 1), (len(cells), 1))])
+        dst = src + step
+        # canonical form: stored from the end that sees the other below or to the right (d >= 4)
+        flip = (step[:, 0] < 0) | ((step[:, 0] == 0) & (step[:, 1] < 0))
+        src, dst = np.where(flip[:, None], dst, src), np.where(flip[:, None], src, dst)
+        ny, nx = self.cshape
+        inb = (src[:, 0] >= 0) & (src[:, 1] >= 0) & (src[:, 1] < nx) & (dst[:, 0] < ny) & (dst[:, 1] >= 0) & (dst[:, 1] < nx)
+        code = np.unique((src[inb, 0] * nx + src[inb, 1]) * 8 + _DIR_INDEX[tuple((dst[inb] - src[inb] + 1).T)])
+        cy, cx, d = code // 8 // nx, code // 8 % nx, code % 8
+        ny_, nx_ = cy + _NEIGH8_ARR[d, 0], cx + _NEIGH8_ARR[d, 1]
+        a, b = self.node_xy[cy, cx], self.node_xy[ny_, nx_]  # [E, 2]
+        t = np.full(len(d), np.inf)
+        both = ~np.isnan(a[:, 0]) & ~np.isnan(b[:, 0])
+        if np.any(both):
+            ab, bb = a[both], b[both]
+            clear = self.grid.segment_clear(ab, bb, allow_unknown=False, n_samples=self._edge_samples)
+            tb = np.linalg.norm(bb - ab, axis=1) / self.config.nominal_speed_mps
+            # no straight line (a door, a corner): connected through free cells inside the two
+            # coarse cells' window? Then the edge exists with a detour factor; ``refine_path``
+            # finds the way.
+            bent = np.nonzero(~clear)[0]
+            if len(bent):
+                conn = self._windows_connected(ab[bent], bb[bent])
+                tb[bent] = np.where(conn, tb[bent] * _DETOUR, np.inf)
+            t[both] = tb
+        self.edge_time[cy, cx, d] = t
+        self.edge_time[ny_, nx_, 7 - d] = t  # symmetric
+
+    def _windows_connected(self, a_xy: np.ndarray, b_xy: np.ndarray) -> np.ndarray:
+        """Per pair of neighbouring nodes (# [E, 2] each): are they 8-connected through
+        known-traversable cells inside the fine window of their coarse cells? All windows are
+        stacked (separated by empty rows) and labelled in one call."""
+        g, k = self.grid, self.k
+        ay, ax = g.index(a_xy)
+        by, bx = g.index(b_xy)
+        y0, x0 = (np.minimum(ay, by) // k) * k, (np.minimum(ax, bx) // k) * k  # [E]
+        y1 = np.minimum((np.maximum(ay, by) // k + 1) * k, g.shape[0])
+        x1 = np.minimum((np.maximum(ax, bx) // k + 1) * k, g.shape[1])
+        span = 2 * k
+        yy = y0[:, None] + np.arange(span + 1)  # [E, 2k+1]: the last row separates windows
+        xx = x0[:, None] + np.arange(span)  # [E, 2k]
+        vy = (yy < y1[:, None]) & (np.arange(span + 1) < span)
+        vx = xx < x1[:, None]
+        win = self._ok[np.minimum(yy, g.shape[0] - 1)[:, :, None], np.minimum(xx, g.shape[1] - 1)[:, None, :]]
+        win &= vy[:, :, None] & vx[:, None, :]  # [E, 2k+1, 2k]
+        lab, _ = ndimage.label(win.reshape(-1, span), structure=np.ones((3, 3), dtype=bool))
+        lab = lab.reshape(win.shape)
+        e = np.arange(len(ay))
+        la, lb = lab[e, ay - y0, ax - x0], lab[e, by - y0, bx - x0]
+        return (la > 0) & (la == lb)
 
     def _window(self, a_xy: np.ndarray, b_xy: np.ndarray):
         """Fine-cell window covering the coarse cells of a and b: (iy0, ix0, passable mask)."""
@@ -234,15 +271,7 @@ class GlobalRoadmap:
         x0 = (min(ax, bx) // k) * k
         y1 = min((max(ay, by) // k + 1) * k, g.shape[0])
         x1 = min((max(ax, bx) // k + 1) * k, g.shape[1])
-        ok = g.observed[y0:y1, x0:x1] & (g.log_odds[y0:y1, x0:x1] < g.config.free_log_odds) & ~g.inflated[y0:y1, x0:x1]
-        return y0, x0, ok, (ay - y0, ax - x0), (by - y0, bx - x0)
-
-    def _window_connected(self, a_xy: np.ndarray, b_xy: np.ndarray) -> bool:
-        y0, x0, ok, (ay, ax), (by, bx) = self._window(a_xy, b_xy)
-        if not (ok[ay, ax] and ok[by, bx]):
-            return False
-        lab, _ = ndimage.label(ok, structure=np.ones((3, 3), dtype=bool))
-        return bool(lab[ay, ax] == lab[by, bx])
+        return y0, x0, g.known_traversable((y0, y1, x0, x1)), (ay - y0, ax - x0), (by - y0, bx - x0)
 
     def _window_path(self, a_xy: np.ndarray, b_xy: np.ndarray) -> np.ndarray | None:
         """Shortest 8-connected fine-cell path a -> b inside their window # [m, 2], or None. It
