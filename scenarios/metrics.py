@@ -3,6 +3,8 @@
 ``record`` takes the true pose (metrics may read ground truth; the seeker may not), the step's
 SNR reading and the agent's telemetry. Cumulative SNR is the sum of the fresh, finite measured SNR
 samples in dB (the paper's cumulative-reward metric); max SNR is the running maximum of those.
+``distance_m`` and ``min_distance_m`` are horizontal (2-D): from the robot base's true (x, y) to the
+transmitter's (x, y), the same distance ``mission.goal_radius_m`` is measured in.
 """
 
 from __future__ import annotations
@@ -62,9 +64,9 @@ class MetricsRecorder:
             int(tel.get("n_measurements", 0)), str(tel.get("policy", "")),
         ))
 
-    def frame(self) -> pd.DataFrame:
-        """The time series as a DataFrame with ``COLUMNS``."""
-        return pd.DataFrame(self._rows, columns=COLUMNS)
+    def frame(self, start: int = 0) -> pd.DataFrame:
+        """The time series from row ``start`` on as a DataFrame with ``COLUMNS``."""
+        return pd.DataFrame(self._rows[start:], columns=COLUMNS)
 
     @property
     def reached(self) -> bool:

@@ -3,8 +3,10 @@ asked) the source, and write a run folder.
 
 A run folder holds ``config.yaml`` (the resolved scenario), ``metrics.parquet`` (the time series of
 ``scenarios.metrics.MetricsRecorder``), ``summary.json``, and on request ``video.mp4`` and
-``recording.rrd``. It is written into ``<out>.tmp`` and renamed into place at the end, so a folder
-without the suffix is always complete; Ctrl-C still produces one, with status "interrupted".
+``recording.rrd``. It is written into ``<out>.tmp`` under a lock and swapped into place at the end
+(``scenarios.run_folder``), so a folder without the suffix is always complete; Ctrl-C, SIGTERM and
+SIGHUP still produce one, with status "interrupted". The metrics are flushed every few seconds of
+sim time, so even a killed run leaves its series so far in ``<out>.tmp``.
 
 ``summary.json`` ``status``: "reached" / "not reached" (the run ended normally and the robot did or
 did not come within ``mission.goal_radius_m`` of the transmitter), "fallen", "physics_error",
@@ -17,7 +19,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
 import time
 import traceback
 from collections.abc import Callable
@@ -26,17 +27,26 @@ from typing import Any
 
 import numpy as np
 
+from scenarios.interrupts import stop_signals_interrupt
 from scenarios.loader import scenario_to_yaml
+from scenarios.run_folder import (
+    DONE_STATUSES,  # noqa: F401 - re-exported: the CLI's exit status
+    STATUS_ERROR,
+    STATUS_INTERRUPTED,
+    MetricsStream,
+    check_out_dir,
+    folder_lock,
+    fresh_tmp,
+    swap_into_place,
+)
 from scenarios.schema import Scenario
 
 END_BUDGET = "budget"
 END_SOURCE = "stop_at_source"
-STATUS_INTERRUPTED = "interrupted"
-STATUS_ERROR = "error"
-DONE_STATUSES = ("reached", "not reached", "fallen", "physics_error")  # runs a resumed sweep skips
 
 _VIDEO_PERIOD_S = 0.25  # one video frame per 0.25 s of sim time; at 20 fps the video plays 5x
 _RECORD_PERIOD_S = 1.0  # belief / plan snapshots into the Rerun recording [s sim time]
+_FLUSH_PERIOD_S = 5.0  # metrics written to disk this often [s sim time]: a kill loses at most this
 
 
 def derive_seeds(seed: int) -> dict[str, int]:
@@ -96,33 +106,21 @@ def _clean_json(obj: Any) -> Any:
     return obj
 
 
-def _finish_dir(tmp: Path, out: Path) -> None:
-    """Move the finished ``tmp`` folder onto ``out`` (replacing an older run there)."""
-    if out.exists():
-        old = out.with_name(out.name + ".old")
-        if old.exists():
-            shutil.rmtree(old)
-        os.replace(out, old)
-        os.replace(tmp, out)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        os.replace(tmp, out)
-
-
 def write_error_run(out_dir: str | Path, error: BaseException, tb: str = "", extra: dict | None = None) -> Path:
-    """A run folder for a run that failed: ``error.json`` and a summary with status "error"."""
+    """A run folder for a run that failed: ``error.json`` and a summary with status "error".
+    Replaces an earlier run there (a sweep's own folder); raises ``RunFolderError`` when the folder
+    is locked by another writer or holds something that is not a run."""
     out = Path(out_dir)
-    tmp = out.with_name(out.name + ".tmp")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir(parents=True)
-    err = {"type": type(error).__name__, "message": str(error), "traceback": tb}
-    (tmp / "error.json").write_text(json.dumps(_clean_json(err), indent=2, default=_json_default))
-    summary = {"status": STATUS_ERROR, "error": f"{type(error).__name__}: {error}", **(extra or {})}
-    for k in ("scenario", "model", "planner", "seed", "base"):
-        summary.setdefault(k, None)
-    (tmp / "summary.json").write_text(json.dumps(_clean_json(summary), indent=2, default=_json_default))
-    _finish_dir(tmp, out)
+    with folder_lock(out, "run"):
+        check_out_dir(out, overwrite=True)
+        tmp = fresh_tmp(out)
+        err = {"type": type(error).__name__, "message": str(error), "traceback": tb}
+        (tmp / "error.json").write_text(json.dumps(_clean_json(err), indent=2, default=_json_default))
+        summary = {"status": STATUS_ERROR, "error": f"{type(error).__name__}: {error}", **(extra or {})}
+        for k in ("scenario", "model", "planner", "seed", "base"):
+            summary.setdefault(k, None)
+        _atomic_write(tmp / "summary.json", json.dumps(_clean_json(summary), indent=2, default=_json_default))
+        swap_into_place(tmp, out)
     return out
 
 
@@ -133,29 +131,36 @@ def run_scenario(
     rerun: bool = False,
     quiet: bool = False,
     progress: Callable[[float, float], None] | None = None,
+    overwrite: bool = False,
 ) -> dict:
     """Run ``scenario`` and write its run folder at ``out_dir``; returns the summary dict.
 
+    ``out_dir`` must not exist, be empty, or (with ``overwrite``) hold an earlier run; anything
+    else, or another writer holding its lock, raises ``RunFolderError`` before anything is written.
     ``progress(sim_time_s, budget_s)`` is called every control step (a progress bar, or a test
-    hook: raising ``KeyboardInterrupt`` there behaves as Ctrl-C: the folder is written with status
-    "interrupted" and the interrupt re-raised). Other exceptions propagate after the partial folder
-    is written with status "error" and ``error.json``.
+    hook: raising ``KeyboardInterrupt`` there behaves as Ctrl-C, SIGTERM or SIGHUP: the folder is
+    written with status "interrupted" and the interrupt re-raised). Other exceptions propagate
+    after the partial folder is written with status "error" and ``error.json``.
     """
+    out = Path(out_dir)
+    with folder_lock(out, "run"), stop_signals_interrupt():
+        check_out_dir(out, overwrite)
+        return _run_locked(scenario, out, fresh_tmp(out), video, rerun, progress)
+
+
+def _run_locked(scenario: Scenario, out: Path, tmp: Path, video: bool, rerun: bool,
+                progress: Callable[[float, float], None] | None) -> dict:
     from scenarios.metrics import MetricsRecorder
 
-    out = Path(out_dir)
-    tmp = out.with_name(out.name + ".tmp")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir(parents=True)
     _atomic_write(tmp / "config.yaml", scenario_to_yaml(scenario))
     wall0 = loop0 = time.perf_counter()
     status, error, interrupted = STATUS_ERROR, None, False
-    env = agent = recorder = video_rec = rr_log = None
+    env = agent = recorder = stream = video_rec = rr_log = None
     try:
         env, agent, layout, tx = build(scenario)
         mission = scenario.mission
         recorder = MetricsRecorder(transmitter_m=tx, goal_radius_m=mission.goal_radius_m)
+        stream = MetricsStream(tmp, period_s=_FLUSH_PERIOD_S)
         if video:
             video_rec = _Video(env, tmp / "video.mp4")
         if rerun:
@@ -175,6 +180,7 @@ def run_scenario(
             need_tel = rr_log is not None and rr_log.due(t) or video_rec is not None and video_rec.due(t)
             tel = agent.telemetry() if need_tel else None
             _record(recorder, obs, tel if tel is not None else _light_telemetry(agent))
+            stream.maybe_flush(recorder, t)
             if rr_log is not None:
                 rr_log.step(obs, tel)
             if video_rec is not None:
@@ -195,16 +201,15 @@ def run_scenario(
         status, error = STATUS_ERROR, (e, traceback.format_exc())
     wall = (time.perf_counter() - wall0, time.perf_counter() - loop0)
     try:
-        summary = _finish(scenario, tmp, status, wall, env, agent, recorder, video_rec, rr_log, error)
+        summary = _finish(scenario, tmp, status, wall, env, agent, (recorder, stream), video_rec, rr_log, error)
     except KeyboardInterrupt:  # a second Ctrl-C while writing: keep what is there
         summary = {"status": STATUS_INTERRUPTED}
         interrupted = True
-    _finish_dir(tmp, out)
+    swap_into_place(tmp, out)
     if interrupted:
         raise KeyboardInterrupt
     if error is not None:
         raise error[0]
-    del quiet  # the CLI prints the summary and the progress; library callers get it returned
     return summary
 
 
@@ -223,7 +228,8 @@ def _record(recorder, obs: dict, tel: dict) -> None:
     recorder.record(float(obs["time_s"]), obs["pose_true"], float(obs["snr_db"]), bool(obs["snr_fresh"]), tel)
 
 
-def _finish(scenario, tmp: Path, end, wall, env, agent, recorder, video_rec, rr_log, error) -> dict:
+def _finish(scenario, tmp: Path, end, wall, env, agent, metrics, video_rec, rr_log, error) -> dict:
+    recorder, stream = metrics
     summary: dict[str, Any] = {}
     notes = []
     stats = dict(env.stats) if env is not None else {}
@@ -234,7 +240,7 @@ def _finish(scenario, tmp: Path, end, wall, env, agent, recorder, video_rec, rr_
         status = end  # fallen, physics_error, interrupted, error
     if recorder is not None:
         try:
-            recorder.frame().to_parquet(tmp / "metrics.parquet", index=False)
+            stream.close(recorder)
             # every fall counts, the ones the robot got up from too (env.recovery)
             falls = max(int(stats.get("falls", 0)), int(end == "fallen"))
             summary.update(recorder.summary(status if status in ("reached", "not reached", "fallen", "interrupted", "error") else None,
@@ -270,7 +276,8 @@ def _finish(scenario, tmp: Path, end, wall, env, agent, recorder, video_rec, rr_
         "n_measurements": n_meas,
     })
     if env is not None:
-        summary["env_stats"] = stats
+        # the env's 3-D closest approach duplicates min_distance_m (2-D, scenarios.metrics): one definition
+        summary["env_stats"] = {k: v for k, v in stats.items() if k != "min_distance_to_transmitter_m"}
         summary["env_status"] = env.status
         # resets, falls, recoveries and the end (collisions are counted in env_stats)
         summary["events"] = [{"time_s": t, "kind": kind, **info} for t, kind, info in env.events if kind != "collision"]
