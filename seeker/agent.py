@@ -182,7 +182,7 @@ class Seeker:
         t_wall = time.perf_counter()
         self.world.sync()  # roadmap update counts as planning time
         local = self.world.local_roadmap(r.pose[:2])
-        self.model.set_local_roadmap(local)
+        self.model.set_local_roadmap(local, robot_m=r.pose[:2])
         incumbent, best_xy = self._incumbent()
         want_grad = cfg.gradient_weight > 0 or (cfg.exploit_gradient_weight > 0 and incumbent >= cfg.exploit_threshold)
         ctx = PlanContext(

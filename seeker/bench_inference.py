@@ -6,8 +6,11 @@ every ~0.3 m, a smooth synthetic SNR field) is fed to each model. At each checkp
 robot and timed planner queries are run: a planner query = ``predict_local`` with a fresh
 hypothetical set of 10 points inside the roadmap (the factor graph keeps the covariance columns it
 has solved for the current local graph, so later fresh sets on the same graph get cheaper; the
-first query on each new graph is reported as ``fg_first_query_ms``). The full GP is O(n^3) / O(n^2) memory, so it is
-only run up to ``max_gp_n`` measurements (recorded in the JSON as ``gp_cap``).
+first query on each new graph is reported as ``fg_first_query_ms``). The factor graph runs twice
+in the same process: series ``fg`` (backend native) and ``fg_gtsam`` (backend gtsam: ISAM2 and
+gtsam elimination answer, so the figure shows what gtsam costs; its figures carry the
+``fg_gtsam_`` prefix). The full GP is O(n^3) / O(n^2) memory, so it is only run up to
+``max_gp_n`` measurements (recorded in the JSON as ``gp_cap``).
 
 ``python -m seeker.bench_inference [--quick] [--png out.png]`` prints the JSON.
 """
@@ -94,13 +97,70 @@ def _record(name: str, n: int, ms: np.ndarray) -> dict:
     }
 
 
+FG_SERIES = {"fg": "native", "fg_gtsam": "gtsam"}  # series name -> FactorGraphConfig.backend
+TARGET_KEYS = ("global_update_p95_ms", "global_update_median_ms", "global_update_max_ms", "local_build_ms",
+               "local_build_ms_at_max_n", "local_build_ms_per_n", "cache_hit_us")
+
+
+def _fg_series(name: str, n_values, pos, vals, rng, n_queries: int, records: list) -> tuple[dict, tuple]:
+    """Feed the stream into a factor graph with backend ``FG_SERIES[name]``, timing every update,
+    the local builds after the last 5 measurements before each checkpoint and the planner queries
+    at it (appended to ``records``). Returns (summary figures, (model, last roadmap))."""
+    fg = make_model("fg", backend=FG_SERIES[name])
+    upd = np.zeros(max(n_values))
+    done = 0
+    builds, hits = [], []  # per checkpoint
+    hit_raw: dict[str, list[float]] = {}
+    own = []
+    for n in n_values:
+        # The last few measurements before each checkpoint are each followed by a new local
+        # roadmap (as in operation: a measurement, then a replan), and those builds are timed.
+        n_build = min(5, n - done)
+        b_ms = []
+        for i in range(done, n):
+            t0 = time.perf_counter()
+            fg.add_measurement(pos[i], vals[i], float(i))
+            upd[i] = time.perf_counter() - t0
+            if i >= n - n_build:
+                rm = _roadmap(pos[i], rng)
+                t0 = time.perf_counter()
+                fg.set_local_roadmap(rm)
+                b_ms.append((time.perf_counter() - t0) * 1e3)
+        done = n
+        builds.append(float(np.median(b_ms)))
+        sets = _hyp_sets(rm, n_queries, rng)
+        rec = _record(name, n, _time_queries(fg, sets))
+        # the very first query on the new graph solves all its covariance columns
+        rec["first_query_ms"] = rec["raw_ms"][0]
+        own.append(rec)
+        hit = _time_queries(fg, sets)  # the same sets again: cache lookups
+        hits.append(float(np.median(hit)) * 1e3)
+        hit_raw[str(n)] = [float(x) for x in hit]
+    records.extend(own)
+    last = upd[max(0, max(n_values) - 1000) : max(n_values)] * 1e3
+    summary = {
+        "global_update_p95_ms": float(np.percentile(last, 95)),
+        "global_update_median_ms": float(np.median(last)),
+        "global_update_max_ms": float(np.max(last)),
+        "local_build_ms": float(np.median(builds)),  # median over checkpoints of medians of 5
+        "local_build_ms_at_max_n": builds[-1],
+        "first_query_ms": float(np.median([r["first_query_ms"] for r in own])),
+        "local_build_ms_per_n": dict(zip(map(str, n_values), builds, strict=True)),
+        "cache_hit_us": float(np.median(hits)),
+        "cache_hit_raw_ms": hit_raw,
+        "n_nodes": fg.stats.n_nodes,
+    }
+    return summary, (fg, rm)
+
+
 def run_inference_bench(
     n_values=(100, 500, 1000, 2000, 5000, 10000, 20000),
-    models=("fg", "gp", "gp_limited"),
+    models=("fg", "fg_gtsam", "gp", "gp_limited"),
     seed: int = 0,
     max_gp_n: int = 5000,
     n_queries: int = 60,
     n_queries_gp: int = 5,
+    n_queries_gtsam: int = 5,
     quick: bool = False,
     out_png: str | None = None,
 ) -> dict:
@@ -108,21 +168,22 @@ def run_inference_bench(
 
     Returns a JSON-able dict: ``records`` (one per model and n: median_ms, p95_ms, ...),
     ``cache_hit_us``, ``local_build_ms``, ``global_update_p95_ms`` (FG, over the last 1000
-    updates before the largest n), ``fg_flatness`` (median at max n / median at 1000; also
+    updates before the largest n; the same figures prefixed ``fg_gtsam_`` for the gtsam backend,
+    timed with ``n_queries_gtsam`` queries), ``fg_flatness`` (median at max n / median at 1000; also
     ``fg_flatness_interleaved``, the same with the two sizes' queries interleaved in time),
     ``fg_vs_gp_speedup_at_5000`` and ``gp_cap``. ``quick`` shrinks everything for CI.
     """
     # Single-threaded BLAS: on a shared 2-core machine OpenBLAS threads contend and small
     # factorizations get ~40x slower; one thread is also what a robot's planner thread gets.
     with threadpool_limits(limits=1):
-        return _run(n_values, models, seed, max_gp_n, n_queries, n_queries_gp, quick, out_png)
+        return _run(n_values, models, seed, max_gp_n, n_queries, n_queries_gp, n_queries_gtsam, quick, out_png)
 
 
-def _run(n_values, models, seed, max_gp_n, n_queries, n_queries_gp, quick, out_png) -> dict:
+def _run(n_values, models, seed, max_gp_n, n_queries, n_queries_gp, n_queries_gtsam, quick, out_png) -> dict:
     if quick:
         n_values = tuple(n for n in n_values if n <= 2000) or (100, 500)
         max_gp_n = min(max_gp_n, 1000)
-        n_queries, n_queries_gp = 10, 3
+        n_queries, n_queries_gp, n_queries_gtsam = 10, 3, 3
     n_values = tuple(sorted(int(n) for n in n_values))
     rng = np.random.default_rng(seed)
     pos, vals = _stream(max(n_values), rng)
@@ -130,49 +191,15 @@ def _run(n_values, models, seed, max_gp_n, n_queries, n_queries_gp, quick, out_p
     out: dict = {"n_values": list(n_values), "models": list(models), "seed": seed, "gp_cap": max_gp_n,
                  "notes": (f"full GP run only up to {max_gp_n} measurements (O(n^3) time, O(n^2) memory; "
                            "20k points need a 3.2 GB kernel matrix); timings on a shared, loaded machine")}
-    if "fg" in models:
-        fg = make_model("fg")
-        upd = np.zeros(max(n_values))
-        done = 0
-        builds, hits = [], []  # per checkpoint
-        hit_raw: dict[str, list[float]] = {}
-        for n in n_values:
-            # The last few measurements before each checkpoint are each followed by a new local
-            # roadmap (as in operation: a measurement, then a replan), and those builds are timed.
-            n_build = min(5, n - done)
-            b_ms = []
-            for i in range(done, n):
-                t0 = time.perf_counter()
-                fg.add_measurement(pos[i], vals[i], float(i))
-                upd[i] = time.perf_counter() - t0
-                if i >= n - n_build:
-                    rm = _roadmap(pos[i], rng)
-                    t0 = time.perf_counter()
-                    fg.set_local_roadmap(rm)
-                    b_ms.append((time.perf_counter() - t0) * 1e3)
-            done = n
-            builds.append(float(np.median(b_ms)))
-            sets = _hyp_sets(rm, n_queries, rng)
-            rec = _record("fg", n, _time_queries(fg, sets))
-            # the very first query on the new graph solves all its covariance columns
-            rec["first_query_ms"] = rec["raw_ms"][0]
-            records.append(rec)
-            hit = _time_queries(fg, sets)  # the same sets again: cache lookups
-            hits.append(float(np.median(hit)) * 1e3)
-            hit_raw[str(n)] = [float(x) for x in hit]
-        last = upd[max(0, max(n_values) - 1000) : max(n_values)] * 1e3
-        out["global_update_p95_ms"] = float(np.percentile(last, 95))
-        out["global_update_median_ms"] = float(np.median(last))
-        out["global_update_max_ms"] = float(np.max(last))
-        out["gtsam_flushes"] = fg.stats.extra["gtsam_flushes"]
-        out["gtsam_flush_mean_ms"] = 1e3 * fg.stats.extra["gtsam_flush_time_s"] / max(1, fg.stats.extra["gtsam_flushes"])
-        out["local_build_ms"] = float(np.median(builds))  # median over checkpoints of medians of 5
-        out["local_build_ms_at_max_n"] = builds[-1]
-        out["fg_first_query_ms"] = float(np.median([r["first_query_ms"] for r in records if r["model"] == "fg"]))
-        out["local_build_ms_per_n"] = dict(zip(map(str, n_values), builds, strict=True))
-        out["cache_hit_us"] = float(np.median(hits))
-        out["fg_cache_hit_raw_ms"] = hit_raw
-        out["fg_n_nodes"] = fg.stats.n_nodes
+    fg_models = {}
+    for name in FG_SERIES:
+        if name in models:
+            q = n_queries if name == "fg" else n_queries_gtsam
+            summary, fg_models[name] = _fg_series(name, n_values, pos, vals, rng, q, records)
+            # the scaling study's targets keep their plain names for fg; everything else is prefixed
+            out.update({k if name == "fg" and k in TARGET_KEYS else f"{name}_{k}": v for k, v in summary.items()})
+    if "fg" in fg_models:
+        fg, rm = fg_models["fg"]
         by_n = {r["n_measurements"]: r["median_ms"] for r in records if r["model"] == "fg"}
         if 1000 in by_n and max(by_n) > 1000:
             out["fg_flatness"] = by_n[max(by_n)] / by_n[1000]
@@ -219,9 +246,9 @@ def _plot(records: list[dict], hit_raw: dict, path: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    labels = {"fg": "Factor graph", "gp": "Gaussian process", "gp_limited": "GP (limited)"}
+    labels = {"fg": "Factor graph", "fg_gtsam": "Factor graph (gtsam)", "gp": "Gaussian process", "gp_limited": "GP (limited)"}
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
-    for name in ("fg", "gp", "gp_limited"):
+    for name in labels:
         rs = [r for r in records if r["model"] == name]
         if not rs:
             continue

@@ -30,7 +30,7 @@ class TinyGP:
         self._pts[key] = (p, float(value))
         self._stats.n_measurements += 1
 
-    def set_local_roadmap(self, roadmap):
+    def set_local_roadmap(self, roadmap, robot_m=None):
         self._local = roadmap
 
     def predict(self, query_m, hypothetical_m=None, hypothetical_values=None):
@@ -50,6 +50,9 @@ class TinyGP:
         a = np.linalg.solve(L.T, np.linalg.solve(L, y))
         v = np.linalg.solve(L, Ks.T)
         return Prediction(self.prior_mean + Ks @ a, np.maximum(self.prior_var - np.sum(v * v, axis=0), 1e-9))
+
+    def predict_global(self, query_m, hypothetical_m=None, hypothetical_values=None):
+        return self.predict(query_m, hypothetical_m, hypothetical_values)
 
     def predict_local(self, hypothetical_m=None, hypothetical_values=None):
         return self.predict(self._local.positions_m, hypothetical_m, hypothetical_values)

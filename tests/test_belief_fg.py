@@ -70,12 +70,27 @@ def gtsam_batch(n, unary, links):
     return mean, var
 
 
+def grid_links(rm):
+    """Every cell of a grid roadmap linked to its 8 neighbours (the signal graph: occupancy
+    raises a link's variance, it never cuts it), from ``rm.shape`` alone."""
+    rows, cols = rm.shape
+    out = []
+    for r in range(rows):
+        for c in range(cols):
+            for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+                if 0 <= r + dr < rows and 0 <= c + dc < cols:
+                    out.append((r * cols + c, (r + dr) * cols + c + dc))
+    return out
+
+
 def local_factors(cfg, rm, gpos, gmean, gcov, hyp=None, hvals=None):
-    """Algorithm 2 (+ Algorithm 3 hypotheticals) factors on a roadmap, built independently."""
+    """Algorithm 2 (+ Algorithm 3 hypotheticals) factors on a roadmap, built independently; a
+    hypothetical's variance is meas_var or (``hypothetical_variance="prior"``) the node's
+    variance in the graph without hypotheticals."""
     n = len(rm.positions_m)
     unary = [(i, cfg.prior_mean, cfg.local_prior_var) for i in range(n)]
     links = []
-    for i, j in rm.edges:
+    for i, j in (rm.edges if rm.shape is None else grid_links(rm)):
         d = np.linalg.norm(rm.positions_m[i] - rm.positions_m[j])
         links.append((int(i), int(j), float(sig_dist(cfg, d) + cfg.alpha_occ * (rm.p_occ[i] + rm.p_occ[j]))))
     if len(gpos):
@@ -85,9 +100,10 @@ def local_factors(cfg, rm, gpos, gmean, gcov, hyp=None, hvals=None):
             li = int(np.argmin(dl))
             unary.append((li, gmean[g], gcov[g, g] + float(sig_dist(cfg, dl[li]))))
     if hyp is not None:
+        base_var = np.diag(dense_gaussian(n, unary, links)[1])
         for h, v in zip(hyp, hvals, strict=True):
             li = int(np.argmin(np.linalg.norm(rm.positions_m - h, axis=1)))
-            unary.append((li, float(v), cfg.meas_var))
+            unary.append((li, float(v), cfg.meas_var if cfg.hypothetical_variance == "measurement" else float(base_var[li])))
     return n, unary, links
 
 
@@ -128,7 +144,7 @@ def test_global_chain_equals_dense_and_isam2():
     fast = m.global_posterior()
     np.testing.assert_allclose(fast.mean, mean, atol=TOL, rtol=0)
     np.testing.assert_allclose(fast.var, np.diag(cov), atol=TOL, rtol=0)
-    gt = m.gtsam_global_posterior()
+    gt = fed_model(cfg.model_copy(update={"backend": "gtsam"}), pos, vals).global_posterior()  # from ISAM2
     np.testing.assert_allclose(gt.mean, mean, atol=TOL, rtol=0)
     np.testing.assert_allclose(gt.var, np.diag(cov), atol=TOL, rtol=0)
 
@@ -152,8 +168,10 @@ def test_global_query_outside_roadmap_equals_dense_extension():
             u = unary + [(n, cfg.prior_mean, cfg.prior_var)]
             lk = links + [(int(j), n, float(sig_dist(cfg, d[j]))) for j in near]
             if use_h:
+                g_var = np.diag(dense_gaussian(n, unary, links)[1])
                 for h, v in zip(hyp, hv, strict=True):
-                    u.append((int(np.argmin(np.linalg.norm(nodes - h, axis=1))), float(v), cfg.meas_var))
+                    j = int(np.argmin(np.linalg.norm(nodes - h, axis=1)))
+                    u.append((j, float(v), float(g_var[j])))  # default: the node's prior uncertainty
             mean, cov = dense_gaussian(n + 1, u, lk)
             assert got.mean[qi] == pytest.approx(mean[n], abs=TOL)
             assert got.var[qi] == pytest.approx(cov[n, n], abs=TOL)

@@ -22,12 +22,12 @@ def sk_predict(cfg, x, y, alpha, q):
 
 def thinned(cfg, pos, vals):
     """The documented d_min rule: a point only after moving > d_min from the last point; closer
-    measurements are averaged into it (noise / count)."""
+    measurements are dropped (the paper) or averaged into it (noise / count)."""
     pts, sums, cnt = [], [], []
     for p, v in zip(pos, vals, strict=True):
         if not pts or np.linalg.norm(p - pts[-1]) > cfg.d_min_m:
             pts.append(p), sums.append(v), cnt.append(1)
-        else:
+        elif cfg.d_min_rule == "average":
             sums[-1] += v
             cnt[-1] += 1
     cnt = np.array(cnt, float)
@@ -40,10 +40,11 @@ def stream(rng, n, step=0.35):
     return pos, vals
 
 
+@pytest.mark.parametrize("rule", ["drop", "average"])
 @pytest.mark.parametrize("batch", [False, True])
-def test_gp_equals_sklearn(batch):
+def test_gp_equals_sklearn(batch, rule):
     rng = np.random.default_rng(0)
-    cfg = GPConfig()
+    cfg = GPConfig(d_min_rule=rule)
     pos, vals = stream(rng, 150)
     m = make_model("gp", config=cfg)
     assert isinstance(m, SignalModel)
@@ -80,16 +81,18 @@ def test_gp_limited_uses_exactly_k_nearest():
     centre = np.array([9.0, 11.0])
     grid = np.stack(np.meshgrid(np.arange(5.0), np.arange(4.0)), -1).reshape(-1, 2) + centre - 2.0
     rm = LocalRoadmap(grid, np.zeros(len(grid)), np.zeros((0, 2), int), center_m=centre)
-    m.set_local_roadmap(rm)
-    near = np.argsort(np.linalg.norm(x - centre, axis=1))[:25]
+    robot = centre + np.array([1.4, -0.6])  # the robot, off the lattice centre
+    m.set_local_roadmap(rm, robot_m=robot)
+    near = np.argsort(np.linalg.norm(x - robot, axis=1))[:25]
+    assert not np.array_equal(np.sort(near), np.sort(np.argsort(np.linalg.norm(x - centre, axis=1))[:25]))
     np.testing.assert_array_equal(m.active_indices(), np.sort(near))
     hyp, hv = grid[[2, 7]], np.array([0.3, 0.8])
     got = m.predict_local(hyp, hv)
     mean, var = sk_predict(cfg, np.vstack([x[near], hyp]), np.concatenate([y[near], hv]), np.concatenate([alpha[near], [cfg.noise_var] * 2]), grid)
     np.testing.assert_allclose(got.mean, mean, atol=TOL, rtol=0)
     np.testing.assert_allclose(got.var, var, atol=TOL, rtol=0)
-    # without a roadmap the neighbourhood is centred on the last measurement
-    m.set_local_roadmap(None)
+    # without the robot's position the neighbourhood is centred on the last measurement
+    m.set_local_roadmap(rm)
     near = np.argsort(np.linalg.norm(x - pos[-1], axis=1))[:25]
     np.testing.assert_array_equal(m.active_indices(), np.sort(near))
 

@@ -81,6 +81,7 @@ class ModelStats:
     n_measurements: int = 0  # measurements received (accepted)
     n_nodes: int = 0  # global nodes / GP training points
     solves: int = 0  # full or incremental solves
+    local_solves: int = 0  # local graphs built and solved (one per new roadmap or stale graph)
     cache_hits: int = 0
     cache_misses: int = 0
     predict_calls: int = 0
@@ -99,10 +100,12 @@ class SignalModel(Protocol):
 
     def add_measurement(self, position_m: np.ndarray, value: float, time_s: float) -> None:
         """Add a real measurement (``position_m`` [2], ``value`` in model units).
-        Raises ``BeliefInputError`` on non-finite input, leaving the model unchanged."""
+        Raises ``BeliefInputError`` on non-finite or absurd input, leaving the model unchanged."""
 
-    def set_local_roadmap(self, roadmap: LocalRoadmap | None) -> None:
-        """Install a new local roadmap (``None`` removes it); empties hypothetical caches."""
+    def set_local_roadmap(self, roadmap: LocalRoadmap | None, robot_m: np.ndarray | None = None) -> None:
+        """Install a new local roadmap (``None`` removes it) built for the robot at ``robot_m``
+        [2] (default ``roadmap.center_m``); empties hypothetical caches. Raises
+        ``BeliefInputError`` on a bad roadmap (no nodes, p_occ outside [0, 1], ...)."""
 
     def predict(
         self,
@@ -112,6 +115,15 @@ class SignalModel(Protocol):
     ) -> Prediction:
         """Posterior mean and variance at ``query_m`` [Q, 2], conditioned on hypothetical
         measurements at ``hypothetical_m`` [H, 2] with ``hypothetical_values`` [H]."""
+
+    def predict_global(
+        self,
+        query_m: np.ndarray,
+        hypothetical_m: np.ndarray | None = None,
+        hypothetical_values: np.ndarray | None = None,
+    ) -> Prediction:
+        """Like ``predict`` but from the model's global belief only (never its local graph),
+        without changing the model's state; what a global planner asks at far targets."""
 
     def predict_local(
         self, hypothetical_m: np.ndarray | None = None, hypothetical_values: np.ndarray | None = None

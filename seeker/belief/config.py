@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict, Field
 
 
@@ -23,8 +25,9 @@ class FactorGraphConfig(BaseModel):
     local_snap_m: float = Field(1.0, gt=0, description="a query within this distance of a local node is answered by the local graph, else by the global graph [m]")
     query_k_global: int = Field(4, ge=1, description="a query answered by the global graph is linked to this many nearest global nodes")
     cache_size: int = Field(4096, ge=1, description="LRU size of the hypothetical-set cache (entries)")
-    use_gtsam: bool = Field(True, description="keep the gtsam ISAM2 global graph (system of record) updated; False = numpy chain smoother only")
-    gtsam_flush_every: int = Field(64, ge=1, description="new global factors are pushed into ISAM2 in batches of this many (and whenever gtsam output is requested)")
+    hypothetical_variance: Literal["prior", "measurement"] = Field("prior", description="variance of a hypothetical measurement's unary factor: the node's posterior variance before the hypotheticals (the paper's Algorithm 3) or meas_var")
+    backend: Literal["native", "gtsam"] = Field("native", description="who solves: native (Kalman smoother for the global chain, banded block LDL^T + Woodbury for the local graph; no gtsam object at run time) or gtsam (ISAM2 global graph, GaussianFactorGraph elimination + marginals for the local graph); both give the same posterior")
+    gtsam_flush_every: int = Field(64, ge=1, description="backend gtsam: new global factors are pushed into ISAM2 in batches of this many (and before every answer)")
     kdtree_tail: int = Field(512, ge=1, description="global nodes added since the last KD-tree build are searched brute force until there are this many, then the tree is rebuilt")
 
 
@@ -36,6 +39,7 @@ class GPConfig(BaseModel):
     length_scale_m: float = Field(3.0, gt=0, description="squared-exponential length scale [m]")
     signal_var: float = Field(1.0, gt=0, description="kernel signal variance (same as the factor graph prior_var) [model units^2]")
     noise_var: float = Field(0.01, gt=0, description="observation noise of one measurement / hypothetical [model units^2]")
-    d_min_m: float = Field(0.25, ge=0, description="a new training point only after moving more than this from the last one; closer measurements are averaged into it (noise_var / count), as the factor graph stacks unary factors [m]")
+    d_min_m: float = Field(0.25, ge=0, description="a new training point only after moving more than this from the last one [m]")
+    d_min_rule: Literal["drop", "average"] = Field("drop", description="a measurement within d_min_m of the last training point: dropped (the paper) or averaged into it (noise_var / count, as the factor graph stacks unary factors)")
     prior_mean: float = Field(0.5, description="constant prior mean (same as the factor graph) [model units]")
-    limit_k: int | None = Field(None, ge=1, description="None: full GP; k: inference uses only the k training points nearest the robot (GP limited; make_model('gp_limited') sets 200)")
+    limit_k: int | None = Field(None, ge=1, description="None: full GP; k: inference uses only the k training points nearest the robot position (set_local_roadmap's robot_m, else the last measurement; GP limited; make_model('gp_limited') sets 200)")

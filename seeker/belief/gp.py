@@ -2,12 +2,12 @@
 
 Squared-exponential kernel k(a, b) = signal_var * exp(-|a - b|^2 / (2 length_scale^2)), constant
 prior mean, exact inference by Cholesky. A new training point is made only after moving more than
-d_min_m from the last one; a closer measurement is averaged into the last point, whose noise
-becomes noise_var / count (the same information as the factor graph's stacked unary factors).
-The full GP's Cholesky factor is extended by one row per new point (O(n^2)); hypothetical
-measurements are extra observations (noise_var each) appended by a rank-H Cholesky extension.
-GP (limited) factors only the ``limit_k`` training points nearest the robot (the local roadmap
-centre, else the last measurement position) at each inference.
+d_min_m from the last one; a closer measurement is dropped (the paper's rule, ``d_min_rule="drop"``)
+or averaged into the last point, whose noise becomes noise_var / count (``"average"``).
+The full GP's Cholesky factor is extended by one row per new point (O(n^2), ``GrowingCholesky``);
+hypothetical measurements are extra observations (noise_var each) appended by a rank-H Cholesky
+extension. GP (limited) factors only the ``limit_k`` training points nearest the robot position
+(``set_local_roadmap``'s ``robot_m``, else the last measurement) at each inference.
 """
 
 from __future__ import annotations
@@ -15,12 +15,22 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from scipy.linalg import cho_solve, cholesky, solve_triangular
+from scipy.linalg import cholesky, solve_triangular
 from scipy.spatial.distance import cdist
 
+from seeker.belief.arrays import GrowableColumns
 from seeker.belief.base import BeliefInputError, LocalRoadmap, ModelStats, Prediction
+from seeker.belief.cholesky import GrowingCholesky
 from seeker.belief.config import GPConfig
-from seeker.belief.factor_graph import _check_points, check_measurement, check_prediction_inputs
+from seeker.belief.validation import (
+    check_hypothetical_inputs,
+    check_measurement,
+    check_points,
+    check_prediction_inputs,
+    check_roadmap,
+    check_stream,
+    counted,
+)
 
 
 class GPModel:
@@ -29,18 +39,21 @@ class GPModel:
     def __init__(self, config: GPConfig | None = None):
         self.config = config or GPConfig()
         self.name = "gp" if self.config.limit_k is None else "gp_limited"
-        self._x = np.zeros((256, 2))  # [cap, 2] training positions
-        self._ysum = np.zeros(256)  # sum of values per training point
-        self._cnt = np.zeros(256)  # measurements averaged into each point
-        self._n = 0
-        self._chol = np.zeros((256, 256)) if self.config.limit_k is None else None  # lower L of K + D
+        # training points: position, sum of the values averaged into it, their count
+        self._data = GrowableColumns({"x": (2,), "ysum": (), "cnt": ()}, capacity=256)
+        self._chol = GrowingCholesky() if self.config.limit_k is None else None  # full GP: L of K + D
         self._alpha: np.ndarray | None = None
-        self._chol_f: np.ndarray | None = None  # contiguous copy of the n x n factor
         self._last_pos: np.ndarray | None = None
+        self._robot_m: np.ndarray | None = None
         self._roadmap: LocalRoadmap | None = None
         self._stats = ModelStats()
+        self._stats.extra.update(dropped=0)
 
     # ------------------------------------------------------------------ training data
+    @property
+    def _n(self) -> int:
+        return self._data.n
+
     def kernel(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Kernel matrix [len(a), len(b)] between point sets a [A, 2] and b [B, 2]."""
         d2 = cdist(a, b, "sqeuclidean")
@@ -49,118 +62,78 @@ class GPModel:
     @property
     def training_positions_m(self) -> np.ndarray:
         """Training positions [n, 2] (copy)."""
-        return self._x[: self._n].copy()
+        return self._data["x"][: self._n].copy()
 
     @property
     def training_values(self) -> np.ndarray:
         """Averaged training values [n] (copy)."""
-        return self._ysum[: self._n] / self._cnt[: self._n]
+        return self._data["ysum"][: self._n] / self._data["cnt"][: self._n]
 
     @property
     def training_noise_var(self) -> np.ndarray:
         """Per-point observation noise [n]: noise_var / count."""
-        return self.config.noise_var / self._cnt[: self._n]
-
-    def _grow(self):
-        cap = 2 * len(self._ysum)
-        for name in ("_ysum", "_cnt"):
-            arr = getattr(self, name)
-            new = np.zeros(cap)
-            new[: len(arr)] = arr
-            setattr(self, name, new)
-        x = np.zeros((cap, 2))
-        x[: self._n] = self._x[: self._n]
-        self._x = x
+        return self.config.noise_var / self._data["cnt"][: self._n]
 
     def add_measurement(self, position_m, value, time_s) -> None:
         """Add a measurement (``position_m`` [2] m, ``value`` model units); raises
-        ``BeliefInputError`` on non-finite input, leaving the model unchanged."""
-        try:
+        ``BeliefInputError`` on bad input, leaving the model unchanged."""
+        with counted(self._stats):
             pos, v, _ = check_measurement(position_m, value, time_s)
-        except BeliefInputError:
-            self._stats.rejected_inputs += 1
-            raise
+        self._add(pos, v, incremental=True)
+
+    def _add(self, pos: np.ndarray, v: float, incremental: bool) -> None:
         t0 = time.perf_counter()
-        new = self._n == 0 or float(np.hypot(*(pos - self._x[self._n - 1]))) > self.config.d_min_m
+        c, d = self.config, self._data
+        n = self._n
+        new = n == 0 or float(np.hypot(*(pos - d["x"][n - 1]))) > c.d_min_m
         if new:
-            if self._n == len(self._ysum):
-                self._grow()
-            i = self._n
-            self._x[i] = pos
-            self._ysum[i] = v
-            self._cnt[i] = 1.0
-            self._n += 1
-            if self._chol is not None:
-                self._extend_row(i)
+            i = d.append()
+            d["x"][i], d["ysum"][i], d["cnt"][i] = pos, v, 1.0
+            if self._chol is not None and incremental:
+                self._chol.append(self.kernel(d["x"][:i], d["x"][i : i + 1])[:, 0], c.signal_var + c.noise_var)
+        elif c.d_min_rule == "average":
+            d["ysum"][n - 1] += v
+            d["cnt"][n - 1] += 1.0
+            if self._chol is not None and incremental:
+                self._chol.set_last_diagonal(c.signal_var + c.noise_var / d["cnt"][n - 1])
         else:
-            i = self._n - 1
-            self._ysum[i] += v
-            self._cnt[i] += 1.0
-            if self._chol is not None:
-                # The last point is the last row of L: only its diagonal depends on its noise.
-                row = self._chol[i, :i]
-                kii = self.config.signal_var + self.config.noise_var / self._cnt[i]
-                self._chol[i, i] = np.sqrt(kii - row @ row)
+            self._stats.extra["dropped"] += 1
         self._alpha = None
-        self._chol_f = None
         self._last_pos = pos
         self._stats.n_measurements += 1
         self._stats.n_nodes = self._n
         self._stats.update_time_s += time.perf_counter() - t0
 
     def add_measurements(self, positions_m, values, times_s=None) -> None:
-        """Add a stream ([N, 2], [N], [N]); validated first. The full GP is refactored once
-        (one O(n^3) Cholesky) instead of N row extensions."""
-        pts = _check_points("positions_m", positions_m, allow_none=False)
-        vals = np.asarray(values, dtype=float).reshape(-1)
-        if vals.shape != (len(pts),) or not np.all(np.isfinite(vals)):
-            raise BeliefInputError(f"values must be finite with shape ({len(pts)},), got {vals.shape}")
-        chol, self._chol = self._chol, None
-        try:
-            for p, v in zip(pts, vals, strict=True):
-                self.add_measurement(p, v, 0.0)
-        finally:
-            self._chol = chol
-        if chol is not None and self._n:
-            n = self._n
-            if len(self._chol) < n:
-                self._chol = np.zeros((n + n // 4, n + n // 4))
-            k = self.kernel(self._x[:n], self._x[:n])
-            k[np.diag_indices(n)] += self.training_noise_var
-            self._chol[:n, :n] = cholesky(k, lower=True)
-        self._alpha = None
-        self._chol_f = None
-
-    def _extend_row(self, i: int):
-        """Row i of L for K + D with rows < i fixed (rank-one Cholesky extension, O(i^2))."""
-        if i >= len(self._chol):
-            cap = max(2 * len(self._chol), i + 1)
-            ch = np.zeros((cap, cap))
-            ch[:i, :i] = self._chol[:i, :i]
-            self._chol = ch
-        x = self._x[i : i + 1]
-        kii = self.config.signal_var + self.config.noise_var / self._cnt[i]
-        if i == 0:
-            self._chol[0, 0] = np.sqrt(kii)
-            return
-        kvec = self.kernel(self._x[:i], x)[:, 0]
-        row = solve_triangular(self._chol[:i, :i], kvec, lower=True, check_finite=False)
-        self._chol[i, :i] = row
-        self._chol[i, i] = np.sqrt(kii - row @ row)
+        """Add a stream ([N, 2], [N], [N]); validated first, so a bad row leaves the model
+        unchanged. The full GP is refactored once (one O(n^3) Cholesky) instead of N row extensions."""
+        with counted(self._stats):
+            pts, vals, _ = check_stream(positions_m, values, times_s)
+        for p, v in zip(pts, vals, strict=True):
+            self._add(p, v, incremental=False)
+        if self._chol is not None:
+            x = self._data["x"][: self._n]
+            k = self.kernel(x, x)
+            k[np.diag_indices(self._n)] += self.training_noise_var
+            self._chol.reset(k)
 
     # ------------------------------------------------------------------ inference
-    def set_local_roadmap(self, roadmap: LocalRoadmap | None) -> None:
-        """Install the local roadmap whose nodes ``predict_local`` answers for."""
-        if roadmap is not None and not isinstance(roadmap, LocalRoadmap):
-            raise BeliefInputError(f"roadmap must be a LocalRoadmap, got {type(roadmap).__name__}")
+    def set_local_roadmap(self, roadmap: LocalRoadmap | None, robot_m: np.ndarray | None = None) -> None:
+        """Install the local roadmap whose nodes ``predict_local`` answers for, built for the
+        robot at ``robot_m`` [2]; raises ``BeliefInputError`` on a bad roadmap (model unchanged)."""
         t0 = time.perf_counter()
+        with counted(self._stats):
+            check_roadmap(roadmap)
+            robot = None if robot_m is None else check_points("robot_m", robot_m)[0]
         self._roadmap = roadmap
+        self._robot_m = robot
         self._stats.roadmap_time_s += time.perf_counter() - t0
 
     def robot_position_m(self) -> np.ndarray | None:
-        """Where GP (limited) centres its neighbourhood: roadmap centre, else last measurement."""
-        if self._roadmap is not None:
-            return np.asarray(self._roadmap.center_m, dtype=float)
+        """Where GP (limited) centres its neighbourhood: ``robot_m`` of the installed roadmap,
+        else the last measurement position (the robot's, a reading ago)."""
+        if self._roadmap is not None and self._robot_m is not None:
+            return self._robot_m
         return self._last_pos
 
     def active_indices(self) -> np.ndarray:
@@ -168,52 +141,45 @@ class GPModel:
         k = self.config.limit_k
         if k is None or self._n <= k:
             return np.arange(self._n)
-        d = np.linalg.norm(self._x[: self._n] - self.robot_position_m(), axis=1)
+        d = np.linalg.norm(self._data["x"][: self._n] - self.robot_position_m(), axis=1)
         return np.sort(np.argpartition(d, k - 1)[:k])
 
     def _posterior(self, q: np.ndarray, hyp: np.ndarray, vals: np.ndarray):
-        c = self.config
+        c, d = self.config, self._data
         if self._chol is not None:
-            idx = None
-            n = self._n
-            if self._chol_f is None:
-                # One Fortran-ordered copy per training-set change, so the triangular solves
-                # below do not each copy the strided n x n view.
-                self._chol_f = np.asfortranarray(self._chol[:n, :n])
-            chol = self._chol_f
-            x = self._x[:n]
+            chol = self._chol
+            x = d["x"][: self._n]
             y = self.training_values - c.prior_mean
         else:
             idx = self.active_indices()
-            x = self._x[idx]
-            n = len(idx)
+            x = d["x"][idx]
             k = self.kernel(x, x)
-            k[np.diag_indices(n)] += c.noise_var / self._cnt[idx]
-            chol = cholesky(k, lower=True) if n else np.zeros((0, 0))
-            y = self._ysum[idx] / self._cnt[idx] - c.prior_mean
+            k[np.diag_indices(len(idx))] += c.noise_var / d["cnt"][idx]
+            chol = GrowingCholesky()
+            chol.reset(k)
+            y = d["ysum"][idx] / d["cnt"][idx] - c.prior_mean
         if len(x) + len(hyp) == 0:
             return np.full(len(q), c.prior_mean), np.full(len(q), c.signal_var)
         # Posterior from the (possibly extended) factor [[L, 0], [L21, L22]] by partitioned
         # triangular solves; alpha = K^-1 y depends on the training data only (full GP: cached).
-        if idx is None and self._alpha is not None:
+        z1 = chol.solve_lower(y[:, None])  # [n, 1]
+        if self._chol is not None and self._alpha is not None:
             alpha = self._alpha
         else:
-            alpha = cho_solve((chol, True), y, check_finite=False) if n else np.zeros(0)
-            if idx is None:
+            alpha = chol.solve_upper(z1)[:, 0]
+            if self._chol is not None:
                 self._alpha = alpha
         ks = self.kernel(x, q)  # [n, Q]
-        v1 = solve_triangular(chol, ks, lower=True, check_finite=False) if n else np.zeros((0, len(q)))
+        v1 = chol.solve_lower(ks)
         mean = c.prior_mean + ks.T @ alpha
         var = c.signal_var - np.sum(v1 * v1, axis=0)
         if len(hyp):
             # Rank-H Cholesky extension with the hypothetical observations (noise_var each).
-            k12 = self.kernel(x, hyp)  # [n, H]
-            l21 = solve_triangular(chol, k12, lower=True, check_finite=False).T if n else np.zeros((len(hyp), 0))
+            l21 = chol.solve_lower(self.kernel(x, hyp)).T  # [H, n]
             k22 = self.kernel(hyp, hyp) + c.noise_var * np.eye(len(hyp))
             l22 = cholesky(k22 - l21 @ l21.T, lower=True)
             # Innovation of the hypotheticals given the data, whitened: z = L22^-1 (y_h - m_h).
-            z1 = solve_triangular(chol, y, lower=True, check_finite=False) if n else np.zeros(0)
-            z2 = solve_triangular(l22, (vals - c.prior_mean) - l21 @ z1, lower=True, check_finite=False)
+            z2 = solve_triangular(l22, (vals - c.prior_mean) - l21 @ z1[:, 0], lower=True, check_finite=False)
             v2 = solve_triangular(l22, self.kernel(hyp, q) - l21 @ v1, lower=True, check_finite=False)
             mean = mean + v2.T @ z2
             var = var - np.sum(v2 * v2, axis=0)
@@ -229,11 +195,16 @@ class GPModel:
         self._stats.predict_time_s += time.perf_counter() - t0
         return Prediction(mean, var)
 
+    def predict_global(self, query_m, hypothetical_m=None, hypothetical_values=None) -> Prediction:
+        """The same as ``predict``: a GP has no local graph, its one belief is global."""
+        return self.predict(query_m, hypothetical_m, hypothetical_values)
+
     def predict_local(self, hypothetical_m=None, hypothetical_values=None) -> Prediction:
         """Posterior at every node of the local roadmap; raises if none is set."""
+        hyp, vals = check_hypothetical_inputs(self._stats, hypothetical_m, hypothetical_values)
         if self._roadmap is None:
             raise BeliefInputError("predict_local needs a local roadmap (set_local_roadmap)")
-        return self.predict(self._roadmap.positions_m, hypothetical_m, hypothetical_values)
+        return self.predict(self._roadmap.positions_m, hyp, vals)
 
     @property
     def stats(self) -> ModelStats:

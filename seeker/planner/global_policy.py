@@ -8,7 +8,7 @@ one, removal) until no move improves the value.
 
 from __future__ import annotations
 
-import math
+import functools
 
 import numpy as np
 from scipy.sparse.csgraph import dijkstra
@@ -19,67 +19,105 @@ from seeker.planner.base import Plan, PlanContext, PlannerConfig, exploiting
 from seeker.world.roadmap import extract_path
 
 
+def sequence_values(seqs: np.ndarray, t0: np.ndarray, tt: np.ndarray, reward: np.ndarray, budget_s: float, tau_s: float) -> np.ndarray:
+    """Values sum F(t_p(n)) reward(n) of visiting candidates in order, one per row of ``seqs``
+    # [M, L] (candidate indices, the tail padded with -1; an all -1 row is the empty tour, 0);
+    -inf where the arrival at the last one exceeds ``budget_s``. ``t0`` [C] start->candidate
+    times, ``tt`` [C, C], ``reward`` [C] -> [M]. Arrival times and values are accumulated left to
+    right, as a visit-by-visit evaluation would."""
+    seqs = np.asarray(seqs, dtype=np.int64)
+    m, n = seqs.shape
+    if n == 0:
+        return np.zeros(m)
+    valid = seqs >= 0  # [M, L]
+    idx = np.where(valid, seqs, 0)
+    legs = np.empty((m, n))
+    legs[:, 0] = t0[idx[:, 0]]
+    legs[:, 1:] = np.where(valid[:, 1:], tt[idx[:, :-1], idx[:, 1:]], 0.0)
+    t = np.cumsum(legs, axis=1)  # [M, L] arrival times (padding adds nothing)
+    with np.errstate(invalid="ignore"):
+        term = np.where(valid & (t < 1e300), np.exp(-t / tau_s) * reward[idx], 0.0)
+    val = term[:, 0].copy()
+    for k in range(1, n):
+        val += term[:, k]
+    with np.errstate(invalid="ignore"):
+        val[~(t[:, -1] <= budget_s)] = -np.inf  # also catches inf / nan
+    val[~valid[:, 0]] = 0.0
+    return val
+
+
 def sequence_value(seq: list[int], t0, tt, reward, budget_s: float, tau_s: float) -> float:
-    """Value sum F(t_p(n)) reward(n) of visiting candidates ``seq`` in order; -inf if the arrival
-    at the last one exceeds ``budget_s``. ``t0`` [C] start->candidate times, ``tt`` [C, C]
-    (arrays or nested lists; plain-float arithmetic because this is the search's inner loop)."""
-    if not seq:
-        return 0.0
-    t = t0[seq[0]]
-    val = math.exp(-t / tau_s) * reward[seq[0]]
-    for a, b in zip(seq[:-1], seq[1:], strict=True):
-        t = t + tt[a][b]
-        val += math.exp(-t / tau_s) * reward[b] if t < 1e300 else 0.0
-    if not t <= budget_s:  # also catches inf / nan
-        return -math.inf
-    return float(val)
+    """``sequence_values`` of one sequence (a list of candidate indices)."""
+    row = np.asarray(seq, dtype=np.int64).reshape(1, -1)
+    return float(sequence_values(row, np.asarray(t0, dtype=float), np.asarray(tt, dtype=float), np.asarray(reward, dtype=float), budget_s, tau_s)[0])
+
+
+@functools.lru_cache(maxsize=256)
+def _insert_moves(n: int, m: int, lo: int) -> np.ndarray:
+    """Insertion moves of a tour of ``n`` visits with ``m`` unvisited candidates, as rows of
+    indices into [tour..., unvisited..., pad] # [M, n + 1]: unvisited j (outer) at position
+    p >= lo (inner), the order the search scans them in."""
+    tour, rows = list(range(n)), []
+    for j in range(n, n + m):
+        rows += [tour[:p] + [j] + tour[p:] for p in range(lo, n + 1)]
+    return np.array(rows, dtype=np.int64).reshape(-1, n + 1)
+
+
+@functools.lru_cache(maxsize=256)
+def _improve_moves(n: int, m: int) -> np.ndarray:
+    """Local-search moves of a tour of ``n`` visits with ``m`` unvisited candidates, as rows of
+    indices into [tour..., unvisited..., pad] # [M, n + 1], in scan order: per visit i its 2-opt
+    reversals, its drop, its relocations and its swaps for an unvisited one; then insertions."""
+    pad, tour, rows = n + m, list(range(n)), []
+    for i in range(n):
+        rows += [tour[:i] + tour[i : k + 1][::-1] + tour[k + 1 :] for k in range(i + 1, n)]
+        rest = tour[:i] + tour[i + 1 :]
+        rows.append(rest)
+        rows += [rest[:p] + [i] + rest[p:] for p in range(n) if p != i]
+        rows += [tour[:i] + [j] + tour[i + 1 :] for j in range(n, n + m)]
+    rows += [tour[:p] + [j] + tour[p:] for j in range(n, n + m) for p in range(n + 1)]
+    return np.array([r + [pad] * (n + 1 - len(r)) for r in rows], dtype=np.int64).reshape(-1, n + 1)
+
+
+def _best_move(moves: np.ndarray, val: float, t0, tt, reward, budget_s, tau_s) -> tuple[list[int] | None, float]:
+    """Scan ``moves`` # [M, L] in order, taking each that beats the best so far by 1e-12:
+    (the last taken, as a list, or None; its value)."""
+    best = None
+    for k, v in enumerate(sequence_values(moves, t0, tt, reward, budget_s, tau_s).tolist()):
+        if v > val + 1e-12:
+            best, val = k, v
+    if best is None:
+        return None, val
+    row = moves[best]
+    return row[row >= 0].tolist(), val
+
+
+def _expand(seq: list[int], c: int, template: np.ndarray) -> np.ndarray:
+    """A move template applied to ``seq``: candidate indices, -1 for padding # [M, L]."""
+    unvisited = [j for j in range(c) if j not in seq]
+    return np.array(seq + unvisited + [-1], dtype=np.int64)[template]
 
 
 def _insert_greedy(seq, val, t0, tt, reward, budget_s, tau_s, lo=0):
     c = len(reward)
     while True:
-        best = (val, None)
-        for j in range(c):
-            if j in seq:
-                continue
-            for p in range(lo, len(seq) + 1):
-                cand = seq[:p] + [j] + seq[p:]
-                v = sequence_value(cand, t0, tt, reward, budget_s, tau_s)
-                if v > best[0] + 1e-12:
-                    best = (v, cand)
-        if best[1] is None:
+        moves = _expand(seq, c, _insert_moves(len(seq), c - len(seq), lo))
+        best, val = _best_move(moves, val, t0, tt, reward, budget_s, tau_s)
+        if best is None:
             return seq, val
-        val, seq = best
+        seq = best
 
 
 def _improve(seq, val, t0, tt, reward, budget_s, tau_s, max_rounds, first=None):
     c = len(reward)
     for _ in range(max_rounds):
-        improved = False
-        moves = []
-        n = len(seq)
-        for i in range(n):
-            for k in range(i + 1, n):
-                moves.append(seq[:i] + seq[i : k + 1][::-1] + seq[k + 1 :])  # 2-opt
-            rest = seq[:i] + seq[i + 1 :]
-            moves.append(rest)  # drop
-            for p in range(n):
-                if p != i:
-                    moves.append(rest[:p] + [seq[i]] + rest[p:])  # relocate
-            for j in range(c):
-                if j not in seq:
-                    moves.append(seq[:i] + [j] + seq[i + 1 :])  # swap in
-        for j in range(c):
-            if j not in seq:
-                moves += [seq[:p] + [j] + seq[p:] for p in range(n + 1)]  # insert
-        for m in moves:
-            if first is not None and (not m or m[0] != first):
-                continue
-            v = sequence_value(m, t0, tt, reward, budget_s, tau_s)
-            if v > val + 1e-12:
-                val, seq, improved = v, m, True
-        if not improved:
+        moves = _expand(seq, c, _improve_moves(len(seq), c - len(seq)))
+        if first is not None:
+            moves = moves[moves[:, 0] == first]
+        best, val = _best_move(moves, val, t0, tt, reward, budget_s, tau_s)
+        if best is None:
             break
+        seq = best
     return seq, val
 
 
@@ -88,19 +126,20 @@ def orienteer(t0: np.ndarray, tt: np.ndarray, reward: np.ndarray, budget_s: floa
     """Budget-constrained orienteering with front-loading: greedy insertion from the empty tour and
     from each of the ``n_starts`` best single visits, each followed by local improvement
     (2-opt, relocate, swap, insert, drop); returns the best (sequence, value). ``first`` forces
-    the sequence to start at that candidate (([], -inf) if it is not reachable in the budget)."""
-    t0, tt, reward = list(map(float, t0)), np.asarray(tt, dtype=float).tolist(), list(map(float, reward))
+    the sequence to start at that candidate (([], -inf) if it is not reachable in the budget).
+    Every round scores all its moves at once (``sequence_values``)."""
+    t0, tt, reward = np.asarray(t0, dtype=float), np.asarray(tt, dtype=float), np.asarray(reward, dtype=float)
+    single = sequence_values(np.arange(len(reward))[:, None], t0, tt, reward, budget_s, tau_s)  # [C]
     if first is not None:
-        v0 = sequence_value([first], t0, tt, reward, budget_s, tau_s)
+        v0 = float(single[first])
         if not np.isfinite(v0):
             return [], -np.inf
         seq, val = _insert_greedy([first], v0, t0, tt, reward, budget_s, tau_s, lo=1)
         return _improve(seq, val, t0, tt, reward, budget_s, tau_s, max_rounds, first=first)
-    single = np.array([sequence_value([j], t0, tt, reward, budget_s, tau_s) for j in range(len(reward))])
     starts = [[]] + [[int(j)] for j in np.argsort(-single)[:n_starts] if np.isfinite(single[j])]
     best: tuple[list[int], float] = ([], 0.0)
     for st in starts:
-        v0 = sequence_value(st, t0, tt, reward, budget_s, tau_s)
+        v0 = float(single[st[0]]) if st else 0.0
         seq, val = _insert_greedy(list(st), v0, t0, tt, reward, budget_s, tau_s)
         seq, val = _improve(seq, val, t0, tt, reward, budget_s, tau_s, max_rounds)
         if val > best[1] + 1e-12:
@@ -117,18 +156,11 @@ def frontier_graph(ctx: PlanContext):
 
 
 def global_posterior(ctx: PlanContext, xy_m: np.ndarray):
-    """The global signal posterior at ``xy_m`` [C, 2] (the local roadmap is taken out of the model
-    for the query and put back). Why: near the robot a model may answer from its local graph,
-    where a lattice node without traversable edges (inside a car's margin, say) keeps its weak
-    local prior (variance 10 for the factor graph); a free candidate next to such a node then got
-    a huge EI and lured the global policy into every parking bay."""
-    if ctx.local is None:
-        return ctx.model.predict(xy_m)
-    ctx.model.set_local_roadmap(None)
-    try:
-        return ctx.model.predict(xy_m)
-    finally:
-        ctx.model.set_local_roadmap(ctx.local)
+    """The global signal posterior at ``xy_m`` [C, 2] (``model.predict_global``: the model's state,
+    its local graph and cache included, is left as it is). Why global: frontier targets are far
+    from the robot, and the EI that ranks them should come from one belief; the local graph
+    answers only the local policy."""
+    return ctx.model.predict_global(xy_m)
 
 
 def plan_global(ctx: PlanContext, cfg: PlannerConfig, name: str = "global", commit_m: np.ndarray | None = None) -> Plan | None:

@@ -1,0 +1,238 @@
+"""The local factor graph (the paper's Algorithm 2) and its conditioning on hypothetical
+measurements (Algorithm 3) (internal).
+
+One value per cell of the local window with a weak prior N(l | prior_mean, local_prior_var), link
+factors N(l_i - l_j | 0, sigma2_dist(i, j) + alpha_occ * (p_occ(i) + p_occ(j))) and, for each of
+the k_g global nodes nearest the robot, a unary factor on the closest local value with the global
+posterior mean and variance + sigma2_dist(local, global).
+
+The signal's links are not the robot's: for a grid roadmap (``LocalRoadmap.shape``) every cell
+(free, unknown or occupied) is linked to its 8 grid neighbours, so a wall raises the uncertainty
+behind it in proportion to its occupancy probability instead of cutting the graph;
+``LocalRoadmap.edges`` (the traversability lattice) is used only for roadmaps without a shape.
+With ``local_subsample`` k > 1 (grids only) the graph keeps every k-th row and column, links kept
+nodes to their 4 kept neighbours with the series (summed) variance of the k original links between
+them, and grid node (r, c) reads kept node (r // k, c // k).
+
+Two solvers give the same posterior:
+
+* ``BandedSolve``: the information matrix in a banded ordering (grids row- or column-major, other
+  roadmaps reverse Cuthill-McKee), block LDL^T + block selected inversion for every variance;
+  hypotheticals as an exact low-rank (Woodbury) update from covariance columns solved once per
+  local graph and kept.
+* ``GtsamSolve``: a gtsam GaussianFactorGraph eliminated into a Bayes tree (mean, marginals);
+  hypotheticals are added as unary factors and the graph is eliminated again (Algorithm 3 as
+  written).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gtsam
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import reverse_cuthill_mckee
+from scipy.spatial import cKDTree
+
+from seeker.belief._linalg import BlockTridiagonal
+from seeker.belief.base import LocalRoadmap
+from seeker.belief.config import FactorGraphConfig
+from seeker.belief.global_chain import sigma2_dist
+
+GRID_NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))  # (drow, dcol), each undirected pair once
+
+
+@dataclass(frozen=True)
+class LocalFactors:
+    """The factors of one local graph: values are graph nodes ``nodes`` [n] (roadmap indices),
+    links ``edges`` [e, 2] (graph indices) with variances ``link_var`` [e], global unary factors
+    on ``unary_idx`` [u] with ``unary_mean`` / ``unary_var`` [u], a weak prior on every value,
+    ``full_map`` [N] (roadmap node -> graph node; None when they coincide)."""
+
+    positions_m: np.ndarray  # [n, 2]
+    nodes: np.ndarray
+    edges: np.ndarray
+    link_var: np.ndarray
+    unary_idx: np.ndarray
+    unary_mean: np.ndarray
+    unary_var: np.ndarray
+    full_map: np.ndarray | None
+    grid_shape: tuple[int, int] | None  # (rows, cols) of the graph's own grid, if any
+
+
+def _link_var(cfg: FactorGraphConfig, pos: np.ndarray, p_occ: np.ndarray, a: np.ndarray, b: np.ndarray):
+    d = np.linalg.norm(pos[a] - pos[b], axis=-1)
+    return sigma2_dist(cfg, d) + cfg.alpha_occ * (p_occ[a] + p_occ[b])
+
+
+def signal_links(cfg: FactorGraphConfig, rm: LocalRoadmap):
+    """(graph nodes [n] as roadmap indices, links [e, 2] in graph indices, link variances [e],
+    graph grid shape or None, full_map [N] or None) for ``rm`` (see the module docstring)."""
+    pos, po = rm.positions_m, rm.p_occ
+    if rm.shape is None:
+        e = rm.edges.reshape(-1, 2).astype(int)
+        return np.arange(len(pos)), e, _link_var(cfg, pos, po, e[:, 0], e[:, 1]), None, None
+    rows, cols = rm.shape
+    grid = np.arange(rows * cols).reshape(rows, cols)
+    k = cfg.local_subsample
+    if k == 1:
+        pairs = []
+        for dr, dc in GRID_NEIGHBOURS:
+            c0, c1 = max(0, -dc), cols - max(0, dc)
+            pairs.append(np.stack([grid[: rows - dr, c0:c1].ravel(), grid[dr:, c0 + dc : c1 + dc].ravel()], axis=1))
+        e = np.concatenate(pairs)
+        return grid.ravel(), e, _link_var(cfg, pos, po, e[:, 0], e[:, 1]), (rows, cols), None
+    kr, kc = np.arange(0, rows, k), np.arange(0, cols, k)
+    gr, gc = len(kr), len(kc)
+    nodes = grid[np.ix_(kr, kc)].ravel()
+    kept = np.arange(gr * gc).reshape(gr, gc)
+    edges, var = [], []
+    # A kept link replaces the chain of k original links between its ends by their series variance.
+    for axis in (0, 1):
+        a = kept[:-1, :] if axis == 0 else kept[:, :-1]
+        b = kept[1:, :] if axis == 0 else kept[:, 1:]
+        ra, ca = np.divmod(nodes[a.ravel()], cols)
+        dr, dc = (1, 0) if axis == 0 else (0, 1)
+        steps = np.arange(k)
+        r_chain = ra[:, None] + dr * steps  # [m, k] start cell of each original link
+        c_chain = ca[:, None] + dc * steps
+        u, w = grid[r_chain, c_chain], grid[r_chain + dr, c_chain + dc]
+        edges.append(np.stack([a.ravel(), b.ravel()], axis=1))
+        var.append(_link_var(cfg, pos, po, u, w).sum(axis=1))
+    rr, cc = np.divmod(np.arange(rows * cols), cols)
+    full_map = (rr // k) * gc + cc // k
+    return nodes, np.concatenate(edges), np.concatenate(var), (gr, gc), full_map
+
+
+def assemble(cfg: FactorGraphConfig, rm: LocalRoadmap, global_pos: np.ndarray, global_mean: np.ndarray,
+             global_var: np.ndarray) -> tuple[LocalFactors, cKDTree]:
+    """Algorithm 2's factors for ``rm`` given the posterior (mean, var [k]) of the k_g global
+    nodes at ``global_pos`` [k, 2]; also returns a KD-tree over the graph nodes' positions."""
+    nodes, edges, link_var, grid_shape, full_map = signal_links(cfg, rm)
+    tree = cKDTree(rm.positions_m[nodes])
+    if len(global_pos):
+        dl, li = tree.query(global_pos)
+        unary_idx, unary_var = np.asarray(li, dtype=int), global_var + sigma2_dist(cfg, dl)
+    else:
+        unary_idx, unary_var = np.zeros(0, dtype=int), np.zeros(0)
+    lf = LocalFactors(rm.positions_m[nodes], nodes, edges, link_var, unary_idx, np.asarray(global_mean, float),
+                      unary_var, full_map, grid_shape)
+    return lf, tree
+
+
+class BandedSolve:
+    """The local posterior by block LDL^T of the banded information matrix; hypotheticals by a
+    Woodbury update (``condition``)."""
+
+    def __init__(self, cfg: FactorGraphConfig, lf: LocalFactors):
+        n = len(lf.nodes)
+        perm, inv, bw = _ordering(lf, n)
+        # Block-tridiagonal storage in the banded ordering (block >= bandwidth), padded to
+        # m * block unknowns; padding values are decoupled (Lambda = 1, eta = 0).
+        block = min(max(bw, 16), n)
+        nb = -(-n // block)
+        diag_b = np.zeros((nb, block, block))
+        lower_b = np.zeros((max(nb - 1, 0), block, block))
+        dvals = np.full(n, 1.0 / cfg.local_prior_var)
+        eta = np.zeros(nb * block)
+        eta[inv] = cfg.prior_mean / cfg.local_prior_var
+        np.add.at(dvals, lf.unary_idx, 1.0 / lf.unary_var)
+        np.add.at(eta, inv[lf.unary_idx], lf.unary_mean / lf.unary_var)
+        e = lf.edges
+        if len(e):
+            wl = 1.0 / lf.link_var
+            np.add.at(dvals, e[:, 0], wl)
+            np.add.at(dvals, e[:, 1], wl)
+            pa, pb = inv[e[:, 0]], inv[e[:, 1]]
+            hi, lo = np.maximum(pa, pb), np.minimum(pa, pb)
+            kh, kl = hi // block, lo // block
+            same = kh == kl
+            np.add.at(diag_b, (kh[same], hi[same] % block, lo[same] % block), -wl[same])
+            np.add.at(diag_b, (kh[same], lo[same] % block, hi[same] % block), -wl[same])
+            np.add.at(lower_b, (kl[~same], hi[~same] % block, lo[~same] % block), -wl[~same])
+        pd = np.ones(nb * block)
+        pd[inv] = dvals
+        r = np.arange(nb * block)
+        diag_b[r // block, r % block, r % block] += pd
+        self.solver = BlockTridiagonal(diag_b, lower_b, eta)
+        self.inv = inv
+        self.block = block
+        self.mean = self.solver.mean[inv]  # [n] graph order
+        self.var = self.solver.var[inv]
+        self._cov_rows = np.empty((n, n))  # row i = Sigma[i, :] (symmetric); valid where _have[i]
+        self._have = np.zeros(n, dtype=bool)
+
+    def columns(self, idx: np.ndarray) -> np.ndarray:
+        """Posterior covariance columns Sigma[:, idx] [n, len(idx)], each solved once per local
+        graph and kept (planner paths reuse the nodes near the robot)."""
+        need = np.unique(idx[~self._have[idx]])
+        if len(need):
+            x = self.solver.columns(self.inv[need])  # [n_pad, k] in the banded ordering
+            self._cov_rows[need] = x[self.inv].T
+            self._have[need] = True
+        return self._cov_rows[idx].T
+
+    def condition(self, idx: np.ndarray, vals: np.ndarray, noise_var: np.ndarray):
+        """Mean, var [n] given unary factors N(l_idx | vals, noise_var) ([H] each)."""
+        cols = self.columns(idx)  # [n, H]
+        # K = Sigma_SS + R is H x H SPD and well conditioned (>= R on the diagonal): invert it
+        # once rather than solve against n right-hand sides.
+        gain = cols @ np.linalg.inv(cols[idx] + np.diag(noise_var))  # [n, H]
+        return self.mean + gain @ (vals - self.mean[idx]), self.var - np.sum(gain * cols, axis=1)
+
+
+def _ordering(lf: LocalFactors, n: int):
+    """(perm, inv, bandwidth): a banded ordering of the graph (inv[graph index] = position)."""
+    e = lf.edges
+    if lf.grid_shape is not None:
+        gr, gc = lf.grid_shape
+        perm = np.arange(n) if gc <= gr else np.arange(n).reshape(gr, gc).T.reshape(-1)
+    elif len(e):
+        a = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
+        perm = np.asarray(reverse_cuthill_mckee(a + a.T, symmetric_mode=True))
+    else:
+        perm = np.arange(n)
+    inv = np.empty(n, dtype=int)
+    inv[perm] = np.arange(n)
+    bw = int(np.max(np.abs(inv[e[:, 0]] - inv[e[:, 1]]))) if len(e) else 0
+    return perm, inv, bw
+
+
+class GtsamSolve:
+    """The local posterior from gtsam: GaussianFactorGraph -> Bayes tree -> mean, marginals."""
+
+    def __init__(self, cfg: FactorGraphConfig, lf: LocalFactors):
+        n = len(lf.nodes)
+        g = gtsam.GaussianFactorGraph()
+        one = np.eye(1)
+        prior = gtsam.noiseModel.Isotropic.Variance(1, cfg.local_prior_var)
+        for i in range(n):
+            g.add(gtsam.JacobianFactor(i, one, np.array([cfg.prior_mean]), prior))
+        for i, y, var in zip(lf.unary_idx.tolist(), lf.unary_mean.tolist(), lf.unary_var.tolist(), strict=True):
+            g.add(gtsam.JacobianFactor(i, one, np.array([y]), gtsam.noiseModel.Isotropic.Variance(1, var)))
+        for (i, j), var in zip(lf.edges.tolist(), lf.link_var.tolist(), strict=True):
+            g.add(gtsam.JacobianFactor(i, -one, j, one, np.zeros(1), gtsam.noiseModel.Isotropic.Variance(1, var)))
+        self.graph = g
+        self.n = n
+        self.mean, self.var = self._solve(g)
+
+    def _solve(self, g: gtsam.GaussianFactorGraph):
+        tree = g.eliminateMultifrontal()
+        sol = tree.optimize()
+        mean = np.array([sol.at(i)[0] for i in range(self.n)])
+        var = np.array([tree.marginalCovariance(i)[0, 0] for i in range(self.n)])
+        return mean, var
+
+    def condition(self, idx: np.ndarray, vals: np.ndarray, noise_var: np.ndarray):
+        """Mean, var [n] of the graph plus unary factors N(l_idx | vals, noise_var), re-solved."""
+        g = self.graph.clone()
+        one = np.eye(1)
+        for i, y, var in zip(idx.tolist(), vals.tolist(), noise_var.tolist(), strict=True):
+            g.add(gtsam.JacobianFactor(i, one, np.array([y]), gtsam.noiseModel.Isotropic.Variance(1, var)))
+        return self._solve(g)
+
+
+def make_solver(cfg: FactorGraphConfig, lf: LocalFactors) -> BandedSolve | GtsamSolve:
+    """The local solver for ``cfg.backend``."""
+    return GtsamSolve(cfg, lf) if cfg.backend == "gtsam" else BandedSolve(cfg, lf)
