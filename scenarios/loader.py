@@ -7,6 +7,8 @@ offending value, so the command line can print one line instead of a traceback.
 from __future__ import annotations
 
 import copy
+import math
+import reprlib
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -22,6 +24,13 @@ SWEEP_DIR = SCENARIO_DIR / "sweeps"
 
 
 _LAYOUT_SOURCES: dict[str, str] = {}  # scenario file -> its layout_file, for error messages
+# A YAML document may hold at most this many nodes with its aliases expanded: anchors stay
+# usable, an alias bomb (a billion nodes from a few lines) is refused before anything walks it.
+MAX_YAML_NODES = 2_000_000
+_SHORT = reprlib.Repr()
+_SHORT.maxstring = _SHORT.maxother = 60
+_SHORT.maxlist = _SHORT.maxtuple = _SHORT.maxdict = 4
+_SHORT.maxlevel = 2
 
 
 class ScenarioError(ValueError):
@@ -55,12 +64,49 @@ def read_yaml(path: Path) -> Any:
     except OSError as e:
         raise ScenarioError(f"{path}: cannot read: {e.strerror or e}") from None
     try:
-        return yaml.safe_load(text)
+        loader = yaml.SafeLoader(text)
+        try:
+            node = loader.get_single_node()
+            if node is None:
+                return None
+            n = expanded_size(node)
+            if n > MAX_YAML_NODES:
+                raise ScenarioError(f"{path}: {n:.3g} YAML nodes once aliases are expanded (limit {MAX_YAML_NODES:,}): "
+                                    "an alias bomb, or anchors reused far too often")
+            return loader.construct_document(node)
+        finally:
+            loader.dispose()
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None) or getattr(e, "context_mark", None)
         where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark is not None else str(path)
         problem = getattr(e, "problem", None) or str(e).splitlines()[0]
         raise ScenarioError(f"{where}: malformed YAML: {problem}") from None
+
+
+def expanded_size(node: yaml.Node) -> int:
+    """Nodes in a composed YAML document with every alias expanded (shared nodes counted once per
+    use), computed over the distinct nodes only."""
+    sizes: dict[int, int] = {}
+    order: list[yaml.Node] = []
+    stack = [node]
+    while stack:  # post-order without recursion: a deep document cannot overflow the stack
+        n = stack.pop()
+        if id(n) in sizes:
+            continue
+        sizes[id(n)] = -1
+        order.append(n)
+        stack.extend(_children(n))
+    for n in reversed(order):
+        sizes[id(n)] = 1 + sum(sizes[id(c)] for c in _children(n))
+    return sizes[id(node)]
+
+
+def _children(node: yaml.Node) -> list[yaml.Node]:
+    if isinstance(node, yaml.SequenceNode):
+        return list(node.value)
+    if isinstance(node, yaml.MappingNode):
+        return [x for kv in node.value for x in kv]
+    return []
 
 
 def load_raw(name_or_path: str | Path) -> tuple[dict, Path]:
@@ -150,7 +196,8 @@ def format_loc(loc: Sequence[Any]) -> str:
 
 
 def _short(value: Any, limit: int = 80) -> str:
-    text = repr(value)
+    """A bounded repr: a huge or deeply nested value costs no more than a small one."""
+    text = _SHORT.repr(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
@@ -190,11 +237,32 @@ def load_scenario(name_or_path: str | Path, overrides: Sequence[str] = ()) -> Sc
 def validate_scenario(raw: dict, source: str = "<scenario>", overrides: Sequence[str] = ()) -> Scenario:
     """Validate a raw scenario mapping; errors become a ``ScenarioError`` naming ``source``."""
     try:
-        return Scenario.model_validate(raw)
+        scenario = Scenario.model_validate(raw)
     except ValidationError as e:
         raise ScenarioError(format_validation_error(e, source, overrides)) from None
     except LayoutError as e:  # raised outside pydantic (e.g. by a generator)
         raise ScenarioError(f"{source}: layout: {e}") from None
+    bad = first_non_finite(scenario.model_dump(mode="python"))
+    if bad is not None:
+        path, value = bad
+        by_path = {".".join(parse_override(o)[0]): o for o in overrides}
+        via = f" (from --set {by_path[path]})" if path in by_path else ""
+        raise ScenarioError(f"{source}: {path} = {value}: must be a finite number{via}")
+    return scenario
+
+
+def first_non_finite(tree: Any, prefix: str = "") -> tuple[str, float] | None:
+    """(dotted path, value) of the first NaN or infinite float in a tree of dicts, lists and tuples."""
+    stack: list[tuple[str, Any]] = [(prefix, tree)]
+    while stack:
+        path, node = stack.pop()
+        if isinstance(node, float) and not math.isfinite(node):
+            return path, node
+        if isinstance(node, dict):
+            stack.extend((f"{path}.{k}" if path else str(k), v) for k, v in reversed(node.items()))
+        elif isinstance(node, list | tuple):
+            stack.extend((f"{path}.{i}", v) for i, v in reversed(list(enumerate(node))))
+    return None
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:

@@ -4,16 +4,18 @@ A scenario is ``layout`` (an inline ``sim.layout.Layout`` or ``{random: {seed, s
 loader inlines ``layout_file:`` references), ``radio`` (``sim.radio.RadioConfig``), ``robot``
 (``sim.robot.RobotConfig`` plus the start pose), ``env`` (``sim.env.EnvConfig``), ``mission``
 (time budget, goal radius, stop rules), ``seeker`` (``seeker.agent.SeekerConfig``) and a seed.
-Validation checks the parts against each other: the start pose must be free and the transmitter
-inside the footprint; errors name the field and the value.
+Validation checks the parts against each other: the start pose must be free, the transmitter inside
+the footprint, between the floor and the ceiling and outside every solid, its carrier inside
+``CARRIER_BAND_HZ``; errors name the field and the value. Every number is finite (the loader also
+checks the whole tree after validation).
 """
 
 from __future__ import annotations
 
 import functools
-import math
 from typing import Annotated, Any
 
+import numpy as np
 from pydantic import (
     BaseModel,
     ConfigDict,
@@ -29,9 +31,13 @@ from sim.layout import Layout
 from sim.radio.config import RadioConfig  # transmitter, receiver, shadowing, fading
 from sim.robot import RobotConfig  # base, limits, gait
 
+# Carriers the radio model is valid for: the ITU-R P.2040 material models (its Table 3) span at
+# most 0.1 to 100 GHz.
+CARRIER_BAND_HZ = (100e6, 100e9)
+
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 # ---- layout ---------------------------------------------------------------------------------
@@ -94,13 +100,6 @@ class StartPose(_Model):
     y_m: float = Field(description="start y [m], world frame")
     yaw_rad: float = Field(0.0, description="start heading [rad], 0 along +x")
 
-    @model_validator(mode="after")
-    def _finite(self) -> StartPose:
-        for k in ("x_m", "y_m", "yaw_rad"):
-            if not math.isfinite(getattr(self, k)):
-                raise ValueError(f"{k} must be finite, got {getattr(self, k)}")
-        return self
-
     def as_tuple(self) -> tuple[float, float, float]:
         return (self.x_m, self.y_m, self.yaw_rad)
 
@@ -158,7 +157,6 @@ class Scenario(_Model):
     @model_validator(mode="after")
     def _check_against_layout(self) -> Scenario:
         layout = resolve_layout(self.layout)
-        fx, fy = layout.footprint.size_x_m, layout.footprint.size_y_m
         start = self.robot.start
         if start is None:
             if isinstance(self.layout, Layout):
@@ -171,13 +169,7 @@ class Scenario(_Model):
             check_whole_steps(self.env.control_rate_hz, dt)
         except ValueError as e:
             raise ValueError(f"env.control_rate_hz: {e} (env.physics_timestep_s or the robot base's default)") from None
-        tx = transmitter_position(self.radio)
-        if tx is not None:
-            x, y = float(tx[0]), float(tx[1])
-            if not (0.0 <= x <= fx and 0.0 <= y <= fy):
-                raise ValueError(
-                    f"radio.transmitter.position_m: ({x}, {y}) m lies outside the footprint {fx} x {fy} m"
-                )
+        check_transmitter(layout, self.radio)
         return self
 
     # ---- derived views ----------------------------------------------------------------------
@@ -226,17 +218,36 @@ def _check_seeker(seeker: SeekerConfig) -> None:
         raise ValueError(f"seeker.model_params ({seeker.model}): {bad}") from None
 
 
-def transmitter_position(radio: Any) -> tuple[float, ...] | None:
-    """The transmitter's world position from a radio config, whatever the part names it."""
-    for path in (("transmitter", "position_m"), ("transmitter_m",), ("tx_position_m",), ("transmitter", "xyz_m")):
-        obj: Any = radio
-        for p in path:
-            obj = getattr(obj, p, None)
-            if obj is None:
-                break
-        if obj is not None:
-            return tuple(float(v) for v in obj)
-    return None
+def check_transmitter(layout: Layout, radio: RadioConfig) -> None:
+    """Raise ``ValueError`` naming ``radio.transmitter`` when it lies outside the footprint, below
+    the floor or above the ceiling, inside a solid, or its carrier is outside ``CARRIER_BAND_HZ``."""
+    tx = radio.transmitter
+    lo, hi = CARRIER_BAND_HZ
+    if not lo <= tx.frequency_hz <= hi:
+        raise ValueError(f"radio.transmitter.frequency_hz: {tx.frequency_hz:g} Hz is outside the supported band "
+                         f"{lo / 1e6:g} MHz to {hi / 1e9:g} GHz (the ITU-R P.2040 material models)")
+    x, y, z = tx.position_m
+    fx, fy, h = layout.footprint.size_x_m, layout.footprint.size_y_m, layout.footprint.ceiling_height_m
+    if not (0.0 <= x <= fx and 0.0 <= y <= fy):
+        raise ValueError(f"radio.transmitter.position_m: ({x}, {y}) m lies outside the footprint {fx} x {fy} m")
+    if not 0.0 < z < h:
+        raise ValueError(f"radio.transmitter.position_m: z = {z} m is not between the floor (0 m) and the ceiling ({h} m)")
+    hit = solid_containing(layout, (x, y, z))
+    if hit is not None:
+        raise ValueError(f"radio.transmitter.position_m: ({x}, {y}, {z}) m lies inside {hit.kind} {hit.name} ({hit.source})")
+
+
+def solid_containing(layout: Layout, point_m: tuple[float, float, float]):
+    """The first solid (floor and ceiling excluded) whose box holds ``point_m`` [3], or None."""
+    solids = [s for s in layout.solids() if s.kind not in ("floor", "ceiling")]
+    if not solids:
+        return None
+    centers = np.array([s.center_m for s in solids])  # [n, 3]
+    half = np.array([s.half_size_m for s in solids])  # [n, 3]
+    rot = np.stack([s.rotation() for s in solids])  # [n, 3, 3] box -> world
+    local = np.einsum("nji,nj->ni", rot, np.asarray(point_m, dtype=float) - centers)  # [n, 3] world -> box
+    inside = np.all(np.abs(local) < half, axis=1)
+    return solids[int(np.argmax(inside))] if inside.any() else None
 
 
 def _clearance_m(robot: Any) -> float:
@@ -264,7 +275,7 @@ def _blocking_solid(layout: Layout, x: float, y: float, r: float) -> str:
     disc = Point(x, y).buffer(max(r, 1e-6))
     for s in layout.solids():
         if s.blocks_motion and Polygon(s.footprint_polygon()).intersects(disc):
-            return f"{s.kind} {s.name}"
+            return f"{s.kind} {s.name} ({s.source})"
     return "the outer walls"
 
 
