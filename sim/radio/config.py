@@ -13,6 +13,9 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+DEFAULT_REFLECTION_ORDER = 4  # chosen by agreement with Sionna RT and map time (docs/architecture.md)
+MAX_REFLECTION_ORDER = 8
+
 
 class RadioConfigError(ValueError):
     """Bad radio input (transmitter placement, frequency, material, non-finite points); the message
@@ -108,14 +111,21 @@ class RadioConfig(_Model):
     shadowing: ShadowingConfig = Field(default_factory=ShadowingConfig, description="correlated log-normal shadowing")
     fading: FadingConfig = Field(default_factory=FadingConfig, description="per-sample fading / measurement noise")
     los: bool = Field(True, description="include the direct path")
-    reflection: bool = Field(True, description="include first-order specular reflections (image method)")
+    reflection: bool = Field(True, description="include specular reflections up to max_reflection_order")
     penetration: bool = Field(
         True, description="paths through solids pay a slab penetration loss; when false such paths are dropped"
     )
     diffraction: bool = Field(
         True, description="knife-edge diffraction (ITU-R P.526) around vertical edges of walls, pillars and cars that block the direct path"
     )
-    max_reflection_order: int = Field(1, ge=0, le=1, description="reflection order (0 or 1; 0 disables reflections)")
+    max_reflection_order: int = Field(
+        DEFAULT_REFLECTION_ORDER, ge=0, le=MAX_REFLECTION_ORDER,
+        description="highest specular reflection order (0 disables reflections; 1: image method only; 2 and up add shot rays)",
+    )
+    bounce_rays: int = Field(
+        1_000_000, ge=1000, le=50_000_000,
+        description="rays shot from the transmitter for reflections of order 2 and up (more: less noise, slower)",
+    )
     polarization: Literal["average", "te", "tm"] = Field(
         "average", description="Fresnel/slab polarisation: 'average' averages TE and TM powers"
     )

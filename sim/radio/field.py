@@ -22,7 +22,7 @@ from sim.radio.config import RadioConfig, RadioConfigError
 from sim.radio.scene import RadioScene
 from sim.radio.solver import PathSolver, check_points
 
-_CACHE_VERSION = "radio-map-v2"  # bump when the propagation model changes, to invalidate caches
+_CACHE_VERSION = "radio-map-v3"  # bump when the propagation model changes, to invalidate caches
 
 
 @dataclass(frozen=True, eq=False)
@@ -192,7 +192,7 @@ def map_cache_key(layout: Layout, config: RadioConfig, height_m: float | None = 
         "bounds": layout.bounds_m,
         "transmitter": config.transmitter.model_dump(mode="json"),
         "receiver": config.receiver.model_dump(mode="json", include={"antenna_gain_dbi", "bandwidth_hz", "noise_figure_db"}),
-        "model": config.model_dump(mode="json", include={"los", "reflection", "penetration", "diffraction", "max_reflection_order", "polarization", "penetration_cap_db", "map_resolution_m"}),
+        "model": config.model_dump(mode="json", include={"los", "reflection", "penetration", "diffraction", "max_reflection_order", "bounce_rays", "polarization", "penetration_cap_db", "map_resolution_m"}),
         "height_m": h,
     }
     return hashlib.sha256(json.dumps(payload, sort_keys=True, default=repr).encode()).hexdigest()
@@ -214,7 +214,8 @@ def compute_snr_map(layout: Layout, config: RadioConfig, height_m: float | None 
     paths = solver(
         scene, config.transmitter, config.receiver, pts, los=config.los,
         reflection=config.reflection and config.max_reflection_order >= 1, penetration=config.penetration,
-        diffraction=config.diffraction,
+        diffraction=config.diffraction, max_order=config.max_reflection_order, n_rays=config.bounce_rays,
+        grid_resolution_m=config.map_resolution_m,
     )
     timings = dict(paths.timings_s)
     timings["total_s"] = time.perf_counter() - t0
@@ -272,6 +273,7 @@ class SnrField:
         paths = PathSolver(c.polarization, c.penetration_cap_db)(
             self._scene, c.transmitter, c.receiver, check_points(points_m), los=c.los,
             reflection=c.reflection and c.max_reflection_order >= 1, penetration=c.penetration,
-            diffraction=c.diffraction,
+            diffraction=c.diffraction, max_order=c.max_reflection_order, n_rays=c.bounce_rays,
+            grid_resolution_m=c.map_resolution_m,
         )
         return paths.snr_db, paths.inside_solid

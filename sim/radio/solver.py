@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sim.radio.bounce import bounce_gain_grid
 from sim.radio.config import RadioConfigError, ReceiverConfig, TransmitterConfig
 from sim.radio.em import free_space_path_loss_db, fresnel_reflection_loss_db
 from sim.radio.scene import CORNER_SIGNS_XY, RadioScene
@@ -31,7 +32,9 @@ class Paths:
     """Solver output for N receivers. NaN exactly where ``inside_solid`` is True.
 
     ``gain_db_by_type``: 'los' [N] (direct path), 'reflection' [N] (incoherent sum of first-order
-    reflections) and 'diffraction' [N] (knife-edge around vertical edges of blocking boxes), each >= NO_PATH_DB outside solids; ``timings_s`` splits the solve time by path type."""
+    reflections), 'bounce' [N] (reflections of order 2 and up, by ray shooting) and 'diffraction'
+    [N] (knife-edge around vertical edges of blocking boxes), each >= NO_PATH_DB outside solids;
+    ``timings_s`` splits the solve time by path type."""
 
     gain_db_by_type: dict[str, np.ndarray]
     inside_solid: np.ndarray  # [N] bool
@@ -127,8 +130,15 @@ class PathSolver:
         reflection: bool = True,
         penetration: bool = True,
         diffraction: bool = False,
+        max_order: int = 1,
+        n_rays: int = 1_000_000,
+        grid_resolution_m: float = 0.25,
     ) -> Paths:
-        """Paths from ``transmitter`` to receivers at ``points_m`` # [N, 3]."""
+        """Paths from ``transmitter`` to receivers at ``points_m`` # [N, 3].
+
+        ``reflection`` with ``max_order`` >= 2 adds reflections of orders 2..``max_order`` by
+        shooting ``n_rays`` rays (``sim.radio.bounce``), estimated on a grid of
+        ``grid_resolution_m`` at each receiver height and interpolated bilinearly."""
         tx = check_transmitter(scene, transmitter)
         p = check_points(points_m)
         n = len(p)
@@ -168,7 +178,38 @@ class PathSolver:
             g[valid] = out
             gains["reflection"] = g
         timings["reflection_s"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        if reflection and max_order >= 2:
+            g = np.full(n, np.nan)
+            g[valid] = self._bounces(scene, tx, p[valid], max_order, n_rays, grid_resolution_m)
+            gains["bounce"] = g
+        timings["bounce_s"] = time.perf_counter() - t0
         return Paths(gains, inside, transmitter, receiver, timings, n_refl, n_diff)
+
+    def _bounces(self, scene: RadioScene, tx: np.ndarray, rx: np.ndarray, max_order: int, n_rays: int,
+                 resolution_m: float) -> np.ndarray:
+        """Reflections of orders 2..``max_order`` at ``rx`` # [n, 3] -> [n] dB: one ray-shooting
+        grid per receiver height over the receivers' extent, bilinear between its nodes."""
+        out = np.full(len(rx), NO_PATH_DB)
+        if len(rx) == 0:
+            return out
+        heights, which = np.unique(np.round(rx[:, 2], 6), return_inverse=True)
+        for k, h in enumerate(heights):
+            idx = np.nonzero(which == k)[0]
+            xy = rx[idx, :2]
+            origin = xy.min(axis=0)
+            shape = tuple((np.floor((xy.max(axis=0) - origin) / resolution_m + 1e-6).astype(int) + 2)[::-1])  # (ny, nx)
+            grid = bounce_gain_grid(scene, tx, float(h), (float(origin[0]), float(origin[1])), shape, resolution_m,
+                                    min_order=2, max_order=max_order, n_rays=n_rays, polarization=self.polarization)
+            fx = (xy[:, 0] - origin[0]) / resolution_m
+            fy = (xy[:, 1] - origin[1]) / resolution_m
+            ix, iy = np.floor(fx).astype(int), np.floor(fy).astype(int)
+            ax, ay = fx - ix, fy - iy
+            lin = ((1 - ax) * (1 - ay) * grid[iy, ix] + ax * (1 - ay) * grid[iy, ix + 1]
+                   + (1 - ax) * ay * grid[iy + 1, ix] + ax * ay * grid[iy + 1, ix + 1])
+            with np.errstate(divide="ignore"):
+                out[idx] = np.maximum(10.0 * np.log10(lin), NO_PATH_DB)
+        return out
 
     # ---- path types ----------------------------------------------------------------------------
     def _direct(self, scene: RadioScene, tx: np.ndarray, rx: np.ndarray, penetration: bool):
