@@ -25,25 +25,37 @@ def sequence_values(seqs: np.ndarray, t0: np.ndarray, tt: np.ndarray, reward: np
     -inf where the arrival at the last one exceeds ``budget_s``. ``t0`` [C] start->candidate
     times, ``tt`` [C, C], ``reward`` [C] -> [M]. Arrival times and values are accumulated left to
     right, as a visit-by-visit evaluation would."""
+    inst = _Instance(t0, tt, reward, budget_s, tau_s)
     seqs = np.asarray(seqs, dtype=np.int64)
-    m, n = seqs.shape
-    if n == 0:
-        return np.zeros(m)
-    valid = seqs >= 0  # [M, L]
-    idx = np.where(valid, seqs, 0)
-    legs = np.empty((m, n))
-    legs[:, 0] = t0[idx[:, 0]]
-    legs[:, 1:] = np.where(valid[:, 1:], tt[idx[:, :-1], idx[:, 1:]], 0.0)
-    t = np.cumsum(legs, axis=1)  # [M, L] arrival times (padding adds nothing)
-    with np.errstate(invalid="ignore"):
-        term = np.where(valid & (t < 1e300), np.exp(-t / tau_s) * reward[idx], 0.0)
-    val = term[:, 0].copy()
-    for k in range(1, n):
-        val += term[:, k]
-    with np.errstate(invalid="ignore"):
-        val[~(t[:, -1] <= budget_s)] = -np.inf  # also catches inf / nan
-    val[~valid[:, 0]] = 0.0
-    return val
+    return inst.values(np.where(seqs >= 0, seqs, inst.pad))
+
+
+class _Instance:
+    """One orienteering problem with a padding candidate ``pad`` (index C: no time, no reward), so
+    rows of different lengths are scored without masks."""
+
+    def __init__(self, t0, tt, reward, budget_s: float, tau_s: float):
+        c = len(reward)
+        self.pad = c
+        self.t0 = np.append(np.asarray(t0, dtype=float), 0.0)  # [C+1]
+        self.tt = np.zeros((c + 1, c + 1))
+        self.tt[:c, :c] = tt
+        self.reward = np.append(np.asarray(reward, dtype=float), 0.0)  # [C+1]
+        self.budget_s, self.tau_s = float(budget_s), float(tau_s)
+
+    def values(self, seqs: np.ndarray) -> np.ndarray:
+        """``sequence_values`` of rows padded with ``pad`` # [M, L] -> [M]."""
+        m, n = seqs.shape
+        if n == 0:
+            return np.zeros(m)
+        legs = np.empty((m, n))
+        legs[:, 0] = self.t0[seqs[:, 0]]
+        legs[:, 1:] = self.tt[seqs[:, :-1], seqs[:, 1:]]
+        t = np.cumsum(legs, axis=1)  # [M, L] arrival times (padding adds nothing)
+        term = np.exp(-t / self.tau_s) * self.reward[seqs]  # 0 past an unreachable leg
+        val = np.cumsum(term, axis=1)[:, -1]
+        val[~(t[:, -1] <= self.budget_s)] = -np.inf  # also catches inf / nan
+        return val
 
 
 def sequence_value(seq: list[int], t0, tt, reward, budget_s: float, tau_s: float) -> float:
@@ -79,42 +91,46 @@ def _improve_moves(n: int, m: int) -> np.ndarray:
     return np.array([r + [pad] * (n + 1 - len(r)) for r in rows], dtype=np.int64).reshape(-1, n + 1)
 
 
-def _best_move(moves: np.ndarray, val: float, t0, tt, reward, budget_s, tau_s) -> tuple[list[int] | None, float]:
+def _best_move(moves: np.ndarray, val: float, inst: _Instance) -> tuple[list[int] | None, float]:
     """Scan ``moves`` # [M, L] in order, taking each that beats the best so far by 1e-12:
     (the last taken, as a list, or None; its value)."""
-    best = None
-    for k, v in enumerate(sequence_values(moves, t0, tt, reward, budget_s, tau_s).tolist()):
-        if v > val + 1e-12:
-            best, val = k, v
-    if best is None:
+    v = inst.values(moves)  # [M]
+    best = int(np.argmax(v)) if len(v) else 0
+    if not len(v) or not v[best] > val + 1e-12:
         return None, val
+    if np.any((v > v[best] - 2e-12) & (v != v[best])):  # near-ties: replay the scan
+        for k, vk in enumerate(v.tolist()):
+            if vk > val + 1e-12:
+                best, val = k, vk
+    else:  # the scan would stop at the first maximum
+        val = float(v[best])
     row = moves[best]
-    return row[row >= 0].tolist(), val
+    return row[row != inst.pad].tolist(), val
 
 
-def _expand(seq: list[int], c: int, template: np.ndarray) -> np.ndarray:
-    """A move template applied to ``seq``: candidate indices, -1 for padding # [M, L]."""
-    unvisited = [j for j in range(c) if j not in seq]
-    return np.array(seq + unvisited + [-1], dtype=np.int64)[template]
+def _expand(seq: list[int], inst: _Instance, template: np.ndarray) -> np.ndarray:
+    """A move template applied to ``seq``: candidate indices, ``inst.pad`` for padding # [M, L]."""
+    unvisited = [j for j in range(inst.pad) if j not in seq]
+    return np.array(seq + unvisited + [inst.pad], dtype=np.int64)[template]
 
 
-def _insert_greedy(seq, val, t0, tt, reward, budget_s, tau_s, lo=0):
-    c = len(reward)
+def _insert_greedy(seq: list[int], val: float, inst: _Instance, lo: int = 0) -> tuple[list[int], float]:
+    c = inst.pad
     while True:
-        moves = _expand(seq, c, _insert_moves(len(seq), c - len(seq), lo))
-        best, val = _best_move(moves, val, t0, tt, reward, budget_s, tau_s)
+        moves = _expand(seq, inst, _insert_moves(len(seq), c - len(seq), lo))
+        best, val = _best_move(moves, val, inst)
         if best is None:
             return seq, val
         seq = best
 
 
-def _improve(seq, val, t0, tt, reward, budget_s, tau_s, max_rounds, first=None):
-    c = len(reward)
+def _improve(seq: list[int], val: float, inst: _Instance, max_rounds: int, first: int | None = None) -> tuple[list[int], float]:
+    c = inst.pad
     for _ in range(max_rounds):
-        moves = _expand(seq, c, _improve_moves(len(seq), c - len(seq)))
+        moves = _expand(seq, inst, _improve_moves(len(seq), c - len(seq)))
         if first is not None:
             moves = moves[moves[:, 0] == first]
-        best, val = _best_move(moves, val, t0, tt, reward, budget_s, tau_s)
+        best, val = _best_move(moves, val, inst)
         if best is None:
             break
         seq = best
@@ -128,20 +144,19 @@ def orienteer(t0: np.ndarray, tt: np.ndarray, reward: np.ndarray, budget_s: floa
     (2-opt, relocate, swap, insert, drop); returns the best (sequence, value). ``first`` forces
     the sequence to start at that candidate (([], -inf) if it is not reachable in the budget).
     Every round scores all its moves at once (``sequence_values``)."""
-    t0, tt, reward = np.asarray(t0, dtype=float), np.asarray(tt, dtype=float), np.asarray(reward, dtype=float)
-    single = sequence_values(np.arange(len(reward))[:, None], t0, tt, reward, budget_s, tau_s)  # [C]
+    inst = _Instance(t0, tt, reward, budget_s, tau_s)
+    single = inst.values(np.arange(inst.pad)[:, None])  # [C]
     if first is not None:
         v0 = float(single[first])
         if not np.isfinite(v0):
             return [], -np.inf
-        seq, val = _insert_greedy([first], v0, t0, tt, reward, budget_s, tau_s, lo=1)
-        return _improve(seq, val, t0, tt, reward, budget_s, tau_s, max_rounds, first=first)
+        seq, val = _insert_greedy([first], v0, inst, lo=1)
+        return _improve(seq, val, inst, max_rounds, first=first)
     starts = [[]] + [[int(j)] for j in np.argsort(-single)[:n_starts] if np.isfinite(single[j])]
     best: tuple[list[int], float] = ([], 0.0)
     for st in starts:
-        v0 = float(single[st[0]]) if st else 0.0
-        seq, val = _insert_greedy(list(st), v0, t0, tt, reward, budget_s, tau_s)
-        seq, val = _improve(seq, val, t0, tt, reward, budget_s, tau_s, max_rounds)
+        seq, val = _insert_greedy(list(st), float(single[st[0]]) if st else 0.0, inst)
+        seq, val = _improve(seq, val, inst, max_rounds)
         if val > best[1] + 1e-12:
             best = (seq, val)
     return best
