@@ -178,11 +178,15 @@ def test_global_query_outside_roadmap_equals_dense_extension():
 
 
 # ---------------------------------------------------------------- local graph
+def _local_stream():
+    return stream(np.random.default_rng(3), 200, step=0.45, start=(3.0, 3.0))
+
+
 @pytest.fixture(scope="module")
 def local_setup():
-    rng = np.random.default_rng(3)
+    rng = np.random.default_rng(33)
     cfg = FactorGraphConfig(k_global=40, kdtree_tail=16)  # exercise KD-tree + brute-force tail
-    pos, vals = stream(rng, 200, step=0.45, start=(3.0, 3.0))
+    pos, vals = _local_stream()
     m = fed_model(cfg, pos, vals)
     nodes, unary, links = global_factors(cfg, pos, vals)
     gmean, gcov = dense_gaussian(len(nodes), unary, links)
@@ -201,8 +205,14 @@ def test_local_graph_equals_dense(local_setup):
     np.testing.assert_allclose(got.var, np.diag(cov), atol=TOL, rtol=0)
 
 
-def test_hypothetical_low_rank_equals_dense_and_gtsam(local_setup):
+@pytest.mark.parametrize("hyp_var", ["prior", "measurement"])
+def test_hypothetical_low_rank_equals_dense_and_gtsam(local_setup, hyp_var):
     cfg, m, rm, nodes, gmean, gcov = local_setup
+    if hyp_var != cfg.hypothetical_variance:
+        cfg = cfg.model_copy(update={"hypothetical_variance": hyp_var})
+        m = make_model("fg", config=cfg)
+        m.add_measurements(*_local_stream())
+        m.set_local_roadmap(rm)
     rng = np.random.default_rng(4)
     hyp = rm.positions_m[rng.choice(len(rm.positions_m), 10)] + rng.normal(0, 0.1, (10, 2))
     hyp[1] = hyp[0] + 0.01  # two hypotheticals on one node
@@ -282,6 +292,61 @@ def test_wall_raises_variance_behind_it():
     # Behind the wall (east) the variance is clearly higher; in the measured strip it is not.
     assert np.all(wall_var[:, 8:] > 1.15 * open_var[:, 8:])
     np.testing.assert_allclose(wall_var[:, 1:4], open_var[:, 1:4], rtol=0.01)
+
+
+def test_wall_variance_grows_smoothly_with_its_occupancy():
+    """The signal links through a wall (the robot's lattice does not): the variance behind it
+    rises steadily with the wall's p_occ, with no cliff to the weak local prior, and the wall's
+    own cells keep a finite variance well below that prior."""
+    cfg = FactorGraphConfig(k_global=50)
+    rows, cols = 9, 15
+    m = make_model("fg", config=cfg)
+    for t, y in enumerate(np.linspace(0.0, 8.0, 30)):  # measured only west of the wall
+        m.add_measurement(np.array([1.0 + (t % 3), y]), 0.6, float(t))
+    behind, wall = [], []
+    p_levels = np.linspace(0.0, 1.0, 21)
+    for p in p_levels:
+        occ = np.zeros((rows, cols))
+        occ[:, 7] = p
+        rm = grid_roadmap(rows, cols, 1.0, origin=(0.0, 0.0), p_occ=occ.ravel(), diag=True)
+        # the robot's lattice: no edge into a cell it cannot enter (the wall, once p >= 0.5)
+        walk = rm.edges[np.all(rm.p_occ[rm.edges] < 0.5, axis=1)]
+        m.set_local_roadmap(LocalRoadmap(rm.positions_m, rm.p_occ, walk, rm.center_m, shape=rm.shape))
+        var = m.predict_local().var.reshape(rows, cols)
+        behind.append(var[4, 9])
+        wall.append(var[:, 7].max())
+    behind, wall = np.array(behind), np.array(wall)
+    steps = np.diff(behind)
+    assert np.all(steps > 0)  # monotone in p_occ
+    assert steps.max() < 3.0 * steps.min()  # smooth: no step dominates (no cliff)
+    assert behind[-1] > 1.5 * behind[0]
+    assert behind[-1] < 0.2 * cfg.local_prior_var  # still informed by the measured side
+    assert np.all(np.isfinite(wall)) and wall.max() < 0.2 * cfg.local_prior_var
+
+
+@pytest.mark.parametrize("subsample", [1, 2])
+@pytest.mark.parametrize("hyp_var", ["prior", "measurement"])
+def test_backends_native_and_gtsam_agree(subsample, hyp_var):
+    rng = np.random.default_rng(8)
+    pos, vals = stream(rng, 300, step=0.4)
+    occ = rng.uniform(0, 1, 9 * 11) * (rng.uniform(size=9 * 11) < 0.4)
+    rm = grid_roadmap(9, 11, 0.8, origin=pos[-1] - 4.0, p_occ=occ, diag=True)
+    hyp = rm.positions_m[rng.choice(len(rm.positions_m), 6)] + 0.1
+    hv = rng.uniform(0, 1, 6)
+    q = np.vstack([rm.positions_m[[0, 40]], pos[[10, 100]] + 0.3, [[40.0, 40.0]]])
+    out = {}
+    for backend in ("native", "gtsam"):
+        cfg = FactorGraphConfig(k_global=60, backend=backend, gtsam_flush_every=16, local_subsample=subsample,
+                                hypothetical_variance=hyp_var)
+        m = fed_model(cfg, pos[:250], vals[:250])
+        m.set_local_roadmap(rm, robot_m=pos[249])
+        first = m.predict_local(hyp, hv)
+        m.add_measurements(pos[250:], vals[250:])  # stale local graph, rebuilt on the next query
+        out[backend] = (m.global_posterior(), first, m.predict_local(), m.predict_local(hyp, hv), m.predict(q, hyp, hv),
+                        m.predict_global(q, hyp[:3], hv[:3]))
+    for a, b in zip(out["native"], out["gtsam"], strict=True):
+        np.testing.assert_allclose(a.mean, b.mean, atol=1e-9, rtol=0)
+        np.testing.assert_allclose(a.var, b.var, atol=1e-9, rtol=0)
 
 
 def test_subsampled_local_graph_equals_dense_series_links():

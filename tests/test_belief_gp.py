@@ -115,3 +115,31 @@ def test_gp_empty_prior_and_bad_input_leaves_model_unchanged():
         m.predict_local()
     with pytest.raises(ValueError, match="contradicts"):
         make_model("gp", limit_k=10)
+
+
+def test_growing_cholesky_equals_numpy_across_merges():
+    """Row-by-row growth with a tiny block (several merges into the frozen factor) against
+    numpy's Cholesky of the whole matrix; the solves against dense triangular solves."""
+    from seeker.belief.cholesky import GrowingCholesky
+
+    rng = np.random.default_rng(3)
+    x = rng.uniform(0, 10, (23, 2))
+    k = np.exp(-0.5 * np.sum((x[:, None] - x[None]) ** 2, axis=2) / 4.0) + 0.05 * np.eye(23)
+    ch = GrowingCholesky(block=4)
+    for i in range(23):
+        ch.append(k[:i, i], k[i, i])
+        np.testing.assert_allclose(ch.dense(), np.linalg.cholesky(k[: i + 1, : i + 1]), atol=1e-12)
+    low = np.linalg.cholesky(k)
+    rhs = rng.normal(size=(23, 3))
+    np.testing.assert_allclose(ch.solve_lower(rhs), np.linalg.solve(low, rhs), atol=1e-10)
+    np.testing.assert_allclose(ch.solve_upper(rhs), np.linalg.solve(low.T, rhs), atol=1e-10)
+    for n_rows in (22, 20):  # the last row in the tail, then right after a merge
+        ch = GrowingCholesky(block=4)
+        for i in range(n_rows):
+            ch.append(k[:i, i], k[i, i])
+        k2 = k[:n_rows, :n_rows].copy()
+        k2[-1, -1] += 0.3
+        ch.set_last_diagonal(k2[-1, -1])
+        np.testing.assert_allclose(ch.dense(), np.linalg.cholesky(k2), atol=1e-12)
+    with pytest.raises(np.linalg.LinAlgError):
+        GrowingCholesky().append(np.zeros(0), -1.0)

@@ -158,6 +158,11 @@ class GtsamChain(GlobalGraph):
         # relinearisation would only cost time.
         params.enableRelinearization = False
         params.evaluateNonlinearError = False
+        # Wildfire 0: back-substitution updates every value a new factor reaches, however
+        # little it moves (the default 1e-3 leaves the estimate up to ~1e-5 off the posterior).
+        gauss_newton = gtsam.ISAM2GaussNewtonParams()
+        gauss_newton.setWildfireThreshold(0.0)
+        params.setOptimizationParams(gauss_newton)
         self.isam = gtsam.ISAM2(params)
         self._graph = gtsam.NonlinearFactorGraph()
         self._values = gtsam.Values()
