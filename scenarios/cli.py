@@ -1,12 +1,14 @@
 """The ``seeker`` command line: run scenarios, sweeps and benchmarks, make reports and maps.
 
-User mistakes (unknown scenario, bad override, foreign sweep folder, unreachable cluster) print one
-line to stderr and exit with status 2; a failed run exits 1; Ctrl-C exits 130 after writing the
-run folder marked "interrupted".
+User mistakes (unknown scenario, bad override, foreign sweep folder, an --out that is not a run
+folder or is being written, unreachable cluster or transmitter) print one line to stderr and exit
+with status 2; a failed run, a full disk or an unwritable output path exits 1 with one line naming
+the path; Ctrl-C, SIGTERM and SIGHUP exit 130 after writing the run folder marked "interrupted".
 """
 
 from __future__ import annotations
 
+import errno
 import functools
 import json
 import math
@@ -34,6 +36,8 @@ err_console = Console(stderr=True)
 EXIT_RUN_FAILED = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
+# Output failures the user fixes outside the program (free space, permissions): one line, exit 1.
+OUTPUT_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EACCES, errno.EPERM, errno.EROFS)
 
 
 class Model(StrEnum):
@@ -59,12 +63,15 @@ class BenchKind(StrEnum):
 
 
 def _user_errors() -> tuple[type[BaseException], ...]:
+    from scenarios.check import UnreachableError
     from scenarios.loader import ScenarioError
     from scenarios.report import ReportError
+    from scenarios.run_folder import RunFolderError
     from scenarios.sweep import SweepError
     from sim.layout import LayoutError
 
-    errs: list[type[BaseException]] = [ScenarioError, SweepError, ReportError, LayoutError, FileNotFoundError]
+    errs: list[type[BaseException]] = [ScenarioError, SweepError, ReportError, LayoutError, RunFolderError,
+                                       UnreachableError, FileNotFoundError]
     try:
         from sim.garage import StartPoseError
 
@@ -99,6 +106,12 @@ def _guarded(fn):
             for extra in lines[1:]:
                 err_console.print(f"       {extra}", style="red", highlight=False, soft_wrap=True)
             raise typer.Exit(EXIT_USAGE) from None
+        except OSError as e:
+            if e.errno not in OUTPUT_ERRNOS:
+                raise
+            err_console.print(f"error: cannot write {e.filename or 'the output'}: {e.strerror}", style="red",
+                              highlight=False, soft_wrap=True)
+            raise typer.Exit(EXIT_RUN_FAILED) from None
 
     return wrapper
 
@@ -133,17 +146,20 @@ def run(
     set_: Annotated[list[str] | None, typer.Option("--set", help="dotted override KEY=VALUE, repeatable (e.g. radio.shadowing.sigma_db=6)")] = None,
     base: Annotated[Base | None, typer.Option(help="robot base (default: the scenario's)")] = None,
     out: Annotated[Path | None, typer.Option(help="run folder (default: runs/<scenario>-<model>-s<seed>-<time>)")] = None,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help="replace an earlier run folder at --out")] = False,
     video: Annotated[bool, typer.Option("--video", help="write video.mp4 (offscreen GL)")] = False,
     rerun: Annotated[bool, typer.Option("--rerun", help="write recording.rrd (Rerun)")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar or table")] = False,
 ) -> None:
     """Run one scenario and write its run folder (config, metrics, summary, optional video/recording)."""
+    from scenarios.check import check_scenario
     from scenarios.loader import load_scenario
     from scenarios.runner import DONE_STATUSES, run_scenario
     from scenarios.sweep import run_overrides
 
     overrides = run_overrides(model=model.value if model else None, planner=planner, seed=seed, base=base.value if base else None)
     sc = load_scenario(scenario, overrides + list(set_ or []))
+    check_scenario(sc)
     if video:
         from sim.render import select_gl_backend
 
@@ -152,7 +168,7 @@ def run(
             err_console.print(f"GL backend: {backend}")
     if out is None:
         out = Path("runs") / f"{sc.name}-{sc.seeker.model}-s{sc.seed}-{time.strftime('%Y%m%d-%H%M%S')}"
-    summary = _run_with_progress(sc, out, video, rerun, quiet, run_scenario)
+    summary = _run_with_progress(sc, out, video, rerun, quiet, functools.partial(run_scenario, overwrite=overwrite))
     if not quiet:
         _print_summary(summary, out)
     else:
@@ -212,8 +228,19 @@ def sweep(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar")] = False,
 ) -> None:
     """Run a grid of runs (scenario x model x planner x seed x overrides); failed runs are recorded."""
-    from scenarios.sweep import run_sweep
+    from scenarios.sweep import SweepInterrupted, run_sweep
 
+    try:
+        res = _sweep_with_progress(sweep_file, executor, address, workers, resume, out, quiet, run_sweep)
+    except SweepInterrupted as stop:
+        res = stop.result
+        err_console.print(f"interrupted: {res['n_interrupted']} runs marked interrupted, {len(res['not_started'])} not "
+                          f"started; {res['out_dir']}/sweep_result.json; finish with --resume", style="yellow", highlight=False)
+        raise typer.Exit(EXIT_INTERRUPTED) from None
+    _print_sweep(res, quiet)
+
+
+def _sweep_with_progress(sweep_file, executor, address, workers, resume, out, quiet, run_sweep) -> dict:
     if quiet:
         res = run_sweep(sweep_file, out, executor.value if executor else None, workers, address, resume)
     else:
@@ -234,6 +261,10 @@ def sweep(
                 bar.update(task, completed=done, total=total, description=f"[{colour}]{result['run_id']}: {result['status']}")
 
             res = run_sweep(sweep_file, out, executor.value if executor else None, workers, address, resume, progress=progress)
+    return res
+
+
+def _print_sweep(res: dict, quiet: bool) -> None:
     if not quiet:
         out_console.print(f"sweep folder {res['out_dir']}: {res['n_runs']} runs, {res['skipped']} skipped (done before), "
                           f"{res['n_done']} finished, {res['n_error']} failed")
@@ -303,14 +334,44 @@ def map_(
     set_: Annotated[list[str] | None, typer.Option("--set", help="dotted override KEY=VALUE, repeatable")] = None,
 ) -> None:
     """Compute (or read from the cache) a scenario's ground-truth SNR map and draw it."""
+    from scenarios.check import check_scenario
     from scenarios.loader import load_scenario
     from scenarios.runner import write_snr_map_png
 
     sc = load_scenario(scenario, list(set_ or []))
+    check_scenario(sc)
     path = out or Path(f"{sc.name}_snr_map.png")
     t0 = time.perf_counter()
     write_snr_map_png(sc, path)
     out_console.print(f"{path} ({time.perf_counter() - t0:.1f} s)")
+
+
+# ---- check -------------------------------------------------------------------------------------
+
+
+@app.command()
+@_guarded
+def check(
+    scenario: Annotated[str, typer.Argument(help="scenario name or YAML path")],
+    set_: Annotated[list[str] | None, typer.Option("--set", help="dotted override KEY=VALUE, repeatable")] = None,
+) -> None:
+    """Validate a scenario without running it: schema, geometry, start pose, transmitter, reachability."""
+    from scenarios.check import check_scenario
+    from scenarios.loader import load_scenario
+
+    sc = load_scenario(scenario, list(set_ or []))
+    res = check_scenario(sc)
+    x, y = res.start_m
+    length = "a path shorter than the search grid resolves" if math.isnan(res.path_length_m) else f"a {res.path_length_m:.1f} m path"
+    for line in (
+        f"{sc.name}: ok",
+        f"  schema and geometry: {res.n_solids} solids inside the footprint, none overlapping",
+        f"  start: ({x:g}, {y:g}) m, free",
+        f"  transmitter: {tuple(round(v, 2) for v in res.transmitter_m)} m, between floor and ceiling, outside every solid",
+        f"  reachable: {length} to within {sc.mission.goal_radius_m:g} m of the transmitter "
+        f"(robot radius {res.robot_radius_m:g} m)",
+    ):
+        out_console.print(line, highlight=False, soft_wrap=True)
 
 
 # ---- bench -----------------------------------------------------------------------------------
