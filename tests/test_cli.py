@@ -124,7 +124,7 @@ def test_bench_inference_writes_the_scaling_figure(tmp_path):
     assert res.exit_code == 0, res.output + res.stderr
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     records = json.loads((tmp_path / "s.json").read_text())["records"]
-    assert {r["model"] for r in records} == {"fg", "gp", "gp_limited"}
+    assert {r["model"] for r in records} == {"fg", "fg_gtsam", "gp", "gp_limited"}
     # --png is refused by benchmarks that draw no figure, before any work is done
     res = _invoke("bench", "radio", "--png", str(tmp_path / "r.png"))
     assert res.exit_code == 2 and not (tmp_path / "r.png").exists()
