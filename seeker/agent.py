@@ -21,11 +21,13 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from seeker.belief.base import BeliefInputError, SignalModel, SnrScale
-from seeker.planner.base import Plan, PlanContext, PlannerConfig
+from seeker.planner.base import Plan, PlanContext, PlannerConfig, StageTimes
 from seeker.planner.follower import FollowerConfig, PathFollower, VelocityLimits
 from seeker.planner.planners import PLANNERS, make_planner
 from seeker.readings import Readings
 from seeker.world.belief import WorldBelief, WorldConfig
+
+TELEMETRY_GLOBAL_NODES = 400  # global-node dots in the telemetry (video overlay): beyond that, every k-th
 
 
 class SeekerConfig(BaseModel):
@@ -115,6 +117,8 @@ class Seeker:
         self._meas_xy: list[np.ndarray] = []
         self._meas_v: list[float] = []
         self._hist: deque = deque()
+        self._hist_moving = 0  # entries of _hist commanding motion
+        self.timer = StageTimes()
         self._cmd_hist: deque = deque()
         self._backoff_until = -math.inf
         self._backoff_dir = np.zeros(2)
@@ -130,7 +134,8 @@ class Seeker:
                 self.counters["lidar_dropouts"] += 1
             else:
                 self.counters["scans"] += 1
-                self.world.integrate(r.pose, r.lidar_ranges_m, r.lidar_hit, r.lidar_directions, update_roadmap=False)
+                with self.timer.stage("occupancy"):
+                    self.world.integrate(r.pose, r.lidar_ranges_m, r.lidar_hit, r.lidar_directions, update_roadmap=False)
                 self.counters["lidar_invalid_rays"] = self.world.grid.n_invalid_rays
                 use = finite & r.lidar_hit & (np.abs(r.lidar_directions[:, 2]) < 0.26)
                 self._obstacles_body = r.lidar_directions[use, :2] * r.lidar_ranges_m[use, None]
@@ -140,13 +145,14 @@ class Seeker:
             else:
                 v = float(self.scale.to_model(r.snr_db))
                 t = time.perf_counter()
-                try:
-                    self.model.add_measurement(np.asarray(r.pose[:2], dtype=float), v, float(r.time_s))
-                    self.counters["snr_used"] += 1
-                    self._meas_xy.append(np.asarray(r.pose[:2], dtype=float).copy())
-                    self._meas_v.append(v)
-                except BeliefInputError:
-                    self.counters["snr_skipped"] += 1
+                with self.timer.stage("belief"):
+                    try:
+                        self.model.add_measurement(np.asarray(r.pose[:2], dtype=float), v, float(r.time_s))
+                        self.counters["snr_used"] += 1
+                        self._meas_xy.append(np.asarray(r.pose[:2], dtype=float).copy())
+                        self._meas_v.append(v)
+                    except BeliefInputError:
+                        self.counters["snr_skipped"] += 1
                 self.model_time_s += time.perf_counter() - t
 
     # ---- planning helpers -----------------------------------------------------------------------
@@ -180,19 +186,25 @@ class Seeker:
     def _replan(self, r: Readings) -> None:
         cfg = self.config.planner_params
         t_wall = time.perf_counter()
-        self.world.sync()  # roadmap update counts as planning time
-        local = self.world.local_roadmap(r.pose[:2])
-        self.model.set_local_roadmap(local, robot_m=r.pose[:2])
-        incumbent, best_xy = self._incumbent()
-        want_grad = cfg.gradient_weight > 0 or (cfg.exploit_gradient_weight > 0 and incumbent >= cfg.exploit_threshold)
+        timer = self.timer
+        with timer.stage("roadmap"):
+            self.world.sync()  # roadmap update counts as planning time
+        with timer.stage("local_plan"):
+            local = self.world.local_roadmap(r.pose[:2])
+        with timer.stage("belief"):
+            self.model.set_local_roadmap(local, robot_m=r.pose[:2])
+            incumbent, best_xy = self._incumbent()
+            want_grad = cfg.gradient_weight > 0 or (cfg.exploit_gradient_weight > 0 and incumbent >= cfg.exploit_threshold)
+            gradient = self._gradient(r.pose[:2]) if want_grad else None
         ctx = PlanContext(
             time_s=r.time_s, pose=np.asarray(r.pose, dtype=float), world=self.world, model=self.model, local=local,
             incumbent=incumbent, time_remaining_s=max(cfg.time_budget_s - (r.time_s - self.t0), 0.0),
-            rng=self.rng, gradient=self._gradient(r.pose[:2]) if want_grad else None,
+            rng=self.rng, gradient=gradient,
             active_policy=self.active.policy if self.active is not None else None, best_xy=best_xy,
-            measured_xy=np.asarray(self._meas_xy) if self._meas_xy else None,
+            measured_xy=np.asarray(self._meas_xy) if self._meas_xy else None, timer=timer,
         )
-        plan = self.planner.plan(ctx)
+        with timer.stage(self.planner.stage):
+            plan = self.planner.plan(ctx)
         wall = time.perf_counter() - t_wall
         self.last_plan_wall_s = wall
         self.planner_time_s += wall
@@ -229,13 +241,19 @@ class Seeker:
         # desired (pre-safety) speed: a robot held back by the safety check is stuck too
         want = max(float(np.linalg.norm(self._last_cmd[:2])), self.follower.desired_speed_mps if self.active is not None else 0.0)
         self._hist.append((t, xy.copy(), want))
+        self._hist_moving += want > 0.1
         while self._hist and self._hist[0][0] < t - cfg.stuck_time_s:
-            self._hist.popleft()
+            self._hist_moving -= self._hist.popleft()[2] > 0.1
         if len(self._hist) < 3 or t - self._hist[0][0] < 0.9 * cfg.stuck_time_s:
             return False
-        moving = np.mean([c > 0.1 for _, _, c in self._hist]) > 0.7
-        spread = max(np.linalg.norm(p - self._hist[0][1]) for _, p, _ in self._hist)
-        return bool(moving and spread < cfg.stuck_distance_m)
+        if not self._hist_moving / len(self._hist) > 0.7:
+            return False
+        p0 = self._hist[0][1]
+        # a robot that got away from where it was stuck_time_s ago is not stuck (the common case:
+        # one distance instead of the whole window's spread)
+        if not np.linalg.norm(xy - p0) < cfg.stuck_distance_m:
+            return False
+        return bool(max(np.linalg.norm(p - p0) for _, p, _ in self._hist) < cfg.stuck_distance_m)
 
     # ---- control --------------------------------------------------------------------------------
     def act(self, readings: Readings | Mapping) -> np.ndarray:
@@ -243,9 +261,14 @@ class Seeker:
         if self.world is None:
             raise RuntimeError("Seeker.act called before reset")
         r = readings if isinstance(readings, Readings) else Readings.from_observation(readings)
+        self._ingest(r)
+        # the control logic is the follower's stage; the replans inside it time their own stages
+        with self.timer.stage("follower"):
+            return self._control(r)
+
+    def _control(self, r: Readings) -> np.ndarray:
         t, xy = float(r.time_s), np.asarray(r.pose[:2], dtype=float)
         cfg = self.config.planner_params
-        self._ingest(r)
         if self.pending is not None and t >= self.pending_at_s:
             self._activate()
         # back-off after getting stuck
@@ -258,6 +281,7 @@ class Seeker:
             self._backoff_until = t + self.config.backoff_time_s
             self._backoff_dir = self._away_direction(r)
             self._hist.clear()
+            self._hist_moving = 0
             self.active = None
             self.follower.set_path(np.zeros((0, 2)))
             self.busy_until_s = -math.inf
@@ -324,6 +348,7 @@ class Seeker:
             "last_plan_wall_s": self.last_plan_wall_s,
             "n_measurements": self.counters["snr_used"],
             "counters": dict(self.counters),
+            "stage_time_s": self.timer.totals_s(),  # wall time per seeker stage (seeker.planner.base.STAGES)
         }
         if local is not None and self.model is not None:
             try:
@@ -331,6 +356,14 @@ class Seeker:
                 out["local_nodes_m"] = local.positions_m.copy()  # [n, 2]
                 out["local_mean"] = self.scale.to_db(p.mean)  # [n] dB
                 out["local_var"] = self.scale.var_to_db2(p.var)  # [n] dB^2
+            except Exception:  # noqa: BLE001 - telemetry must never break control
+                pass
+        if self._meas_xy and self.model is not None:
+            try:
+                # the measured places (the global nodes), thinned to at most ~TELEMETRY_GLOBAL_NODES dots for the video
+                xy = np.asarray(self._meas_xy[:: max(1, len(self._meas_xy) // TELEMETRY_GLOBAL_NODES)])  # [g, 2]
+                out["global_nodes_m"] = xy
+                out["global_mean"] = self.scale.to_db(self.model.predict(xy).mean)  # [g] dB
             except Exception:  # noqa: BLE001 - telemetry must never break control
                 pass
         stats = getattr(self.model, "stats", None)

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -41,6 +44,42 @@ class PlannerConfig(BaseModel):
     goal_reached_m: float = Field(0.6, gt=0, description="a plan's end counts as reached within this distance [m]")
 
 
+STAGES = ("occupancy", "roadmap", "belief", "local_plan", "global_plan", "follower")
+
+
+class StageTimes:
+    """Wall time of the seeker's stages (``STAGES``), one sample per timed call [s]. Stages nest:
+    an inner stage's time is not counted in the outer one (samples are exclusive times)."""
+
+    def __init__(self) -> None:
+        self.samples_s: dict[str, list[float]] = {k: [] for k in STAGES}
+        self._open: list[list[float]] = []  # per open stage: [exclusive time so far, resumed at]
+
+    @contextmanager
+    def stage(self, name: str) -> Iterator[None]:
+        """Time the body of a ``with`` block as one call of stage ``name`` (KeyError if unknown)."""
+        samples = self.samples_s[name]
+        now = time.perf_counter()
+        if self._open:
+            outer = self._open[-1]
+            outer[0] += now - outer[1]
+        entry = [0.0, now]
+        self._open.append(entry)
+        try:
+            yield
+        finally:
+            now = time.perf_counter()
+            entry[0] += now - entry[1]
+            self._open.pop()
+            samples.append(entry[0])
+            if self._open:
+                self._open[-1][1] = now
+
+    def totals_s(self) -> dict[str, float]:
+        """Total wall time per stage [s]."""
+        return {k: float(sum(v)) for k, v in self.samples_s.items()}
+
+
 @dataclass
 class PlanContext:
     """Everything a planner may use at one planning instant."""
@@ -57,6 +96,7 @@ class PlanContext:
     best_xy: np.ndarray | None = None  # [2] measured place with the incumbent value, if any
     measured_xy: np.ndarray | None = None  # [m, 2] places with an SNR measurement so far, if known
     active_policy: str | None = None
+    timer: StageTimes | None = None  # where a planner that splits its work (local / global) times it
 
 
 @dataclass

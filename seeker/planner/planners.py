@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from seeker.planner.acquisition import ucb
-from seeker.planner.base import Plan, PlanContext, PlannerConfig
+from seeker.planner.base import Plan, PlanContext, PlannerConfig, StageTimes
 from seeker.planner.global_policy import plan_global, plan_nearest_frontier, plan_to_point
 from seeker.planner.local import lattice_start, plan_local
 
@@ -33,9 +33,12 @@ def select_plan(candidates: list[Plan | None], active_policy: str | None, hyster
 
 
 class Planner:
-    """Base class: ``plan(ctx) -> Plan | None``; ``name`` is the registry name."""
+    """Base class: ``plan(ctx) -> Plan | None``; ``name`` is the registry name, ``stage`` the
+    timing stage (``seeker.planner.base.STAGES``) a plan counts to, less what the planner times
+    as other stages in ``ctx.timer``."""
 
     name = "base"
+    stage = "global_plan"
 
     def __init__(self, config: PlannerConfig):
         self.config = config
@@ -72,9 +75,12 @@ class HierarchicalPlanner(Planner):
         return c["target"]
 
     def plan(self, ctx: PlanContext) -> Plan | None:
-        local = plan_local(ctx, self.config, "local")
-        commit = self._commit_target(ctx)
-        glob = plan_global(ctx, self.config, "global", commit_m=commit)
+        timer = ctx.timer or StageTimes()
+        with timer.stage("local_plan"):
+            local = plan_local(ctx, self.config, "local")
+        with timer.stage("global_plan"):
+            commit = self._commit_target(ctx)
+            glob = plan_global(ctx, self.config, "global", commit_m=commit)
         chosen = select_plan([local, glob], ctx.active_policy, self.config.selection_hysteresis)
         # dwell: a freshly chosen policy is kept for min_policy_dwell_s (values fluctuate as the
         # belief moves with the robot; flip-flopping costs turns and time)
@@ -99,6 +105,7 @@ class GreedyPlanner(Planner):
     """Step to the lattice neighbour with the highest UCB (myopic)."""
 
     name = "greedy"
+    stage = "local_plan"
 
     def plan(self, ctx: PlanContext) -> Plan | None:
         start = lattice_start(ctx)
