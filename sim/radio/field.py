@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import logging
 import os
 import time
 from dataclasses import dataclass, field
@@ -229,24 +230,66 @@ def compute_snr_map(layout: Layout, config: RadioConfig, height_m: float | None 
 
 def ground_truth_map(layout: Layout, config: RadioConfig, height_m: float | None = None, use_cache: bool = True) -> SnrMap:
     """The scenario's noise-free SNR map: from the cache (``config.resolved_cache_dir()``, keyed by
-    ``map_cache_key``) when present, else computed and stored there."""
+    ``map_cache_key``) when present, else computed and stored there. A cache file carries a
+    SHA-256 of its content; a damaged one is logged (naming it), recomputed and rewritten; an
+    unwritable cache directory is logged once and the map kept in memory."""
     if config.kind == "map_file":
         if not config.map_file:
             raise RadioConfigError("radio.kind is 'map_file' but radio.map_file is not set")
         return load_snr_map_file(config.map_file)
     key = map_cache_key(layout, config, height_m)
     path = config.resolved_cache_dir() / f"snr_{key[:32]}.npz"
-    if use_cache and path.is_file():
-        try:
-            m = load_snr_map_file(path)
-            if m.info.get("key") == key:
-                return m
-        except (RadioConfigError, OSError, ValueError, KeyError):
-            pass  # a corrupt or foreign file: recompute and overwrite
+    if use_cache:
+        cached = _read_cached_map(path, key)
+        if cached is not None:
+            return cached
     m = compute_snr_map(layout, config, height_m)
     if use_cache:
-        m.save(path)
+        _write_cached_map(m, path)
     return m
+
+
+_log = logging.getLogger(__name__)
+_UNWRITABLE_CACHE_DIRS: set[Path] = set()  # warned about once per process
+
+
+def _content_sha256(m: SnrMap) -> str:
+    """SHA-256 of a map's arrays and grid, the checksum a cache file carries in its info."""
+    h = hashlib.sha256()
+    for arr in (m.snr_db, m.inside_solid, np.asarray(m.origin_m, float), np.asarray([m.resolution_m], float)):
+        h.update(np.ascontiguousarray(arr).tobytes())
+    for k in sorted(m.gain_db_by_type):
+        h.update(k.encode())
+        h.update(np.ascontiguousarray(m.gain_db_by_type[k]).tobytes())
+    return h.hexdigest()
+
+
+def _read_cached_map(path: Path, key: str) -> SnrMap | None:
+    """The cached map at ``path`` when it is intact and for ``key``; None (and a log line for a
+    damaged file) otherwise."""
+    if not path.is_file():
+        return None
+    try:
+        m = load_snr_map_file(path)
+    except Exception as e:  # noqa: BLE001 - any damage (BadZipFile, zlib.error, EOFError) means recompute
+        _log.warning("radio map cache %s is damaged (%s: %s); recomputing it", path, type(e).__name__, e)
+        return None
+    if m.info.get("key") != key or "content_sha256" not in m.info:
+        return None  # another map under a colliding name, or a file from before checksums
+    if m.info["content_sha256"] != _content_sha256(m):
+        _log.warning("radio map cache %s is damaged (checksum mismatch); recomputing it", path)
+        return None
+    return m
+
+
+def _write_cached_map(m: SnrMap, path: Path) -> None:
+    m.info["content_sha256"] = _content_sha256(m)
+    try:
+        m.save(path)
+    except OSError as e:
+        if path.parent not in _UNWRITABLE_CACHE_DIRS:
+            _UNWRITABLE_CACHE_DIRS.add(path.parent)
+            _log.warning("radio map cache %s is not writable (%s); maps are computed in memory", path.parent, e.strerror or e)
 
 
 class SnrField:
