@@ -25,10 +25,11 @@ def check_points(name: str, pts) -> np.ndarray:
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] != 2:
         raise BeliefInputError(f"{name} must have shape [N, 2], got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise BeliefInputError(f"{name} contains non-finite values: {arr[~np.isfinite(arr).all(1)][:3].tolist()}")
-    far = np.abs(arr).max(axis=1) > MAX_ABS_COORD_M if len(arr) else np.zeros(0, dtype=bool)
-    if np.any(far):
+    # one comparison on the hot path (planner queries); NaN fails it as well
+    if arr.size and not np.abs(arr).max() <= MAX_ABS_COORD_M:
+        if not np.all(np.isfinite(arr)):
+            raise BeliefInputError(f"{name} contains non-finite values: {arr[~np.isfinite(arr).all(1)][:3].tolist()}")
+        far = np.abs(arr).max(axis=1) > MAX_ABS_COORD_M
         raise BeliefInputError(f"{name} lies beyond +-{MAX_ABS_COORD_M:g} m: {arr[far][:3].tolist()}")
     return arr
 
@@ -38,11 +39,11 @@ def check_values(name: str, values, n: int) -> np.ndarray:
     vals = np.asarray(values, dtype=float).reshape(-1)
     if vals.shape != (n,):
         raise BeliefInputError(f"{name} shape {vals.shape} does not match {n} positions")
-    if not np.all(np.isfinite(vals)):
-        raise BeliefInputError(f"{name} contains non-finite values: {vals[~np.isfinite(vals)][:3].tolist()}")
-    big = np.abs(vals) > MAX_ABS_VALUE
-    if np.any(big):
-        raise BeliefInputError(f"{name} beyond +-{MAX_ABS_VALUE:g} model units: {vals[big][:3].tolist()}")
+    if vals.size and not np.abs(vals).max() <= MAX_ABS_VALUE:
+        if not np.all(np.isfinite(vals)):
+            raise BeliefInputError(f"{name} contains non-finite values: {vals[~np.isfinite(vals)][:3].tolist()}")
+        big = vals[np.abs(vals) > MAX_ABS_VALUE]
+        raise BeliefInputError(f"{name} beyond +-{MAX_ABS_VALUE:g} model units: {big[:3].tolist()}")
     return vals
 
 
