@@ -44,8 +44,6 @@ from scenarios.schema import Scenario
 END_BUDGET = "budget"
 END_SOURCE = "stop_at_source"
 
-_VIDEO_PERIOD_S = 0.25  # one video frame per 0.25 s of sim time; at 20 fps the video plays 5x
-_RECORD_PERIOD_S = 1.0  # belief / plan snapshots into the Rerun recording [s sim time]
 _FLUSH_PERIOD_S = 5.0  # metrics written to disk this often [s sim time]: a kill loses at most this
 
 
@@ -162,9 +160,13 @@ def _run_locked(scenario: Scenario, out: Path, tmp: Path, video: bool, rerun: bo
         recorder = MetricsRecorder(transmitter_m=tx, goal_radius_m=mission.goal_radius_m)
         stream = MetricsStream(tmp, period_s=_FLUSH_PERIOD_S)
         if video:
-            video_rec = _Video(env, tmp / "video.mp4")
+            from scenarios.video import RunVideo
+
+            video_rec = RunVideo(env, tmp / "video.mp4", (scenario.seeker.snr_min_db, scenario.seeker.snr_max_db))
         if rerun:
-            rr_log = _RerunLog(tmp / "recording.rrd", layout, tx, scenario.name)
+            from scenarios.video import RerunLog
+
+            rr_log = RerunLog(tmp / "recording.rrd", layout, tx, scenario.name)
         ts = env.reset()
         agent.reset(ts.observation)
         loop0 = time.perf_counter()
@@ -300,146 +302,6 @@ def _finish(scenario, tmp: Path, end, wall, env, agent, metrics, video_rec, rr_l
         summary["notes"] = notes
     _atomic_write(tmp / "summary.json", json.dumps(_clean_json(summary), indent=2, default=_json_default))
     return summary
-
-
-# ---- video ---------------------------------------------------------------------------------
-
-
-class _Video:
-    """Offscreen mp4 of the run (sim.render): robot, measurements coloured by SNR, local belief."""
-
-    def __init__(self, env, path: Path, fps: float = 20.0):
-        from sim.render import VideoRecorder
-
-        self._rec = VideoRecorder(env.physics, path, fps=fps)
-        self._next_t = 0.0
-        self._pts: list[tuple[float, float, float]] = []
-        self._snr: list[float] = []
-        self._belief: list = []
-
-    def due(self, t: float) -> bool:
-        return t >= self._next_t
-
-    def step(self, obs: dict, tel: dict | None) -> None:
-        if bool(obs["snr_fresh"]) and math.isfinite(float(obs["snr_db"])):
-            x, y, _ = (float(v) for v in obs["pose_true"])
-            self._pts.append((x, y, 0.05))
-            self._snr.append(float(obs["snr_db"]))
-        t = float(obs["time_s"])
-        if t < self._next_t:
-            return
-        self._next_t = t + _VIDEO_PERIOD_S
-        from sim.render import Marker, snr_markers
-
-        markers = snr_markers(np.asarray(self._pts[-1500:]).reshape(-1, 3), np.asarray(self._snr[-1500:]), size_m=0.08)
-        if tel is not None and "local_nodes_m" in tel:
-            from matplotlib import colormaps
-
-            nodes, mean = tel["local_nodes_m"], tel["local_mean"]
-            ok = np.isfinite(mean)
-            if ok.any():
-                lo, hi = float(np.min(mean[ok])), float(np.max(mean[ok]))
-                cols = colormaps["viridis"](np.clip((mean - lo) / max(hi - lo, 1e-9), 0, 1))
-                self._belief = [
-                    Marker((float(p[0]), float(p[1]), 2.0), tuple(float(c) for c in col[:3]) + (0.6,), (0.12, 0.12, 0.02), "box")
-                    for p, col, k in zip(nodes, cols, ok, strict=True) if k
-                ][:1200]
-        self._rec.capture(markers + self._belief)
-
-    def close(self) -> None:
-        self._rec.close()
-
-
-# ---- Rerun recording ---------------------------------------------------------------------------
-
-
-def _snr_colors(snr_db: np.ndarray, lo: float = -10.0, hi: float = 40.0) -> np.ndarray:
-    from matplotlib import colormaps
-
-    c = colormaps["viridis"](np.clip((np.asarray(snr_db, float) - lo) / (hi - lo), 0.0, 1.0))
-    return (c[:, :3] * 255).astype(np.uint8)  # [N, 3]
-
-
-class _RerunLog:
-    """A Rerun recording saved to a file (no viewer needed): the garage as boxes, the trajectory,
-    measurements coloured by SNR, the local factor-graph mean as spheres (height = mean) and its
-    variance as flat squares, frontiers and the current plan, on a ``sim_time`` timeline."""
-
-    def __init__(self, path: Path, layout, transmitter_m: np.ndarray, name: str):
-        import rerun as rr
-        from scipy.spatial.transform import Rotation
-
-        self._rr = rr
-        self._rec = rr.RecordingStream("radio_seeker", recording_id=f"{name}-{time.time_ns()}")
-        self._rec.save(str(path))
-        self._next_t = 0.0
-        self._traj: list[tuple[float, float, float]] = []
-        self._meas_n = 0
-        solids = [s for s in layout.solids() if s.kind not in ("floor", "ceiling")]
-        if solids:
-            quats = Rotation.from_matrix(np.stack([s.rotation() for s in solids])).as_quat()  # [n, 4] xyzw
-            from sim.materials import get_material
-
-            cols = np.array([np.array(get_material(s.material).rgba[:3]) * 255 for s in solids], dtype=np.uint8)
-            self._rec.log(
-                "world/garage",
-                rr.Boxes3D(centers=[s.center_m for s in solids], half_sizes=[s.half_size_m for s in solids],
-                           quaternions=quats, colors=cols, labels=[s.name for s in solids], show_labels=False),
-                static=True,
-            )
-        self._rec.log("world/transmitter", rr.Points3D([transmitter_m], radii=0.3, colors=[[255, 0, 0]], labels=["transmitter"]), static=True)
-
-    def due(self, t: float) -> bool:
-        return t >= self._next_t
-
-    def step(self, obs: dict, tel: dict | None) -> None:
-        rr = self._rr
-        t = float(obs["time_s"])
-        self._rec.set_time("sim_time", duration=t)
-        x, y, yaw = (float(v) for v in obs["pose_true"])
-        self._traj.append((x, y, 0.1))
-        self._rec.log("world/robot", rr.Points3D([[x, y, 0.5]], radii=0.3, colors=[[255, 255, 255]]))
-        self._rec.log("world/robot/heading", rr.Arrows3D(origins=[[x, y, 0.5]], vectors=[[math.cos(yaw), math.sin(yaw), 0.0]]))
-        if bool(obs["snr_fresh"]) and math.isfinite(float(obs["snr_db"])):
-            s = float(obs["snr_db"])
-            self._rec.log("world/measurements", rr.Points3D([[x, y, 0.05]], radii=0.08, colors=_snr_colors(np.array([s]))))
-            self._rec.log("metrics/snr_db", rr.Scalars(s))
-            self._meas_n += 1
-        if t < self._next_t:
-            return
-        self._next_t = t + _RECORD_PERIOD_S
-        self._rec.log("world/trajectory", rr.LineStrips3D([self._traj], colors=[[255, 200, 0]], radii=0.05))
-        if tel is None:
-            return
-        if "local_nodes_m" in tel:
-            nodes, mean, var = tel["local_nodes_m"], np.asarray(tel["local_mean"]), np.asarray(tel["local_var"])
-            ok = np.isfinite(mean) & np.isfinite(var)
-            n = nodes[ok]
-            # Mean as spheres lifted by the mean (1 dB = 5 cm above 2 m), variance as flat squares on the floor.
-            z = 2.0 + 0.05 * (mean[ok] + 10.0)
-            self._rec.log("world/belief/mean", rr.Points3D(np.column_stack([n, z]), radii=0.1, colors=_snr_colors(mean[ok])))
-            sd = np.sqrt(np.maximum(var[ok], 0.0))
-            half = np.clip(0.05 + 0.02 * sd, 0.05, 0.4)
-            self._rec.log(
-                "world/belief/variance",
-                rr.Boxes3D(centers=np.column_stack([n, np.full(len(n), 0.02)]),
-                           half_sizes=np.column_stack([half, half, np.full(len(n), 0.005)]),
-                           colors=[[200, 60, 200]] * len(n), fill_mode="solid"),
-            )
-        fr = np.asarray(tel.get("frontiers_m", np.zeros((0, 2))), dtype=float).reshape(-1, 2)
-        self._rec.log("world/frontiers", rr.Points3D(np.column_stack([fr, np.full(len(fr), 0.2)]), radii=0.15, colors=[[0, 200, 255]] * len(fr)))
-        wp = np.asarray(tel.get("plan_waypoints_m", np.zeros((0, 2))), dtype=float).reshape(-1, 2)
-        if len(wp) >= 2:
-            self._rec.log("world/plan", rr.LineStrips3D([np.column_stack([wp, np.full(len(wp), 0.15)])], colors=[[255, 60, 60]], radii=0.06))
-        else:
-            self._rec.log("world/plan", rr.Clear(recursive=False))
-        for k in ("model_time_s", "planner_time_s"):
-            if k in tel:
-                self._rec.log(f"metrics/{k}", rr.Scalars(float(tel[k])))
-
-    def close(self) -> None:
-        self._rec.flush()
-        self._rec.disconnect()
 
 
 # ---- maps ------------------------------------------------------------------------------------

@@ -6,8 +6,10 @@ where each base has ``real_time_factor`` (controller + lidar at its rate, garage
 base's ``physics_timestep_s``), ``raw_physics_real_time_factor`` and ``closed_loop_over_raw``,
 ``tracking_error`` (fractions, flat floor), ``falls`` (random piecewise-constant commands within
 the limits, flat floor) and the run sizes; the legged base adds ``recovery`` (self-righting from
-random falls), the planar base ``real_time_factor_at_legged_timestep``. Wall-clock figures
-depend on the machine's load.
+random falls), the planar base ``real_time_factor_at_legged_timestep``; ``video_ms_per_frame``
+(median wall time of one ``--video`` frame, both panels with the belief overlay, offscreen GL;
+``video_cpu_ms_per_frame`` its CPU time, less sensitive to other load).
+Wall-clock figures depend on the machine's load.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from sim.robot import (
     make_controller,
 )
 
+_VIDEO_TRAIL_MARKERS = 100  # measurement spheres a run's video draws (scenarios.video.TRAIL_MARKERS)
 _TRACKING_CASES = {"forward": ([1.0, 0.0, 0.0], 0), "lateral": ([0.0, 0.4, 0.0], 1), "yaw": ([0.0, 0.0, 0.8], 2)}
 
 
@@ -166,6 +169,62 @@ def _recovery(config: RobotConfig, trials: int, seed: int = 0) -> dict:
             "max_time_s": max(times) if times else None, "failed_roll_pitch_deg": failed}
 
 
+def _video_cost(scene_seed: int, frames: int, width: int = 480, height: int = 360) -> dict:
+    """Wall time per video frame of both panels (follow + top-down), as ``--video`` renders them:
+    100 measurement spheres, a 30 x 30 local-belief heat map, 400 global-node dots and a plan drawn
+    into the top-down image, H.264 encoding included; the robot walks between frames.
+    ``video_ms_per_frame`` is None (with ``video_unavailable``) where no offscreen GL backend works."""
+    import tempfile
+
+    from sim.render import (
+        MapOverlay,
+        RenderUnavailable,
+        VideoRecorder,
+        select_gl_backend,
+        snr_markers,
+    )
+
+    try:
+        backend = select_gl_backend()
+    except RenderUnavailable as e:
+        return {"video_ms_per_frame": None, "video_unavailable": str(e)}
+    config = RobotConfig(base="legged")  # the legs are most of the robot's geoms
+    spec, pose, _ = _garage_scene(scene_seed, config.default_timestep_s)
+    physics = _compile(attach_robot(spec, config, pose))
+    ctl = make_controller(config)
+    ctl.reset(physics)
+    rng = np.random.default_rng(scene_seed)
+    x0, y0 = pose[0], pose[1]
+    g = np.arange(30) * 0.4 - 6.0
+    lattice = np.stack(np.meshgrid(x0 + g, y0 + g), axis=-1).reshape(-1, 2)  # [900, 2]
+    overlay = MapOverlay(
+        heat_xy_m=lattice, heat_values=rng.uniform(-10, 40, len(lattice)),
+        dots_xy_m=np.column_stack([x0 + rng.uniform(-15, 15, 400), y0 + rng.uniform(-10, 10, 400)]),
+        dots_values=rng.uniform(-10, 40, 400),
+        paths=((np.array([[x0, y0], [x0 + 3, y0 + 1], [x0 + 5, y0 - 2]]), (1.0, 0.2, 0.2)),),
+    )
+    n = _VIDEO_TRAIL_MARKERS
+    trail = np.column_stack([x0 + rng.uniform(-3, 3, n), y0 + rng.uniform(-3, 3, n), np.full(n, 0.05)])  # [n, 3]
+    markers = snr_markers(trail, rng.uniform(-10, 40, n), vmin_db=-10, vmax_db=40, size_m=0.08)
+    n_sub = int(round(ctl.control_period_s / physics.model.opt.timestep))
+    wall, cpu = [], []
+    with tempfile.TemporaryDirectory() as tmp, VideoRecorder(physics, f"{tmp}/bench.mp4", width=width, height=height) as rec:
+        for k in range(frames + 2):
+            for _ in range(5):  # 0.1 s of walking between frames
+                ctl.apply(physics, np.array([0.5, 0.0, 0.4]))
+                physics.step(n_sub)
+            t0, c0 = time.perf_counter(), time.process_time()
+            rec.capture(markers, overlay)
+            if k >= 2:  # the first frames pay for GL and encoder start-up
+                wall.append(time.perf_counter() - t0)
+                cpu.append(time.process_time() - c0)
+    # CPU time (all threads of this process, the rasteriser's included) is what the frame costs
+    # whatever else runs on the machine; wall time is what a run waits.
+    return {"video_ms_per_frame": 1e3 * float(np.median(wall)), "video_ms_per_frame_max": 1e3 * float(np.max(wall)),
+            "video_cpu_ms_per_frame": 1e3 * float(np.median(cpu)), "video_frames": frames, "video_frame_px": [height, 2 * width],
+            "video_gl_backend": backend}
+
+
 def run_sim_bench(
     duration_s: float = 600.0,
     seeds: int = 5,
@@ -217,5 +276,6 @@ def run_sim_bench(
         if dt != LEGGED_TIMESTEP_S:  # the same loop at the legged step, for comparison
             spec, pose, _ = _garage_scene(scene_seed, LEGGED_TIMESTEP_S)
             result[base]["real_time_factor_at_legged_timestep"] = _closed_loop_rtf(config, spec, pose, rtf_duration_s)
+    result.update(_video_cost(scene_seed, 10 if quick else 60))
     result["wall_s"] = time.perf_counter() - t0
     return result

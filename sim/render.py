@@ -10,11 +10,12 @@ Everything else in ``sim`` runs without GL.
 
 from __future__ import annotations
 
+import functools
 import os
 import subprocess
 import sys
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -152,18 +153,131 @@ def _add_markers(scene, markers: Iterable[Marker]) -> int:
     return dropped
 
 
+# ---- image overlays of the top-down panel -------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MapOverlay:
+    """What the top-down panel shows over the garage, in world coordinates, composited into the
+    image (no scene geoms): a heat map of ``heat_values`` [n] at lattice nodes ``heat_xy_m`` [n, 2]
+    (each node fills its lattice cell), dots ``dots_xy_m`` [g, 2] coloured by ``dots_values`` [g],
+    and polylines ``paths`` (each [k, 2] with an RGB colour in [0, 1]). Values map to ``cmap``
+    over [``vmin``, ``vmax``]; NaN values are not drawn."""
+
+    heat_xy_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    heat_values: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    dots_xy_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    dots_values: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    paths: tuple[tuple[np.ndarray, tuple[float, float, float]], ...] = ()
+    vmin: float = -10.0
+    vmax: float = 40.0
+    cmap: str = "viridis"
+    heat_alpha: float = 0.6
+    dot_radius_px: int = 2
+    line_width_px: int = 2
+
+    def __post_init__(self):
+        for xy, v, what in ((self.heat_xy_m, self.heat_values, "heat"), (self.dots_xy_m, self.dots_values, "dots")):
+            if np.shape(xy) != (len(v), 2):
+                raise ValueError(f"MapOverlay: {what} positions {np.shape(xy)} do not match {len(v)} values (need [n, 2] and [n])")
+        if not self.vmax > self.vmin:
+            raise ValueError(f"MapOverlay: vmax ({self.vmax}) must exceed vmin ({self.vmin})")
+
+
+@functools.lru_cache(maxsize=4)
+def _lut(cmap: str) -> np.ndarray:
+    """A colour map as 256 RGB rows # [256, 3] float."""
+    from matplotlib import colormaps
+
+    return colormaps[cmap](np.linspace(0.0, 1.0, 256))[:, :3]
+
+
+class _OrthoView:
+    """Pixel <-> world mapping of an orthographic camera looking straight down (fixed in the world)."""
+
+    def __init__(self, model, data, cam_id: int, width: int, height: int):
+        self.pos = np.array(data.cam_xpos[cam_id])  # [3]
+        mat = np.array(data.cam_xmat[cam_id]).reshape(3, 3)
+        self.ax_x, self.ax_y = mat[:2, 0], mat[:2, 1]  # camera right and up, world xy
+        self.px_per_m = height / float(model.cam_fovy[cam_id])  # orthographic: fovy is the visible height [m]
+        self.width, self.height = width, height
+
+    def to_px(self, xy_m: np.ndarray) -> np.ndarray:
+        """Continuous (col, row) image coordinates # [n, 2] of world points # [n, 2] (pixel i spans [i, i + 1))."""
+        d = np.asarray(xy_m, float) - self.pos[:2]
+        u, v = d @ self.ax_x, d @ self.ax_y
+        return np.column_stack([self.width / 2 + u * self.px_per_m, self.height / 2 - v * self.px_per_m])
+
+    def to_world(self, cols: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """World xy # [n, 2] of pixel centres (``cols``, ``rows`` [n])."""
+        u = (cols + 0.5 - self.width / 2) / self.px_per_m
+        v = (self.height / 2 - rows - 0.5) / self.px_per_m
+        return self.pos[:2] + np.outer(u, self.ax_x) + np.outer(v, self.ax_y)
+
+
+def _colour(values: np.ndarray, ov: MapOverlay) -> np.ndarray:
+    k = np.clip((values - ov.vmin) / (ov.vmax - ov.vmin) * 255.0, 0, 255).astype(np.intp)
+    return _lut(ov.cmap)[k] * 255.0  # [n, 3]
+
+
+def _stamp(img: np.ndarray, px: np.ndarray, rgb: np.ndarray, radius: int) -> None:
+    """Filled squares of half width ``radius`` px at pixel positions ``px`` [n, 2] in colours ``rgb`` [n, 3]."""
+    h, w = img.shape[:2]
+    c = np.floor(px).astype(np.intp)  # continuous pixel coordinates: pixel i spans [i, i + 1)
+    for dr in range(-radius, radius + 1):
+        for dc in range(-radius, radius + 1):
+            rr, cc = c[:, 1] + dr, c[:, 0] + dc
+            ok = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+            img[rr[ok], cc[ok]] = rgb[ok]
+
+
+def composite_map_overlay(img: np.ndarray, view: _OrthoView, ov: MapOverlay) -> None:
+    """Draw ``ov`` into the top-down image # [H, W, 3] uint8 in place."""
+    from scipy.spatial import cKDTree
+
+    ok = np.isfinite(ov.heat_values)
+    if ok.sum() >= 2:
+        nodes, vals = np.asarray(ov.heat_xy_m, float)[ok], np.asarray(ov.heat_values, float)[ok]
+        tree = cKDTree(nodes)
+        cell_m = float(np.median(tree.query(nodes, k=2)[0][:, 1]))  # lattice spacing
+        lo = np.floor(view.to_px(nodes - cell_m).min(axis=0)).astype(int)
+        hi = np.ceil(view.to_px(nodes + cell_m).max(axis=0)).astype(int)
+        c0, c1 = max(min(lo[0], hi[0]), 0), min(max(lo[0], hi[0]), view.width)
+        r0, r1 = max(min(lo[1], hi[1]), 0), min(max(lo[1], hi[1]), view.height)
+        if c1 > c0 and r1 > r0:
+            rows, cols = np.mgrid[r0:r1, c0:c1]
+            dist, idx = tree.query(view.to_world(cols.ravel(), rows.ravel()), distance_upper_bound=0.75 * cell_m)
+            hit = np.isfinite(dist)
+            patch = img[r0:r1, c0:c1].reshape(-1, 3).astype(np.float32)
+            patch[hit] = (1 - ov.heat_alpha) * patch[hit] + ov.heat_alpha * _colour(vals[idx[hit]], ov)
+            img[r0:r1, c0:c1] = patch.reshape(r1 - r0, c1 - c0, 3).astype(np.uint8)
+    for xy, rgb in ov.paths:
+        xy = np.asarray(xy, float).reshape(-1, 2)
+        if len(xy) < 2:
+            continue
+        px = view.to_px(xy)
+        seg = np.linalg.norm(np.diff(px, axis=0), axis=1)
+        pts = [np.linspace(a, b, max(int(n * 2), 2)) for a, b, n in zip(px[:-1], px[1:], seg, strict=True)]  # 0.5 px steps
+        dense = np.concatenate(pts)
+        _stamp(img, dense, np.tile(np.asarray(rgb, float) * 255.0, (len(dense), 1)), ov.line_width_px // 2)
+    ok = np.isfinite(ov.dots_values)
+    if ok.any():
+        _stamp(img, view.to_px(np.asarray(ov.dots_xy_m, float)[ok]), _colour(np.asarray(ov.dots_values, float)[ok], ov), ov.dot_radius_px)
+
+
 # ---- frames and video --------------------------------------------------------------------------------
 
 
 class FrameRenderer:
-    """Renders ``cameras`` side by side for a model (``MjModel`` or dm_control's wrapper).
+    """Renders ``cameras`` side by side for a model (``MjModel`` or dm_control's wrapper);
+    ``multisamples``: MSAA samples of the offscreen buffer (0 = none, the fast choice without a GPU).
 
     Calls ``select_gl_backend()`` itself when ``MUJOCO_GL`` names no offscreen backend; raises
     ``RenderUnavailable`` when no GL context can be made, ``ValueError`` for a bad size or camera.
     """
 
     def __init__(self, model, width: int = 480, height: int = 360, cameras: Sequence[str] = ("follow", "topdown"),
-                 max_markers: int = 5000):
+                 max_markers: int = 5000, multisamples: int = 0):
         import mujoco
 
         from sim import constants as C
@@ -171,6 +285,8 @@ class FrameRenderer:
         model = getattr(model, "ptr", model)
         if width < 16 or height < 16 or width % 2 or height % 2:
             raise ValueError(f"frame size must be even and at least 16 px, got {width} x {height}")
+        if multisamples not in (0, 2, 4, 8, 16):
+            raise ValueError(f"multisamples must be 0, 2, 4, 8 or 16, got {multisamples!r}")
         if width > model.vis.global_.offwidth or height > model.vis.global_.offheight:
             raise ValueError(
                 f"frame {width} x {height} exceeds the model's offscreen buffer "
@@ -180,6 +296,10 @@ class FrameRenderer:
         self.width, self.height = width, height
         if os.environ.get("MUJOCO_GL", "").lower() not in BACKENDS:
             select_gl_backend()  # the entry point did not choose: pick one now, before the first context
+        # The GL context takes its multisampling from the model when it is made: 4x MSAA (MuJoCo's
+        # default) made a frame ~2.5x slower on a CPU rasteriser (Mesa llvmpipe); the model is restored.
+        saved_samples = model.vis.quality.offsamples
+        model.vis.quality.offsamples = int(multisamples)
         try:
             self._renderer = mujoco.Renderer(model, height, width, max_geom=model.ngeom * 4 + max_markers + 1000)
         except Exception as err:  # GL libraries missing or broken
@@ -187,6 +307,8 @@ class FrameRenderer:
                 f"creating an offscreen renderer with MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} failed: {err}. "
                 f"Install {_PACKAGES['egl']} (EGL) or {_PACKAGES['osmesa']} (OSMesa)."
             ) from err
+        finally:
+            model.vis.quality.offsamples = saved_samples
         self._cams: list = []
         for name in cameras:
             cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name)
@@ -202,20 +324,63 @@ class FrameRenderer:
             else:
                 raise ValueError(f"camera {name!r} not found in the model")
         self._option = mujoco.MjvOption()  # default: geom groups 0-2 drawn, so the ceiling (group 3) is not
+        # The arena's fixed orthographic top-down camera is drawn as a map: its static geoms are
+        # rendered once (a full CPU render of the garage costs ~40 ms a frame), then each frame
+        # pastes that image and draws the robot, the markers and the MapOverlay into it.
+        top = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, C.TOPDOWN_CAMERA)
+        ortho = top >= 0 and top in [c for c in self._cams if isinstance(c, int)] and (
+            model.cam_projection[top] == mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC and model.cam_mode[top] == mujoco.mjtCamLight.mjCAMLIGHT_FIXED)
+        self._map_cam = top if ortho else None
+        self._root = max(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, C.ROOT_BODY), 0)
+        self._background: np.ndarray | None = None
+        self._view: _OrthoView | None = None
 
-    def render(self, data, markers: Sequence[Marker] = ()) -> np.ndarray:
-        """One frame, cameras side by side # [height, width * n_cameras, 3] uint8."""
+    def _render_scene(self, data, cam, markers: Sequence[Marker], catmask: int | None = None) -> np.ndarray:
         import mujoco
 
-        data = getattr(data, "ptr", data)
-        images = []
-        for cam in self._cams:
+        if catmask is None:
             self._renderer.update_scene(data, camera=cam, scene_option=self._option)
-            scene = self._renderer.scene
-            scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False  # shadows cost most on CPU (Mesa)
-            scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
-            _add_markers(scene, markers)
-            images.append(self._renderer.render().copy())
+        else:
+            fixed = mujoco.MjvCamera()
+            fixed.type, fixed.fixedcamid = mujoco.mjtCamera.mjCAMERA_FIXED, cam
+            mujoco.mjv_updateScene(self._model, data, self._option, None, fixed, catmask, self._renderer.scene)
+        scene = self._renderer.scene
+        scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False  # shadows cost most on CPU (Mesa)
+        scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+        _add_markers(scene, markers)
+        return self._renderer.render().copy()
+
+    def _render_map(self, data, markers: Sequence[Marker], overlay: MapOverlay | None) -> np.ndarray:
+        import mujoco
+
+        if self._background is None:
+            self._background = self._render_scene(data, self._map_cam, (), int(mujoco.mjtCatBit.mjCAT_STATIC))
+            self._view = _OrthoView(self._model, data, self._map_cam, self.width, self.height)
+        img = self._background.copy()
+        view = self._view
+        if overlay is not None:
+            composite_map_overlay(img, view, overlay)
+        if markers:
+            px = view.to_px(np.array([m.position_m[:2] for m in markers]))  # [m, 2]
+            rgb = np.array([m.rgba[:3] for m in markers]) * 255.0
+            radius = np.array([float(np.max(m.size_m)) for m in markers]) * view.px_per_m
+            radius_px = np.maximum(np.round(radius), 1).astype(int)
+            for r in np.unique(radius_px):
+                _stamp(img, px[radius_px == r], rgb[radius_px == r], int(r))
+        xy, mat = np.array(data.xpos[self._root][:2]), np.array(data.xmat[self._root]).reshape(3, 3)
+        heading = mat[:2, 0] / max(float(np.linalg.norm(mat[:2, 0])), 1e-9)
+        body = view.to_px(xy[None] + np.linspace(-0.45, 0.45, 12)[:, None] * heading)  # the torso's length
+        _stamp(img, body, np.full((len(body), 3), 255.0), max(2, int(round(0.15 * view.px_per_m))))
+        nose = view.to_px(xy[None] + np.linspace(0.0, 0.6, 8)[:, None] * heading)
+        _stamp(img, nose, np.zeros((len(nose), 3)), 1)
+        return img
+
+    def render(self, data, markers: Sequence[Marker] = (), overlay: MapOverlay | None = None) -> np.ndarray:
+        """One frame, cameras side by side # [height, width * n_cameras, 3] uint8. ``markers`` are
+        drawn in every panel (as dots in the top-down map), ``overlay`` into the top-down map only."""
+        data = getattr(data, "ptr", data)
+        images = [self._render_map(data, markers, overlay) if isinstance(cam, int) and cam == self._map_cam
+                  else self._render_scene(data, cam, markers) for cam in self._cams]
         return np.concatenate(images, axis=1)
 
     def close(self) -> None:
@@ -245,8 +410,9 @@ class VideoRecorder:
                                           macro_block_size=2, ffmpeg_log_level="error")
         self.frames = 0
 
-    def capture(self, markers: Sequence[Marker] = ()) -> np.ndarray:
-        frame = self._frames.render(self._physics.data, markers)
+    def capture(self, markers: Sequence[Marker] = (), overlay: MapOverlay | None = None) -> np.ndarray:
+        """Render one frame (``FrameRenderer.render``) and append it to the video; returns it."""
+        frame = self._frames.render(self._physics.data, markers, overlay)
         self._writer.append_data(frame)
         self.frames += 1
         return frame

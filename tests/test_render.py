@@ -51,9 +51,27 @@ plain = fr.render(env.physics.data)
 red = fr.render(env.physics.data, [Marker((6.0, 4.5, 1.0), (1.0, 0.0, 0.0, 1.0), 1.5)])
 def reddish(img):
     img = img.astype(int)
-    return int(np.sum((img[..., 0] > 150) & (img[..., 1] < 60) & (img[..., 2] < 60)))
+    return (img[..., 0] > 150) & (img[..., 1] < 60) & (img[..., 2] < 60)
+# MuJoCo's own projection of a 3-D marker through the orthographic camera against the map's mapping
+from sim.render import MapOverlay, _OrthoView
+cam = fr._map_cam
+ref = fr._render_scene(env.physics.data.ptr, cam, [Marker((3.0, 6.0, 0.5), (1.0, 0.0, 0.0, 1.0), 0.4)])
+rows, cols = np.nonzero(reddish(ref))
+view = _OrthoView(env.physics.model.ptr, env.physics.data.ptr, cam, 64, 48)
+# a heat map over the east half, all at vmax (yellow in viridis), and one dot at vmin (purple)
+g = np.arange(6.5, 12.0, 0.5)
+lattice = np.stack(np.meshgrid(g, np.arange(0.5, 9.0, 0.5)), axis=-1).reshape(-1, 2)
+ov = MapOverlay(heat_xy_m=lattice, heat_values=np.full(len(lattice), 40.0), dots_xy_m=np.array([[2.0, 2.0]]),
+                dots_values=np.array([-10.0]), vmin=-10.0, vmax=40.0, heat_alpha=1.0)
+heat = fr.render(env.physics.data, overlay=ov)
+ex, ey = np.floor(view.to_px(np.array([[9.0, 4.5]]))[0]).astype(int)
+wx, wy = np.floor(view.to_px(np.array([[4.0, 7.0]]))[0]).astype(int)
+dx, dy = np.floor(view.to_px(np.array([[2.0, 2.0]]))[0]).astype(int)
 print(json.dumps(dict(backend=backend, frames=rec.frames, shape=list(plain.shape),
-                      red_plain=reddish(plain), red_marker=reddish(red))))
+                      red_plain=int(reddish(plain).sum()), red_marker=int(reddish(red).sum()),
+                      mujoco_px=[float(cols.mean()), float(rows.mean())], map_px=view.to_px(np.array([[3.0, 6.0]]))[0].tolist(),
+                      heat_east=heat[ey, ex].tolist(), heat_west=heat[wy, wx].tolist(), plain_west=plain[wy, wx].tolist(),
+                      dot=heat[dy, dx].tolist())))
 """
 
 
@@ -80,6 +98,18 @@ def _check_video(tmp_path: Path, info: dict) -> None:
     assert info["red_plain"] == 0 and info["red_marker"] > 50
 
 
+def _check_map(info: dict) -> None:
+    """The top-down map's world -> pixel mapping agrees with MuJoCo's projection, and the overlay
+    lands where it should: viridis yellow (vmax) over the east half, purple (vmin) at the dot."""
+    # pixel i spans [i, i + 1): the red pixels' mean index + 0.5 is the marker's centre
+    assert np.allclose(np.add(info["mujoco_px"], 0.5), info["map_px"], atol=0.5), (info["mujoco_px"], info["map_px"])
+    r, g, b = info["heat_east"]
+    assert r > 200 and g > 200 and b < 80  # viridis(1) = (253, 231, 37)
+    assert info["heat_west"] == info["plain_west"]  # no heat west of x = 6.25 m
+    r, g, b = info["dot"]
+    assert b > 60 and g < 40 and r > 40  # viridis(0) = (68, 1, 84)
+
+
 def _has_pyav() -> bool:
     try:
         import av  # noqa: F401
@@ -102,6 +132,7 @@ def test_render_video_backend_chosen_first(tmp_path):
     info = _run_script(tmp_path)
     assert info["backend"] in render.BACKENDS
     _check_video(tmp_path, info)
+    _check_map(info)
 
 
 @pytest.mark.render
@@ -138,3 +169,10 @@ def test_snr_markers_colour_order_and_nan():
     assert sum(mk[1].rgba[:2]) > sum(mk[0].rgba[:2])
     with pytest.raises(ValueError, match="snr_db"):
         render.snr_markers(pts, np.zeros(2))
+
+
+def test_map_overlay_checks_shapes():
+    with pytest.raises(ValueError, match=r"heat positions \(3, 2\) do not match 2 values"):
+        render.MapOverlay(heat_xy_m=np.zeros((3, 2)), heat_values=np.zeros(2))
+    with pytest.raises(ValueError, match="vmax"):
+        render.MapOverlay(vmin=5.0, vmax=5.0)
