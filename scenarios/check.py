@@ -109,7 +109,7 @@ def _path_length(region, start_xy: tuple[float, float], goal_region) -> float:
     n = int(ok.sum())
     graph = coo_matrix((np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)).tocsr()
     dist = dijkstra(graph, directed=False, indices=int(index[iy, ix]))  # [n]
-    # a goal sliver thinner than a cell still has a cell centre within one cell of it
-    in_goal = ok & shapely.contains_xy(goal_region.buffer(res), gx, gy)
+    # a goal sliver thinner than a cell still has a cell centre within half a cell of it
+    in_goal = ok & shapely.contains_xy(goal_region.buffer(res / 2), gx, gy)
     reach = dist[index[in_goal]]
     return float(np.min(reach)) if reach.size else math.nan

@@ -37,7 +37,7 @@ EXIT_RUN_FAILED = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 # Output failures the user fixes outside the program (free space, permissions): one line, exit 1.
-OUTPUT_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EACCES, errno.EPERM, errno.EROFS)
+OUTPUT_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOTDIR, errno.EEXIST, errno.EISDIR)
 
 
 class Model(StrEnum):
@@ -60,6 +60,7 @@ class BenchKind(StrEnum):
     sim = "sim"
     radio = "radio"
     inference = "inference"
+    mission = "mission"
 
 
 def _user_errors() -> tuple[type[BaseException], ...]:
@@ -382,7 +383,8 @@ def _call_bench(kind: str, quick: bool, png: Path | None = None) -> dict:
     import inspect
 
     module, name = {"sim": ("sim.bench", "run_sim_bench"), "radio": ("sim.radio.bench", "run_radio_bench"),
-                    "inference": ("seeker.bench_inference", "run_inference_bench")}[kind]
+                    "inference": ("seeker.bench_inference", "run_inference_bench"),
+                    "mission": ("scenarios.bench_mission", "run_mission_bench")}[kind]
     try:
         fn = getattr(importlib.import_module(module), name)
     except (ImportError, AttributeError) as e:
@@ -406,7 +408,7 @@ def _call_bench(kind: str, quick: bool, png: Path | None = None) -> dict:
 @app.command()
 @_guarded
 def bench(
-    kind: Annotated[BenchKind, typer.Argument(help="sim (physics + gait), radio (ray tracing), inference (belief models)")],
+    kind: Annotated[BenchKind, typer.Argument(help="sim (physics + gait), radio (ray tracing), inference (belief models), mission (the whole closed loop)")],
     json_file: Annotated[Path | None, typer.Option("--json", help="write the result as JSON here")] = None,
     quick: Annotated[bool, typer.Option("--quick", help="a short version (smaller sizes, fewer repeats)")] = False,
     png: Annotated[Path | None, typer.Option("--png", help="inference: write the paper's scaling figure here")] = None,
