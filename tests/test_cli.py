@@ -143,7 +143,7 @@ def test_view_without_display_explains(tmp_path, monkeypatch):
 def test_sweep_files_are_valid():
     from scenarios.sweep import expand_runs, load_sweep
 
-    for name, n in (("paper_sim", 2 * 3 * 5), ("scaling", 3), ("ci_tiny", 2)):
+    for name, n in (("paper_sim", 2 * 3 * 20), ("paper_sim_legged", 2 * 3 * 5), ("scaling", 3), ("ci_tiny", 3 * 2 * 2)):
         sweep, path = load_sweep(name)
         runs = expand_runs(sweep, path, Path("/tmp/x"))
         assert len(runs) == n
@@ -151,7 +151,7 @@ def test_sweep_files_are_valid():
             load_scenario(r.scenario, r.all_overrides())
     paper, _ = load_sweep("paper_sim")
     assert set(paper.scenarios) == {"garage_a", "garage_b"} and set(paper.models) == {"fg", "gp", "gp_limited"}
-    assert len(paper.seeds) >= 5 and paper.base == "legged"
+    assert len(paper.seeds) == 20 and paper.base == "planar" and load_sweep("paper_sim_legged")[0].base == "legged"
     tiny, tiny_path = load_sweep("ci_tiny")
     assert tiny.executor == "ray" and tiny.workers == 2 and tiny.base == "planar"
     assert yaml.safe_load(tiny_path.read_text())["name"] == "ci_tiny"
