@@ -17,12 +17,12 @@ them, and grid node (r, c) reads kept node (r // k, c // k).
 Two solvers give the same posterior:
 
 * ``BandedSolve``: the information matrix in a banded ordering (grids row- or column-major, other
-  roadmaps reverse Cuthill-McKee), block LDL^T + block selected inversion for every variance;
-  hypotheticals as an exact low-rank (Woodbury) update from covariance columns solved once per
-  local graph and kept.
-* ``GtsamSolve``: a gtsam GaussianFactorGraph eliminated into a Bayes tree (mean, marginals);
-  hypotheticals are added as unary factors and the graph is eliminated again (Algorithm 3 as
-  written).
+  roadmaps reverse Cuthill-McKee), block LDL^T + block selected inversion for every variance.
+* ``GtsamSolve``: a gtsam GaussianFactorGraph eliminated into a Bayes tree (mean, marginals) and
+  into a Bayes net (its square-root information R for covariance columns).
+
+Both condition on hypotheticals by the same exact low-rank (Woodbury) update, from covariance
+columns solved once per local graph and kept; the tests check it against a re-solve.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import gtsam
 import numpy as np
+from scipy.linalg import solve_triangular
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 from scipy.spatial import cKDTree
@@ -121,9 +122,41 @@ def assemble(cfg: FactorGraphConfig, rm: LocalRoadmap, global_pos: np.ndarray, g
     return lf, tree
 
 
-class BandedSolve:
-    """The local posterior by block LDL^T of the banded information matrix; hypotheticals by a
-    Woodbury update (``condition``)."""
+class _LowRank:
+    """Hypotheticals as an exact low-rank (Woodbury) update of a solved local posterior
+    (``mean``, ``var`` [n]), from covariance columns solved once per local graph and kept
+    (planner paths reuse the nodes near the robot). Subclasses solve the columns."""
+
+    mean: np.ndarray
+    var: np.ndarray
+
+    def _init_columns(self, n: int) -> None:
+        self._cov_rows = np.empty((n, n))  # row i = Sigma[i, :] (symmetric); valid where _have[i]
+        self._have = np.zeros(n, dtype=bool)
+
+    def _solve_columns(self, need: np.ndarray) -> np.ndarray:
+        """Sigma[:, need] [n, len(need)]."""
+        raise NotImplementedError
+
+    def columns(self, idx: np.ndarray) -> np.ndarray:
+        """Posterior covariance columns Sigma[:, idx] [n, len(idx)]."""
+        need = np.unique(idx[~self._have[idx]])
+        if len(need):
+            self._cov_rows[need] = self._solve_columns(need).T
+            self._have[need] = True
+        return self._cov_rows[idx].T
+
+    def condition(self, idx: np.ndarray, vals: np.ndarray, noise_var: np.ndarray):
+        """Mean, var [n] given unary factors N(l_idx | vals, noise_var) ([H] each)."""
+        cols = self.columns(idx)  # [n, H]
+        # K = Sigma_SS + R is H x H SPD and well conditioned (>= R on the diagonal): invert it
+        # once rather than solve against n right-hand sides.
+        gain = cols @ np.linalg.inv(cols[idx] + np.diag(noise_var))  # [n, H]
+        return self.mean + gain @ (vals - self.mean[idx]), self.var - np.sum(gain * cols, axis=1)
+
+
+class BandedSolve(_LowRank):
+    """The local posterior by block LDL^T of the banded information matrix."""
 
     def __init__(self, cfg: FactorGraphConfig, lf: LocalFactors):
         n = len(lf.nodes)
@@ -157,29 +190,12 @@ class BandedSolve:
         diag_b[r // block, r % block, r % block] += pd
         self.solver = BlockTridiagonal(diag_b, lower_b, eta)
         self.inv = inv
-        self.block = block
         self.mean = self.solver.mean[inv]  # [n] graph order
         self.var = self.solver.var[inv]
-        self._cov_rows = np.empty((n, n))  # row i = Sigma[i, :] (symmetric); valid where _have[i]
-        self._have = np.zeros(n, dtype=bool)
+        self._init_columns(n)
 
-    def columns(self, idx: np.ndarray) -> np.ndarray:
-        """Posterior covariance columns Sigma[:, idx] [n, len(idx)], each solved once per local
-        graph and kept (planner paths reuse the nodes near the robot)."""
-        need = np.unique(idx[~self._have[idx]])
-        if len(need):
-            x = self.solver.columns(self.inv[need])  # [n_pad, k] in the banded ordering
-            self._cov_rows[need] = x[self.inv].T
-            self._have[need] = True
-        return self._cov_rows[idx].T
-
-    def condition(self, idx: np.ndarray, vals: np.ndarray, noise_var: np.ndarray):
-        """Mean, var [n] given unary factors N(l_idx | vals, noise_var) ([H] each)."""
-        cols = self.columns(idx)  # [n, H]
-        # K = Sigma_SS + R is H x H SPD and well conditioned (>= R on the diagonal): invert it
-        # once rather than solve against n right-hand sides.
-        gain = cols @ np.linalg.inv(cols[idx] + np.diag(noise_var))  # [n, H]
-        return self.mean + gain @ (vals - self.mean[idx]), self.var - np.sum(gain * cols, axis=1)
+    def _solve_columns(self, need):
+        return self.solver.columns(self.inv[need])[self.inv]  # banded ordering -> graph order
 
 
 def _ordering(lf: LocalFactors, n: int):
@@ -199,8 +215,10 @@ def _ordering(lf: LocalFactors, n: int):
     return perm, inv, bw
 
 
-class GtsamSolve:
-    """The local posterior from gtsam: GaussianFactorGraph -> Bayes tree -> mean, marginals."""
+class GtsamSolve(_LowRank):
+    """The local posterior from gtsam: the GaussianFactorGraph eliminated into a Bayes tree
+    (mean, marginals) and, for the covariance columns, into a Bayes net in key order whose
+    square-root information R (Lambda = R^T R) gives Sigma[:, j] by two triangular solves."""
 
     def __init__(self, cfg: FactorGraphConfig, lf: LocalFactors):
         n = len(lf.nodes)
@@ -213,24 +231,21 @@ class GtsamSolve:
             g.add(gtsam.JacobianFactor(i, one, np.array([y]), gtsam.noiseModel.Isotropic.Variance(1, var)))
         for (i, j), var in zip(lf.edges.tolist(), lf.link_var.tolist(), strict=True):
             g.add(gtsam.JacobianFactor(i, -one, j, one, np.zeros(1), gtsam.noiseModel.Isotropic.Variance(1, var)))
-        self.graph = g
-        self.n = n
-        self.mean, self.var = self._solve(g)
-
-    def _solve(self, g: gtsam.GaussianFactorGraph):
         tree = g.eliminateMultifrontal()
         sol = tree.optimize()
-        mean = np.array([sol.at(i)[0] for i in range(self.n)])
-        var = np.array([tree.marginalCovariance(i)[0, 0] for i in range(self.n)])
-        return mean, var
+        self.mean = np.array([sol.at(i)[0] for i in range(n)])
+        self.var = np.array([tree.marginalCovariance(i)[0, 0] for i in range(n)])
+        key_order = gtsam.Ordering()
+        for i in range(n):
+            key_order.push_back(i)
+        self._r = np.asfortranarray(g.eliminateSequential(key_order).matrix()[0])  # [n, n] upper
+        self._init_columns(n)
 
-    def condition(self, idx: np.ndarray, vals: np.ndarray, noise_var: np.ndarray):
-        """Mean, var [n] of the graph plus unary factors N(l_idx | vals, noise_var), re-solved."""
-        g = self.graph.clone()
-        one = np.eye(1)
-        for i, y, var in zip(idx.tolist(), vals.tolist(), noise_var.tolist(), strict=True):
-            g.add(gtsam.JacobianFactor(i, one, np.array([y]), gtsam.noiseModel.Isotropic.Variance(1, var)))
-        return self._solve(g)
+    def _solve_columns(self, need):
+        e = np.zeros((len(self._r), len(need)))
+        e[need, np.arange(len(need))] = 1.0
+        y = solve_triangular(self._r, e, trans="T", check_finite=False)
+        return solve_triangular(self._r, y, check_finite=False)
 
 
 def make_solver(cfg: FactorGraphConfig, lf: LocalFactors) -> BandedSolve | GtsamSolve:
