@@ -56,11 +56,12 @@ class WorldBelief:
 
     def structure_bounds(self) -> tuple[float, float, float, float] | None:
         """(x0, y0, x1, y1) bounding box of the mapped obstacles [m], None before any."""
-        iy, ix = np.nonzero(self.grid.occupied)
-        if len(iy) == 0:
+        bounds = self.grid.occupied_bounds()
+        if bounds is None:
             return None
-        lo = self.grid.cell_center(np.array([iy.min()]), np.array([ix.min()]))[0]
-        hi = self.grid.cell_center(np.array([iy.max()]), np.array([ix.max()]))[0]
+        iy0, iy1, ix0, ix1 = bounds
+        lo = self.grid.cell_center(np.array([iy0]), np.array([ix0]))[0]
+        hi = self.grid.cell_center(np.array([iy1 - 1]), np.array([ix1 - 1]))[0]
         return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
 
     def frontier_weight(self, xy_m: np.ndarray) -> np.ndarray:

@@ -11,7 +11,8 @@ import math
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
-from scipy import ndimage
+
+from seeker.world.scan_kernel import integrate_rays
 
 
 class GridConfig(BaseModel):
@@ -55,7 +56,16 @@ class OccupancyMap:
         self.occupied = np.zeros(self.shape, dtype=bool)
         self.inflated = np.zeros(self.shape, dtype=bool)  # within robot radius of an obstacle
         self._inflate_cells = max(0, int(math.ceil(config.robot_radius_m / config.resolution_m - 0.25)))
-        self._disc = _disc(self._inflate_cells) if self._inflate_cells > 0 else None
+        m = self._inflate_cells
+        self._disc_dy, self._disc_dx = np.nonzero(_disc(m))  # [D] offsets + m of the inflation disc
+        self._disc_dy, self._disc_dx = self._disc_dy - m, self._disc_dx - m
+        self._infl_count = np.zeros((n + 2 * m, n + 2 * m), dtype=np.int32)  # occupied cells within the disc, padded by m
+        self._occ_rows = np.zeros(n, dtype=np.int64)  # occupied cells per row / column (bounds)
+        self._occ_cols = np.zeros(n, dtype=np.int64)
+        self._mark = np.zeros(self.shape, dtype=np.uint8)  # scan scratch (zero between scans)
+        # the kernel updates the float32 log-odds in float32, as numpy's in-place ops on them do
+        self._log_odds_update = (np.float32(config.log_odds_miss), np.float32(config.log_odds_hit), np.float32(config.log_odds_clamp))
+        self._occupied_log_odds = np.float32(config.occupied_log_odds)
         self.n_scans = 0
         self.n_invalid_rays = 0
 
@@ -94,8 +104,9 @@ class OccupancyMap:
         ranges are skipped and counted in ``n_invalid_rays``.
 
         Each ray clears the cells of its samples every half cell up to its free length and marks
-        the cell of its return; all rays are traversed at once (ragged sample arrays, cells
-        de-duplicated by marking a scratch grid), so a cell seen by many rays is updated once."""
+        the cell of its return (which no other ray clears); a cell seen by many rays is updated
+        once. ``occupied``, ``inflated`` and the occupied bounds change only around the cells
+        whose occupancy flipped (``seeker.world.scan_kernel``)."""
         cfg = self.config
         pose = np.asarray(pose, dtype=float)
         ranges_m = np.asarray(ranges_m, dtype=float)
@@ -119,67 +130,23 @@ class OccupancyMap:
         step = 0.5 * self.resolution_m
         t = np.arange(int(math.ceil(free_len.max() / step)) + 1) * step  # [S] sample distances
         n_samples = np.searchsorted(t, free_len, side="left")  # [R] samples with t < free length
-        ray = np.repeat(np.arange(len(r)), n_samples)  # [N] ragged: one entry per free sample
-        first = np.cumsum(n_samples) - n_samples
-        ts = t[np.arange(len(ray)) - first[ray]]  # [N]
-        fy, fx = self._cells(pose, dwx[ray], dwy[ray], ts)  # [N] each
-        hy, hx = self._cells(pose, dwx[h], dwy[h], r[h])
-        if fy.size + hy.size == 0:
+        touched = np.empty(int(n_samples.sum()) + len(r), dtype=np.int64)
+        n, iy0, iy1, ix0, ix1 = integrate_rays(
+            (self.log_odds, self.observed, self.occupied, self.inflated), (self._infl_count, self._occ_rows, self._occ_cols),
+            self._mark, touched, pose[:2], dwx, dwy, free_len, r, h, t, self.origin_m, float(self.resolution_m),
+            self._log_odds_update, self._occupied_log_odds, self._disc_dy, self._disc_dx,
+        )
+        if n == 0:
             return None
-        iy0, iy1 = int(min(fy.min(initial=self.shape[0]), hy.min(initial=self.shape[0]))), int(max(fy.max(initial=-1), hy.max(initial=-1))) + 1
-        ix0, ix1 = int(min(fx.min(initial=self.shape[1]), hx.min(initial=self.shape[1]))), int(max(fx.max(initial=-1), hx.max(initial=-1))) + 1
-        # de-duplicate by marking a window-sized scratch grid: 1 = ray passed, 2 = return (wins)
-        wx = ix1 - ix0
-        mark = np.zeros((iy1 - iy0, wx), dtype=np.uint8)
-        flat = mark.reshape(-1)
-        flat[(fy - iy0) * wx + (fx - ix0)] = 1
-        flat[(hy - iy0) * wx + (hx - ix0)] = 2
-        lo = self.log_odds[iy0:iy1, ix0:ix1]
-        lo[mark == 1] -= cfg.log_odds_miss
-        lo[mark == 2] += cfg.log_odds_hit
-        touched = mark > 0
-        lo[touched] = np.clip(lo[touched], -cfg.log_odds_clamp, cfg.log_odds_clamp)
-        self.observed[iy0:iy1, ix0:ix1] |= touched
         self.n_scans += 1
-        window = (iy0, iy1, ix0, ix1)
-        self._update_derived(window)
-        return window
+        return iy0, iy1, ix0, ix1
 
-    def _cells(self, pose: np.ndarray, dx: np.ndarray, dy: np.ndarray, dist_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(iy, ix) of the in-map cells of the points pose + d * dist (# [N] each)."""
-        x = dx * dist_m
-        x += pose[0]
-        x -= self.origin_m[0]
-        x /= self.resolution_m
-        y = dy * dist_m
-        y += pose[1]
-        y -= self.origin_m[1]
-        y /= self.resolution_m
-        ix, iy = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
-        ok = self.inside(iy, ix)
-        return (iy, ix) if ok.all() else (iy[ok], ix[ok])
-
-    def _update_derived(self, window: tuple[int, int, int, int]) -> None:
-        """Recompute ``occupied`` in the window and ``inflated`` around the cells whose occupancy
-        flipped (most scans only confirm what is known: then nothing is dilated)."""
-        iy0, iy1, ix0, ix1 = window
-        occ = self.log_odds[iy0:iy1, ix0:ix1] > self.config.occupied_log_odds
-        flipped = occ != self.occupied[iy0:iy1, ix0:ix1]
-        if not flipped.any():
-            return
-        self.occupied[iy0:iy1, ix0:ix1] = occ
-        m = self._inflate_cells
-        if self._disc is None:
-            self.inflated[iy0:iy1, ix0:ix1] = occ
-            return
-        rows, cols = np.nonzero(flipped.any(axis=1))[0], np.nonzero(flipped.any(axis=0))[0]
-        iy0, iy1, ix0, ix1 = iy0 + int(rows[0]), iy0 + int(rows[-1]) + 1, ix0 + int(cols[0]), ix0 + int(cols[-1]) + 1
-        ny, nx = self.shape
-        # cells within m of a flipped cell may change; they depend on occupancy within 2m of it
-        a0, a1, b0, b1 = max(iy0 - m, 0), min(iy1 + m, ny), max(ix0 - m, 0), min(ix1 + m, nx)
-        w0, w1, v0, v1 = max(iy0 - 2 * m, 0), min(iy1 + 2 * m, ny), max(ix0 - 2 * m, 0), min(ix1 + 2 * m, nx)
-        dil = ndimage.binary_dilation(self.occupied[w0:w1, v0:v1], structure=self._disc)
-        self.inflated[a0:a1, b0:b1] = dil[a0 - w0 : a1 - w0, b0 - v0 : b1 - v0]
+    def occupied_bounds(self) -> tuple[int, int, int, int] | None:
+        """(iy0, iy1, ix0, ix1) half-open bounding box of the occupied cells, None before any."""
+        rows, cols = np.flatnonzero(self._occ_rows), np.flatnonzero(self._occ_cols)
+        if len(rows) == 0:
+            return None
+        return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
 
     # ---- queries ------------------------------------------------------------------------------
     def frontier_cells(self, window: tuple[int, int, int, int] | None = None) -> np.ndarray:
