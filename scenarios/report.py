@@ -15,6 +15,7 @@ import pandas as pd
 
 from scenarios.report_data import NO_ABLATION, ReportError, collect_runs, write_csv
 from scenarios.report_stats import EFFECT_METRICS, METRICS, REACHED_COL, TIME_COL, statistics
+from scenarios.run_folder import DONE_STATUSES
 
 __all__ = ["ReportError", "make_report", "summary_rows"]
 
@@ -101,7 +102,7 @@ def _figures(runs: pd.DataFrame, tables: dict, out: Path, maps: bool, seed: int)
     from scenarios.loader import load_scenario
     from scenarios.runner import write_snr_map_png
 
-    finished = runs[runs["status"] != "error"]
+    finished = runs[runs["status"].isin(DONE_STATUSES)]
     for sc, g in finished.groupby("scenario"):
         try:
             scenario = load_scenario(Path(g.iloc[0]["run_dir"]) / "config.yaml")
@@ -130,10 +131,10 @@ def make_report(root: str | Path, out_dir: str | Path | None = None, csv: str | 
     for name, table in tables.items():
         table.to_csv(out / f"{name}.csv", index=False)
     figs, map_errors = _figures(runs, tables, out, maps, seed)
-    n_err = int((runs["status"] == "error").sum())
+    n_err = int((~runs["status"].isin(DONE_STATUSES)).sum())
     md = [
         f"# Report: {root}\n",
-        f"{len(runs)} runs ({n_err} failed, {len(skipped)} unreadable and skipped) in {runs['scenario'].nunique()} scenarios; "
+        f"{len(runs)} runs ({n_err} failed or interrupted, {len(skipped)} unreadable and skipped) in {runs['scenario'].nunique()} scenarios; "
         f"models: {', '.join(sorted(runs['model'].unique()))}. One row per run: `{csv_paths[0].name}`.\n",
         "Intervals are 95 % percentile-bootstrap intervals of the mean (seeded); differences are paired "
         "on scenario, planner, base, ablation value and seed. Time to source counts a run that never reached it as its budget.\n",
@@ -151,8 +152,8 @@ def make_report(root: str | Path, out_dir: str | Path | None = None, csv: str | 
         md += [f"\n## {title}\n", f"![{key}]({path.name})\n"]
     md += [f"\n(no map for {sc}: {err})\n" for sc, err in map_errors.items()]
     if n_err:
-        md.append("\n## Failed runs\n")
-        md += [f"- `{r.run_id}`: {r.error}\n" for r in runs[runs["status"] == "error"].itertuples()]
+        md.append("\n## Failed and interrupted runs (left out of the statistics)\n")
+        md += [f"- `{r.run_id}`: {r.status} {r.error}\n" for r in runs[~runs["status"].isin(DONE_STATUSES)].itertuples()]
     if skipped:
         md.append("\n## Skipped (unreadable) runs\n")
         md += [f"- `{d}`: {why}\n" for d, why in skipped]

@@ -15,10 +15,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from scenarios.run_folder import LEFTOVER_SUFFIXES
+
 HORIZONS_S = (60.0, 120.0, 300.0, 600.0)  # the paper's "until t" read-outs [s]
-# A run folder being written or replaced (scenarios.runner writes <run>.tmp, swaps via <run>.old,
-# writes files via <file>.part): never a finished run.
-INCOMPLETE_SUFFIXES = (".tmp", ".old", ".part")
 NO_ABLATION = ""  # ablation parameter/value of a run outside an ablation sweep
 DEFAULT_LEVEL = "default"  # ablation value of a key an override set leaves at the scenario's value
 
@@ -51,8 +50,9 @@ class ReportError(ValueError):
 
 
 def is_complete_run_dir(path: Path, root: Path) -> bool:
-    """False for a folder (or one above it, below ``root``) left half-written: ``INCOMPLETE_SUFFIXES``."""
-    return not any(part.endswith(INCOMPLETE_SUFFIXES) for part in path.relative_to(root).parts)
+    """False for a folder (or one above it, below ``root``) being written or replaced: a name with
+    one of ``scenarios.run_folder.LEFTOVER_SUFFIXES`` (``.tmp``, ``.old``, ``.part``, ``.lock``)."""
+    return not any(part.endswith(LEFTOVER_SUFFIXES) for part in path.relative_to(root).parts)
 
 
 def snr_series(metrics: pd.DataFrame) -> pd.DataFrame:

@@ -18,6 +18,7 @@ from scipy import stats  # noqa: E402
 
 from scenarios.report_data import plan_events, series_at, snr_series, trajectory, update_events  # noqa: E402
 from scenarios.report_stats import CONFIDENCE, EFFECT_METRICS  # noqa: E402
+from scenarios.run_folder import DONE_STATUSES  # noqa: E402
 
 MODEL_COLORS = {"fg": "tab:blue", "gp": "tab:orange", "gp_limited": "tab:green"}
 MODEL_LABELS = {"fg": "Factor graph", "gp": "Gaussian process", "gp_limited": "GP (limited)"}
@@ -36,7 +37,7 @@ def _color(model: str):
 
 
 def _finished(runs: pd.DataFrame) -> pd.DataFrame:
-    return runs[runs["status"] != "error"]
+    return runs[runs["status"].isin(DONE_STATUSES)]
 
 
 def _save(fig, path: Path) -> Path:

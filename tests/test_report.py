@@ -247,16 +247,22 @@ def test_damaged_and_partial_runs_are_skipped(tmp_path):
             dst.joinpath(f.name).write_bytes(f.read_bytes())
     _write_run(root, "open_room__gp__hierarchical__s9", {"scenario": "open_room", "model": "gp", "planner": "hierarchical",
                                                            "seed": 9, "status": "error", "error": "ValueError: boom"})
+    src = runs_dir / "open_room__gp__hierarchical__s0"
+    summary = {**json.loads((src / "summary.json").read_text()), "seed": 7, "status": "interrupted"}
+    _write_run(root, "open_room__gp__hierarchical__s7", summary, pd.read_parquet(src / "metrics.parquet"))
     res = make_report(root, maps=False)
     skipped = dict(res["skipped"])
     assert set(skipped) == {str(runs_dir / "open_room__fg__hierarchical__s1"), str(runs_dir / "open_room__gp__hierarchical__s2")}
     assert "metrics.parquet" in skipped[str(runs_dir / "open_room__fg__hierarchical__s1")]
     assert "summary.json" in skipped[str(runs_dir / "open_room__gp__hierarchical__s2")]
     table = read_csv(res["csv"][0])
-    assert len(table) == 5 and not table["run_id"].str.contains(r"\.").any()
+    assert len(table) == 6 and not table["run_id"].str.contains(r"\.").any()
+    models = res["tables"]["models"]
+    n_runs = models[models["metric"] == "max_snr_db"].set_index("model")["n_runs"]
+    assert n_runs.to_dict() == {"fg": 2, "gp": 2}  # the damaged, error and interrupted runs are left out
     assert table.loc[table["run_id"] == "open_room__gp__hierarchical__s9", "status"].iloc[0] == "error"
     md = (root / "report" / "report.md").read_text()
-    assert "open_room__fg__hierarchical__s1" in md and "boom" in md
+    assert "open_room__fg__hierarchical__s1" in md and "boom" in md and "open_room__gp__hierarchical__s7`: interrupted" in md
 
 
 def test_unreached_runs_get_a_trajectory_figure(tmp_path):
