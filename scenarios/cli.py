@@ -405,17 +405,40 @@ def _call_bench(kind: str, quick: bool, png: Path | None = None) -> dict:
     return fn(**kwargs)
 
 
+def _compare_radio(kind: str, reference: str, quick: bool, png: Path | None) -> dict:
+    """``sim.radio.bench.compare_with_sionna`` on garage_a and garage_b (``--quick``: 1e6 Sionna rays)."""
+    from scenarios.loader import load_scenario
+    from sim.radio.bench import compare_with_sionna
+    from sim.radio.sionna_rt import sionna_available
+
+    if kind != "radio" or reference != "sionna":
+        err_console.print(f"error: --compare {reference!r} with bench {kind}: only 'seeker bench radio --compare sionna' exists", style="red")
+        raise typer.Exit(EXIT_USAGE)
+    if not sionna_available():
+        err_console.print("error: --compare sionna needs the [sionna] extra: pip install -e '.[sionna]'", style="red")
+        raise typer.Exit(EXIT_USAGE)
+    overrides = ["radio.sionna.samples_per_tx=1000000"] if quick else []
+    cases = {n: (sc.resolved_layout(), sc.radio) for n in ("garage_a", "garage_b") for sc in [load_scenario(n, overrides)]}
+    if png is not None:
+        png.parent.mkdir(parents=True, exist_ok=True)
+    return compare_with_sionna(cases, None if png is None else str(png))
+
+
 @app.command()
 @_guarded
 def bench(
     kind: Annotated[BenchKind, typer.Argument(help="sim (physics + gait), radio (ray tracing), inference (belief models), mission (the whole closed loop)")],
     json_file: Annotated[Path | None, typer.Option("--json", help="write the result as JSON here")] = None,
     quick: Annotated[bool, typer.Option("--quick", help="a short version (smaller sizes, fewer repeats)")] = False,
-    png: Annotated[Path | None, typer.Option("--png", help="inference: write the paper's scaling figure here")] = None,
+    png: Annotated[Path | None, typer.Option("--png", help="inference: write the paper's scaling figure here; radio --compare: the maps side by side")] = None,
+    compare: Annotated[str | None, typer.Option("--compare", help="radio: also compare the garage_a and garage_b maps with this reference tracer ('sionna', needs the [sionna] extra)")] = None,
 ) -> None:
     """Run a benchmark and print its figures (JSON with --json)."""
     t0 = time.perf_counter()
-    res = _call_bench(kind.value, quick, png)
+    if compare is not None:
+        res = _call_bench(kind.value, quick) | _compare_radio(kind.value, compare, quick, png)
+    else:
+        res = _call_bench(kind.value, quick, png)
     res = {"bench": kind.value, "quick": quick, "bench_wall_s": time.perf_counter() - t0, **res}
     table = Table(title=f"bench {kind.value}{' (quick)' if quick else ''}", show_header=False)
     for k, v in _flatten({k: v for k, v in res.items() if not _is_records(v)}).items():

@@ -15,7 +15,9 @@ from sim.radio import (
     ReceiverConfig,
     TransmitterConfig,
     free_space_path_loss_db,
+    fresnel_reflection_loss_db,
 )
+from sim.radio.bounce import bounce_gain_grid
 
 F = 2.4e9
 
@@ -65,3 +67,82 @@ def test_sealed_metal_room_stays_dark_whatever_the_wall_order(build):
         if reference is None:
             reference = on
         np.testing.assert_allclose(on, reference, atol=1e-6)
+
+
+# ---- multi-bounce reflections against closed forms ----------------------------------------------
+
+H_M = 2.6  # plate spacing (floor to ceiling) [m]
+
+
+def _plates(material: str) -> RadioScene:
+    """Two parallel plates (floor z = 0, ceiling z = H), 300 m wide: infinite for the ranges used."""
+    return RadioScene.from_solids([
+        Solid("floor", "floor", (0.0, 0.0, -0.15), (150.0, 150.0, 0.15), material, 0.3),
+        Solid("ceiling", "ceiling", (0.0, 0.0, H_M + 0.15), (150.0, 150.0, 0.15), material, 0.3),
+    ], F)
+
+
+def _image_series(rho_m, z_tx, z_rx, orders, eta=None):
+    """Incoherent image series of two parallel plates: for every order k and both first plates, the
+    image of the Tx after k alternate mirrorings, its Friis gain times prod |R|^2 (TE/TM averaged;
+    the incidence angle is the same at every bounce of one image path); |R| = 1 for metal."""
+    lam = 299_792_458.0 / F
+    total = np.zeros_like(rho_m)
+    for k in orders:
+        for first in (0, 1):
+            z, plate = z_tx, first
+            for _ in range(k):
+                z = -z if plate == 0 else 2 * H_M - z
+                plate = 1 - plate
+            d = np.hypot(rho_m, z_rx - z)
+            if eta is None:
+                refl = 1.0
+            else:
+                refl = 0.5 * sum((10 ** (-fresnel_reflection_loss_db(eta, abs(z_rx - z) / d, pol) / 10)) ** k for pol in ("te", "tm"))
+            total += (lam / (4 * np.pi * d)) ** 2 * refl
+    return total
+
+
+@pytest.mark.parametrize("material", ["metal", "concrete"])
+def test_parallel_plates_match_the_image_series(material):
+    scene = _plates(material)
+    res, n = 0.25, 121
+    origin = (-15.0, -15.0)
+    tx = np.array([0.0, 0.0, 1.0])
+    grid = bounce_gain_grid(scene, tx, 0.8, origin, (n, n), res, min_order=2, max_order=5, n_rays=400_000)
+    xs = origin[0] + np.arange(n) * res
+    rho = np.hypot(*np.meshgrid(xs, xs))
+    eta = None if material == "metal" else scene.eta[0]
+    for r0 in (3.0, 6.0, 10.0, 14.0):
+        ring = (rho > r0 - 0.5) & (rho < r0 + 0.5)
+        ref = np.mean(_image_series(rho[ring], 1.0, 0.8, range(2, 6), eta))
+        assert 10 * np.log10(grid[ring].mean()) == pytest.approx(10 * np.log10(ref), abs=0.2), r0
+        # Node by node the ray estimate stays close too (a few hundred rays per node).
+        np.testing.assert_allclose(10 * np.log10(grid[ring]), 10 * np.log10(_image_series(rho[ring], 1.0, 0.8, range(2, 6), eta)), atol=1.5)
+
+
+def test_corner_reflector_double_bounce_is_the_diagonal_image():
+    # Two tall metal walls meeting at a right angle along the z axis (x = 0 and y = 0), no floor:
+    # the only second-order path comes from the image (-x_t, -y_t), and there is no third order.
+    walls = [
+        Solid("wx", "wall", (-0.05, 30.0, 0.0), (0.05, 30.0, 40.0), "metal", 0.1),
+        Solid("wy", "wall", (30.0, -0.05, 0.0), (30.0, 0.05, 40.0), "metal", 0.1),
+    ]
+    scene = RadioScene.from_solids(walls, F)
+    tx = np.array([3.0, 2.0, 3.0])  # 2.5 m above the receiver plane: no grazing crossings
+    res, n = 0.25, 81
+    origin = (0.5, 0.5)
+    grid = bounce_gain_grid(scene, tx, 0.5, origin, (n, n), res, min_order=2, max_order=4, n_rays=600_000)
+    xs = origin[0] + np.arange(n) * res
+    gx, gy = np.meshgrid(xs, xs)
+    lam = 299_792_458.0 / F
+    ref = (lam / (4 * np.pi * np.linalg.norm(np.stack([gx + tx[0], gy + tx[1], np.full_like(gx, 2.5)]), axis=0))) ** 2
+    block = (slice(20, 60), slice(20, 60))  # 5.5 .. 15.25 m: away from the walls' own ray caustics
+    assert 10 * np.log10(grid[block].mean()) == pytest.approx(10 * np.log10(ref[block].mean()), abs=0.2)
+    # Node by node: ray-count noise only (some 100 rays per node).
+    assert np.percentile(np.abs(10 * np.log10(grid[block] / ref[block])), 95) < 1.0
+    # Order 1 by the solver's image method by the solver: the first-order images (-x, y), (x, -y) are exact.
+    pts = np.array([[8.0, 6.0, 0.5], [12.0, 4.0, 0.5]])
+    paths = PathSolver()(scene, TransmitterConfig(position_m=tuple(tx), frequency_hz=F), ReceiverConfig(), pts, max_order=1)
+    first = sum((lam / (4 * np.pi * np.linalg.norm(pts - img, axis=1))) ** 2 for img in ([-3.0, 2.0, 3.0], [3.0, -2.0, 3.0]))
+    np.testing.assert_allclose(paths.gain_db_by_type["reflection"], 10 * np.log10(first), atol=1e-6)

@@ -1,4 +1,5 @@
-"""Radio benchmark: ground-truth map time (split by path type) and one sensor sample time."""
+"""Radio benchmark: ground-truth map time (split by path type), one sensor sample time, and the
+agreement of the project's maps with Sionna RT's (``compare_with_sionna``)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,9 @@ import numpy as np
 from sim.layout import CarRow, Layout, Opening, OuterWalls, PillarGrid, Wall
 from sim.radio.config import RadioConfig, ShadowingConfig, TransmitterConfig
 from sim.radio.field import compute_snr_map
+from sim.radio.scene import RadioScene
 from sim.radio.sensor import SnrSensor
+from sim.radio.solver import NO_PATH_DB
 
 
 def bench_layout(size_m: tuple[float, float] = (60.0, 40.0)) -> Layout:
@@ -99,3 +102,80 @@ def _free_point(layout: Layout, xy_m: tuple[float, float], z_m: float) -> tuple[
         if layout.is_free(float(x), float(y), radius_m=0.5):
             return (float(x), float(y), z_m)
     raise ValueError(f"no free transmitter position in layout {layout.name!r}")
+
+
+def compare_with_sionna(cases: dict[str, tuple[Layout, RadioConfig]], png_path: str | None = None) -> dict:
+    """The project's map against Sionna RT's on each named (layout, config): median and 90th
+    percentile |dB difference| and Spearman correlation over open nodes, split by line of sight of
+    the transmitter, with both map times. Keys ``sionna.<name>.<figure>``; ``png_path``: the maps
+    side by side with their difference. Raises ``RadioConfigError`` without the ``[sionna]`` extra."""
+    from scipy.stats import spearmanr
+
+    out: dict = {}
+    rows = []
+    for name, (layout, config) in cases.items():
+        ours = compute_snr_map(layout, config.model_copy(update={"kind": "raytrace"}))
+        ref = compute_snr_map(layout, config.model_copy(update={"kind": "sionna"}))
+        los = _line_of_sight(layout, config, ours)
+        # Nodes no Sionna ray reached carry no comparison (a sampling hole, not a value).
+        reached = ref.gain_db_by_type["sionna"] > NO_PATH_DB
+        open_ = ~ours.inside_solid & reached
+        diff = ours.snr_db - ref.snr_db
+        key = f"sionna.{name}"
+        for part, mask in (("", open_), ("los_", open_ & los), ("nlos_", open_ & ~los)):
+            a = np.abs(diff[mask])
+            out[f"{key}.{part}median_abs_db"] = float(np.median(a)) if a.size else math.nan
+            out[f"{key}.{part}p90_abs_db"] = float(np.percentile(a, 90)) if a.size else math.nan
+            out[f"{key}.{part}median_db"] = float(np.median(diff[mask])) if a.size else math.nan
+            out[f"{key}.{part}n_nodes"] = int(mask.sum())
+        out[f"{key}.spearman"] = float(spearmanr(ours.snr_db[open_], ref.snr_db[open_])[0])
+        out[f"{key}.nlos_spearman"] = float(spearmanr(ours.snr_db[open_ & ~los], ref.snr_db[open_ & ~los])[0])
+        out[f"{key}.unreached_nodes"] = int((~ours.inside_solid & ~reached).sum())
+        out[f"{key}.map_s"] = float(ours.info["timings_s"]["total_s"])
+        out[f"{key}.sionna_map_s"] = float(ref.info["timings_s"]["total_s"])
+        out[f"{key}.max_reflection_order"] = config.max_reflection_order
+        out[f"{key}.sionna_max_depth"] = config.sionna.max_depth
+        out[f"{key}.sionna_samples_per_tx"] = config.sionna.samples_per_tx
+        rows.append((name, config, ours, ref, np.where(open_, diff, np.nan)))
+    if png_path:
+        _comparison_png(rows, png_path)
+    return out
+
+
+def _line_of_sight(layout: Layout, config: RadioConfig, snr_map) -> np.ndarray:
+    """Nodes whose straight segment to the transmitter crosses no solid # [ny, nx] bool."""
+    scene = RadioScene.from_layout(layout, config.transmitter.frequency_hz)
+    xs, ys = snr_map.node_coordinates()
+    gx, gy = np.meshgrid(xs, ys)
+    pts = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, snr_map.height_m)])
+    tx = np.broadcast_to(np.asarray(config.transmitter.position_m, dtype=float), pts.shape)
+    _, crossed = scene.penetration_loss_db(tx, pts)
+    return ~crossed.reshape(snr_map.shape)
+
+
+def _comparison_png(rows, png_path: str) -> None:
+    """One row per scenario: the project's SNR map, Sionna's, and their difference [dB]."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(18, 4.2 * len(rows)))
+    FigureCanvasAgg(fig)
+    for i, (name, config, ours, ref, diff) in enumerate(rows):
+        xs, ys = ours.node_coordinates()
+        extent = (xs[0], xs[-1], ys[0], ys[-1])
+        floor = config.receiver.snr_floor_db
+        vmax = float(np.nanmax(ours.snr_db))
+        panels = ((ours.snr_db, f"{name}: project (order {config.max_reflection_order}) SNR [dB]", "viridis", (floor, vmax)),
+                  (ref.snr_db, f"{name}: Sionna RT (depth {config.sionna.max_depth}) SNR [dB]", "viridis", (floor, vmax)),
+                  (diff, f"{name}: project - Sionna [dB]", "RdBu_r", (-20.0, 20.0)))
+        for j, (img, title, cmap, (lo, hi)) in enumerate(panels):
+            ax = fig.add_subplot(len(rows), 3, 3 * i + j + 1)
+            shown = np.maximum(img, floor) if j < 2 else img
+            im = ax.imshow(np.ma.masked_invalid(shown), origin="lower", extent=extent, cmap=cmap, vmin=lo, vmax=hi, interpolation="nearest")
+            tx = config.transmitter.position_m
+            ax.plot([tx[0]], [tx[1]], marker="*", color="red", markersize=10, markeredgecolor="k")
+            ax.set_title(title, fontsize=9)
+            ax.set_aspect("equal")
+            fig.colorbar(im, ax=ax, shrink=0.7)
+    fig.tight_layout()
+    fig.savefig(png_path, dpi=100)

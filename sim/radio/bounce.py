@@ -24,8 +24,9 @@ from sim.radio.em import C_M_PER_S, fresnel_reflection_loss_db, slab_transmissio
 from sim.radio.scene import RadioScene
 
 _N_COS = 1025  # nodes of the reflection / transmission tables over the incidence cosine
-_MIN_COS_Z = 0.05  # crossings more grazing than this spread over many nodes: their weight is capped
+_MIN_COS_Z = 0.02  # crossings more grazing than this spread over many nodes: their weight is capped (0.2 dB on the garages vs 0.05)
 _MIN_WEIGHT = 1e-7  # rays whose power fell 70 dB below the transmitter's are dropped
+_MAX_TRANSMISSIONS = 8  # most slab crossings of a ray besides its reflections (each costs >= 0.5 dB but glass)
 _STEP_M = 1e-4  # distance a new ray starts from the surface it leaves [m]
 _POLS = ("te", "tm")
 _CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)  # [8, 3]
@@ -75,7 +76,9 @@ def bounce_gain_grid(
     # that face leaves the scene for good, so it is not followed.
     box_lo, box_hi = corners.min(axis=1), corners.max(axis=1)  # [M, 3]
     on_lo, on_hi = box_lo <= lo_m + _STEP_M, box_hi >= hi_m - _STEP_M  # [M, 3]
-    while len(u):
+    for _ in range(max_order + _MAX_TRANSMISSIONS + 1):
+        if len(u) == 0:
+            break
         res = embree.run(o, u, output=1)
         prim = res["primID"].astype(np.int64)
         t_hit = np.where(prim >= 0, res["tfar"], np.float32(np.inf))
@@ -87,23 +90,29 @@ def bounce_gain_grid(
         box = prim // 12
         normal = tri_normal[prim]  # [K, 3] outward normal of the face hit
         p = o + u * t_hit[:, None]
-        cos_i = np.abs(np.einsum("ij,ij->i", u, normal))
+        u_n = np.einsum("ij,ij->i", u, normal)
+        cos_i = np.abs(u_n)
+        # A face met from inside belongs to a box the ray is already in (overlapping solids were
+        # crossed as the box it entered first): it passes on unchanged.
+        leaving = u_n > 0
         metal = scene.conductor[box]
         # Reflected rays (every hit below the top order); dielectric ones keep their Fresnel power.
-        r = np.nonzero(order < max_order)[0]
+        r = np.nonzero((order < max_order) & ~leaving)[0]
         r_w = w[r] * tables.reflection(box[r], cos_i[r]).astype(np.float32)
         r_u = u[r] - 2.0 * np.einsum("ij,ij->i", u[r], normal[r])[:, None] * normal[r]
         r_o = p[r] + np.float32(_STEP_M) * np.sign(np.einsum("ij,ij->i", r_u, normal[r]))[:, None] * normal[r]
         # Transmitted rays (dielectric hits): through the box to its exit face, same direction.
         escapes = np.any((on_lo[box] & (u < 0)) | (on_hi[box] & (u > 0)), axis=1)
-        t_idx = np.nonzero(~metal & ~escapes)[0]
+        t_idx = np.nonzero(~metal & ~escapes & ~leaving)[0]
+        k_idx = np.nonzero(leaving)[0]
         chord = _exit_distance(scene, box[t_idx], p[t_idx], u[t_idx])
         t_w = w[t_idx] * tables.transmission(box[t_idx], cos_i[t_idx], chord * cos_i[t_idx]).astype(np.float32)
         t_o = p[t_idx] + u[t_idx] * (chord + _STEP_M).astype(np.float32)[:, None]
-        o = np.concatenate([r_o, t_o])
-        u = np.concatenate([r_u, u[t_idx]])
-        w = np.concatenate([r_w, t_w])
-        order = np.concatenate([order[r] + 1, order[t_idx]])
+        k_o = p[k_idx] + np.float32(_STEP_M) * u[k_idx]
+        o = np.concatenate([r_o, t_o, k_o])
+        u = np.concatenate([r_u, u[t_idx], u[k_idx]])
+        w = np.concatenate([r_w, t_w, w[k_idx]])
+        order = np.concatenate([order[r] + 1, order[t_idx], order[k_idx]])
         alive = _weight(w, polarization) > _MIN_WEIGHT
         o, u, w, order = o[alive], u[alive], w[alive], order[alive]
     lam = C_M_PER_S / scene.frequency_hz

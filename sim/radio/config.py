@@ -100,14 +100,25 @@ class FadingConfig(_Model):
     k_factor_db: float = Field(6.0, description="Rician K factor (LoS to scattered power ratio) [dB]")
 
 
+class SionnaConfig(_Model):
+    """Sionna RT's radio-map solver settings (``radio.kind: sionna``; needs the ``[sionna]`` extra)."""
+
+    max_depth: int = Field(6, ge=0, le=16, description="most interactions (reflections, refractions) per path")
+    samples_per_tx: int = Field(10_000_000, ge=1000, description="rays shot from the transmitter per polarisation")
+    diffraction: bool = Field(False, description="let Sionna add first-order edge diffraction")
+    seed: int = Field(0, description="seed of Sionna's ray sampling")
+
+
 class RadioConfig(_Model):
     """The whole radio model: source, receiver, propagation effects, shadowing, fading and the map cache."""
 
-    kind: Literal["raytrace", "map_file"] = Field(
-        "raytrace", description="'raytrace': computed from the layout; 'map_file': a surveyed SNR map read from map_file"
+    kind: Literal["raytrace", "sionna", "map_file"] = Field(
+        "raytrace",
+        description="'raytrace': computed from the layout; 'sionna': Sionna RT's radio map of the layout (extra [sionna]); 'map_file': a surveyed SNR map read from map_file",
     )
     transmitter: TransmitterConfig = Field(default_factory=TransmitterConfig, description="the radio source")
     receiver: ReceiverConfig = Field(default_factory=ReceiverConfig, description="the robot's radio")
+    sionna: SionnaConfig = Field(default_factory=SionnaConfig, description="Sionna RT settings (kind 'sionna')")
     shadowing: ShadowingConfig = Field(default_factory=ShadowingConfig, description="correlated log-normal shadowing")
     fading: FadingConfig = Field(default_factory=FadingConfig, description="per-sample fading / measurement noise")
     los: bool = Field(True, description="include the direct path")

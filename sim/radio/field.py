@@ -21,7 +21,7 @@ import numpy as np
 from sim.layout import Layout
 from sim.radio.config import RadioConfig, RadioConfigError
 from sim.radio.scene import RadioScene
-from sim.radio.solver import PathSolver, check_points
+from sim.radio.solver import NO_PATH_DB, PathSolver, check_points, check_transmitter
 
 _CACHE_VERSION = "radio-map-v3"  # bump when the propagation model changes, to invalidate caches
 
@@ -195,18 +195,22 @@ def map_cache_key(layout: Layout, config: RadioConfig, height_m: float | None = 
         "receiver": config.receiver.model_dump(mode="json", include={"antenna_gain_dbi", "bandwidth_hz", "noise_figure_db"}),
         "model": config.model_dump(mode="json", include={"los", "reflection", "penetration", "diffraction", "max_reflection_order", "bounce_rays", "polarization", "penetration_cap_db", "map_resolution_m"}),
         "height_m": h,
+        "backend": config.model_dump(mode="json", include={"kind", "sionna"} if config.kind == "sionna" else {"kind"}),
     }
     return hashlib.sha256(json.dumps(payload, sort_keys=True, default=repr).encode()).hexdigest()
 
 
 def compute_snr_map(layout: Layout, config: RadioConfig, height_m: float | None = None) -> SnrMap:
-    """Ray-trace the noise-free SNR on the map grid at ``height_m`` (default: the receiver antenna height)."""
+    """Ray-trace the noise-free SNR on the map grid at ``height_m`` (default: the receiver antenna
+    height), with the project's solver or, for ``config.kind == 'sionna'``, with Sionna RT."""
     h = config.receiver.antenna_height_m if height_m is None else float(height_m)
     if not (np.isfinite(h) and h > 0):
         raise RadioConfigError(f"height_m must be positive, got {height_m!r}")
     t0 = time.perf_counter()
     scene = RadioScene.from_layout(layout, config.transmitter.frequency_hz)
     origin, (ny, nx) = map_grid(layout, config.map_resolution_m)
+    if config.kind == "sionna":
+        return _sionna_snr_map(layout, config, scene, h, origin, (ny, nx), t0)
     xs = origin[0] + np.arange(nx) * config.map_resolution_m
     ys = origin[1] + np.arange(ny) * config.map_resolution_m
     gx, gy = np.meshgrid(xs, ys)
@@ -290,6 +294,29 @@ def _write_cached_map(m: SnrMap, path: Path) -> None:
         if path.parent not in _UNWRITABLE_CACHE_DIRS:
             _UNWRITABLE_CACHE_DIRS.add(path.parent)
             _log.warning("radio map cache %s is not writable (%s); maps are computed in memory", path.parent, e.strerror or e)
+
+
+def _sionna_snr_map(layout: Layout, config: RadioConfig, scene: RadioScene, h: float, origin, shape, t0: float) -> SnrMap:
+    """Sionna RT's map on the project's grid, as the same ``SnrMap`` (see ``sim.radio.sionna_rt``)."""
+    from sim.radio.sionna_rt import sionna_path_gain_grid
+
+    check_transmitter(scene, config.transmitter)
+    ny, nx = shape
+    gain, solve_s = sionna_path_gain_grid(layout, config, h, origin, shape, config.map_resolution_m)
+    xs = origin[0] + np.arange(nx) * config.map_resolution_m
+    ys = origin[1] + np.arange(ny) * config.map_resolution_m
+    gx, gy = np.meshgrid(xs, ys)
+    inside = scene.inside_solid(np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, h)])).reshape(shape)
+    with np.errstate(divide="ignore"):
+        gain_db = np.maximum(10.0 * np.log10(gain), NO_PATH_DB)
+    t, r = config.transmitter, config.receiver
+    snr = t.tx_power_dbm + t.antenna_gain_dbi + r.antenna_gain_dbi + gain_db - r.noise_floor_dbm
+    return SnrMap(
+        np.where(inside, np.nan, snr), inside, origin, config.map_resolution_m, h, tuple(t.position_m),
+        {"sionna": np.where(inside, np.nan, gain_db)},
+        {"timings_s": {"sionna_s": solve_s, "total_s": time.perf_counter() - t0}, "backend": "sionna",
+         "key": map_cache_key(layout, config, h)},
+    )
 
 
 class SnrField:
