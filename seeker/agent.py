@@ -228,8 +228,7 @@ class Seeker:
         p = self.follower.path
         if self.active is None or len(p) < 2:
             return False
-        s0 = self.follower._progress_s
-        pts = np.array([self.follower._point_at(s0 + d) for d in np.arange(0.0, 4.0, 0.5)])
+        pts = self.follower.points_at(self.follower.progress_m + np.arange(0.0, 4.0, 0.5))  # [8, 2]
         pts = np.vstack([xy[None], pts])
         clear = self.world.grid.segment_clear(pts[:-1], pts[1:], skip_start_m=0.0)
         # the robot itself may stand in the margin: ignore the first robot radius

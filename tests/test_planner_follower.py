@@ -59,3 +59,14 @@ def test_bad_path_raises_and_keeps_old_path():
     with pytest.raises(ValueError, match="waypoints_m"):
         f.set_path(np.array([[0.0, np.nan], [1.0, 0.0]]))
     assert f.path.shape == (2, 2)
+
+
+def test_points_at_interpolates_the_polyline():
+    """Against np.interp of each coordinate over the cumulative arc length, clipped at both ends."""
+    rng = np.random.default_rng(4)
+    f = PathFollower(FollowerConfig(), LIMITS)
+    f.set_path(np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 2.0], [6.0, 6.0]]))
+    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(f.path, axis=0), axis=1))])
+    s = np.concatenate([[-1.0, 0.0, 3.0, cum[-1], cum[-1] + 2.0], rng.uniform(0, cum[-1], 50)])
+    ref = np.stack([np.interp(s, cum, f.path[:, 0]), np.interp(s, cum, f.path[:, 1])], axis=1)
+    np.testing.assert_allclose(f.points_at(s), ref, atol=1e-12)

@@ -68,15 +68,23 @@ class PathFollower:
         self._progress_s = 0.0
 
     @property
+    def progress_m(self) -> float:
+        """Arc length of the path covered so far [m]."""
+        return self._progress_s
+
+    @property
     def remaining_m(self) -> float:
         return float(self._cum[-1] - self._progress_s) if len(self.path) else 0.0
 
-    def _point_at(self, s: float) -> np.ndarray:
-        s = min(max(s, 0.0), self._cum[-1])
-        k = int(np.clip(np.searchsorted(self._cum, s, side="right") - 1, 0, len(self.path) - 2))
-        seg = self.path[k + 1] - self.path[k]
-        L = self._cum[k + 1] - self._cum[k]
-        return self.path[k] + seg * ((s - self._cum[k]) / L if L > 0 else 0.0)
+    def points_at(self, s_m: np.ndarray) -> np.ndarray:
+        """Path points at arc lengths ``s_m`` # [N] (clipped to the path) -> [N, 2]; needs a path of
+        at least two waypoints."""
+        s = np.minimum(np.maximum(np.asarray(s_m, dtype=float), 0.0), self._cum[-1])
+        k = np.clip(np.searchsorted(self._cum, s, side="right") - 1, 0, len(self.path) - 2)
+        seg = self.path[k + 1] - self.path[k]  # [N, 2]
+        length = self._cum[k + 1] - self._cum[k]
+        frac = np.where(length > 0, (s - self._cum[k]) / np.where(length > 0, length, 1.0), 0.0)
+        return self.path[k] + seg * frac[:, None]
 
     def _project(self, xy: np.ndarray) -> float:
         """Arc length of the closest point on the path, never moving backwards by more than 0.5 m."""
@@ -107,7 +115,7 @@ class PathFollower:
             target = end
         else:
             self._progress_s = self._project(xy)
-            target = self._point_at(self._progress_s + cfg.lookahead_m)
+            target = self.points_at(np.array([self._progress_s + cfg.lookahead_m]))[0]
             if self._progress_s >= self._cum[-1] - 1e-6:
                 target = end
         dvec = target - xy
