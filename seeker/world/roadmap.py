@@ -94,6 +94,13 @@ def _snap_passages(grid: OccupancyMap, pos: np.ndarray, trav: np.ndarray, e: np.
     # lattice neighbours of each blocked node (from the full 8-neighbour pair list)
     src = np.concatenate([e_all[:, 0], e_all[:, 1]])
     dst = np.concatenate([e_all[:, 1], e_all[:, 0]])
+    # only blocked nodes whose traversable neighbours lie in two or more components can join
+    # anything (joining merges components, so the loop below never needs more)
+    to_trav = ~trav[src] & trav[dst]
+    lab_lo, lab_hi = np.full(n, ncomp), np.full(n, -1)
+    np.minimum.at(lab_lo, src[to_trav], lab[dst[to_trav]])
+    np.maximum.at(lab_hi, src[to_trav], lab[dst[to_trav]])
+    blocked = blocked[lab_hi[blocked] > lab_lo[blocked]]
     res = grid.resolution_m
     r = max(1, int(math.ceil(radius_m / res)))
     pad = r + 3
