@@ -142,6 +142,8 @@ def make_report(root: str | Path, out_dir: str | Path | None = None, csv: str | 
         "\n## The paper's claims\n", _claims_markdown(tables["claims"]),
         "\n## Paired differences between models\n", _differences_markdown(tables["model_differences"], METRICS),
     ]
+    if "planner_differences" in tables:
+        md += ["\n## Paired differences between planners\n", _differences_markdown(tables["planner_differences"], EFFECT_METRICS)]
     if "ablation_effects" in tables:
         md += [f"\n## Ablation: {runs['ablation_parameter'].iloc[0]} against {runs['ablation_reference'].iloc[0]}\n",
                _differences_markdown(tables["ablation_effects"], EFFECT_METRICS)]

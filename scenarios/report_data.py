@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from scenarios.run_folder import LEFTOVER_SUFFIXES
+from scenarios.run_folder import DONE_STATUSES, LEFTOVER_SUFFIXES
 
 HORIZONS_S = (60.0, 120.0, 300.0, 600.0)  # the paper's "until t" read-outs [s]
 NO_ABLATION = ""  # ablation parameter/value of a run outside an ablation sweep
@@ -168,8 +168,8 @@ def _run_row(run_dir: Path, summary: dict, metrics: pd.DataFrame | None, ablatio
 
 def collect_runs(root: str | Path) -> tuple[pd.DataFrame, list[tuple[str, str]]]:
     """(one row per run folder below ``root``, with ``CSV_COLUMNS`` and ``run_dir``; the skipped
-    runs as (folder, reason)). A run whose summary.json or metrics.parquet cannot be read is skipped;
-    an error run (no metrics) is kept with its status. Raises ``ReportError`` when none is left."""
+    runs as (folder, reason)). A run whose summary.json, or a finished run whose metrics.parquet,
+    cannot be read is skipped; a failed or interrupted run is kept with its status (no series). Raises ``ReportError`` when none is left."""
     root = Path(root)
     if not root.is_dir():
         raise ReportError(f"{root}: not a folder")
@@ -188,7 +188,7 @@ def collect_runs(root: str | Path) -> tuple[pd.DataFrame, list[tuple[str, str]]]
             continue
         metrics = None
         mp = run_dir / "metrics.parquet"
-        if summary.get("status") != "error":
+        if summary.get("status") in DONE_STATUSES:  # a failed or interrupted run may have none
             try:
                 metrics = pd.read_parquet(mp)
                 snr_series(metrics)

@@ -21,6 +21,7 @@ from scenarios.run_folder import DONE_STATUSES
 CONFIDENCE = 0.95
 N_RESAMPLES = 10_000
 REFERENCE_MODEL = "fg"
+REFERENCE_PLANNER = "hierarchical"  # the paper's planner, against the baselines of the acceptance sweep
 TIME_COL = "time_to_source_budget_s"  # time to source, a run that never reached counted as its budget
 REACHED_COL = "reached_fraction"
 # metric column -> label: the run's final values, the paper's read-outs at each horizon (NaN past a
@@ -184,12 +185,17 @@ def claims(runs: pd.DataFrame, seed: int = 0, confidence: float = CONFIDENCE) ->
 
 def statistics(runs: pd.DataFrame, seed: int = 0) -> dict[str, pd.DataFrame]:
     """Every table of the report from a run table: ``models`` (``model_table``), ``model_differences``
-    (fg against each other model, ``METRICS``), ``claims``, and for an ablation sweep (an
+    (fg against each other model, ``METRICS``), ``claims``, with several planners
+    ``planner_differences`` (hierarchical against each other, ``EFFECT_METRICS``), and for an ablation sweep (an
     ``ablation_reference`` value) ``ablation_effects`` (each other value minus the reference, ``EFFECT_METRICS``)."""
     models = sorted(runs["model"].unique())
     comps = [(REFERENCE_MODEL, m) for m in models if m != REFERENCE_MODEL] if REFERENCE_MODEL in models else []
     out = {"models": model_table(runs, seed), "model_differences": paired_differences(runs, "model", comps, list(METRICS), seed),
            "claims": claims(runs, seed)}
+    planners = sorted(runs["planner"].unique())
+    if REFERENCE_PLANNER in planners and len(planners) > 1:
+        out["planner_differences"] = paired_differences(runs, "planner", [(REFERENCE_PLANNER, p) for p in planners if p != REFERENCE_PLANNER],
+                                                        list(EFFECT_METRICS), seed)
     refs = sorted(set(runs["ablation_reference"]) - {NO_ABLATION})
     if refs:  # one sweep folder, one reference
         reference = refs[0]

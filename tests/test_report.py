@@ -319,3 +319,13 @@ def test_write_csv_round_trip(tmp_path):
     runs, _ = collect_runs(root)
     back = read_csv(write_csv(runs, tmp_path / "a" / "b.csv"))
     pd.testing.assert_frame_equal(runs[back.columns.tolist()], back, check_dtype=False)
+
+
+def test_planner_differences_against_the_hierarchical_planner(tmp_path):
+    runs, _ = collect_runs(_sweep_folder(tmp_path, {0: [20.0, 21.0, 19.0]}))
+    baseline = runs.assign(planner="lawnmower", max_snr_db=runs["max_snr_db"] - 4.0)
+    d = statistics(pd.concat([runs, baseline], ignore_index=True))["planner_differences"]
+    row = d[(d["metric"] == "max_snr_db") & (d["model"] == "fg")].iloc[0]
+    assert row["comparison"] == "hierarchical - lawnmower" and row["n_pairs"] == 3
+    assert row["mean"] == pytest.approx(4.0) and row["ci_low"] == pytest.approx(4.0)
+    assert "planner_differences" not in statistics(runs)
