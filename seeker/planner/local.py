@@ -81,27 +81,32 @@ def plan_local(ctx: PlanContext, cfg: PlannerConfig, name: str = "local") -> Pla
     finished = []
     n_calls = 0
     for k in range(cfg.horizon_steps):
-        children = {}
-        for score, path, vals, stats in beams:
+        disc = cfg.gamma**k
+        # child key (node, visited set) -> (score, parent beam, node, parent's prediction); a
+        # better score replaces an entry in place, so ties keep the first-seen order
+        children: dict = {}
+        for bi, (score, path, vals, _) in enumerate(beams):
             pred = model.predict_local(pos[path], np.asarray(vals))
             n_calls += 1
             r = ucb(pred.mean, pred.var, cfg.beta)
             if grad_bonus is not None:
                 r = r + grad_bonus
             r = r * w_node
-            nbrs = [int(j) for j in adj[path[-1]] if j not in path]
-            if not nbrs:
-                finished.append((score, path, vals, stats))
+            nbrs = adj[path[-1]]
+            nbrs = nbrs[~np.isin(nbrs, path)]
+            if len(nbrs) == 0:
+                finished.append(beams[bi])
                 continue
-            disc = cfg.gamma**k
-            for j in nbrs:
-                sc = score + disc * float(r[j])
-                key = (j, frozenset(path))
-                if key not in children or children[key][0] < sc:
-                    children[key] = (sc, path + [j], vals + [float(pred.mean[j])], stats + [(float(pred.mean[j]), float(pred.var[j]))])
+            visited = frozenset(path)
+            for j, sc in zip(nbrs.tolist(), (score + disc * r[nbrs]).tolist(), strict=True):
+                old = children.get((j, visited))
+                if old is None or old[0] < sc:
+                    children[(j, visited)] = (sc, bi, j, pred)
         if not children:
             break
-        beams = sorted(children.values(), key=lambda b: -b[0])[: cfg.beam_width]
+        best = sorted(children.values(), key=lambda c: -c[0])[: cfg.beam_width]
+        beams = [(sc, beams[bi][1] + [j], beams[bi][2] + [float(pred.mean[j])], beams[bi][3] + [(float(pred.mean[j]), float(pred.var[j]))])
+                 for sc, bi, j, pred in best]
     pool = beams + finished
     pool = [b for b in pool if len(b[1]) > 1]
     if not pool:
