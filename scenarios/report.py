@@ -104,11 +104,12 @@ def _figures(runs: pd.DataFrame, tables: dict, out: Path, maps: bool, seed: int)
 
     finished = runs[runs["status"].isin(DONE_STATUSES)]
     for sc, g in finished.groupby("scenario"):
-        try:
+        try:  # a run folder without a loadable config.yaml costs its map, not the report
             scenario = load_scenario(Path(g.iloc[0]["run_dir"]) / "config.yaml")
-            figs[f"snr_map_{sc}"] = write_snr_map_png(scenario, out / f"snr_map_{sc}.png")
-        except (ReportError, ValueError, OSError) as e:  # a missing map must not sink the whole report
+        except (ValueError, FileNotFoundError) as e:
             errors[sc] = f"{type(e).__name__}: {e}"
+            continue
+        figs[f"snr_map_{sc}"] = write_snr_map_png(scenario, out / f"snr_map_{sc}.png")
     for _, r in finished[finished["status"] != "reached"].iterrows():
         if r["scenario"] in errors:
             continue
