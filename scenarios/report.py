@@ -136,7 +136,8 @@ def make_report(root: str | Path, out_dir: str | Path | None = None, csv: str | 
     md = [
         f"# Report: {root}\n",
         f"{len(runs)} runs ({n_err} failed or interrupted, {len(skipped)} unreadable and skipped) in {runs['scenario'].nunique()} scenarios; "
-        f"models: {', '.join(sorted(runs['model'].unique()))}. One row per run: `{csv_paths[0].name}`.\n",
+        f"models: {', '.join(sorted(runs['model'].unique()))}. One row per run: `{csv_paths[0].name}`. "
+        f"Wall time of the runs: {runs['wall_time_s'].sum() / 3600:.2f} h summed over runs.\n",
         "Intervals are 95 % percentile-bootstrap intervals of the mean (seeded); differences are paired "
         "on scenario, planner, base, ablation value and seed. Time to source counts a run that never reached it as its budget.\n",
         "## Per model\n", _models_markdown(tables["models"], list(METRICS)),
