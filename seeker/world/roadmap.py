@@ -28,6 +28,7 @@ _NEIGH8_ARR = np.array(_NEIGH8)  # [8, 2]
 _DIR_INDEX = np.full((3, 3), -1, dtype=np.int64)  # [dy + 1, dx + 1] -> d
 _DIR_INDEX[tuple((_NEIGH8_ARR + 1).T)] = np.arange(8)
 _DETOUR = 1.4  # travel-time factor of an edge without a straight line between its nodes
+_SNAP_CLEARANCE_CAP_M = 0.4  # a snapped lattice node prefers clearance up to this [m]
 
 
 class RoadmapConfig(BaseModel):
@@ -104,41 +105,67 @@ def _snap_passages(grid: OccupancyMap, pos: np.ndarray, trav: np.ndarray, e: np.
     res = grid.resolution_m
     r = max(1, int(math.ceil(radius_m / res)))
     pad = r + 3
+    iy, ix = grid.index(pos[blocked])
+    inside = (iy >= pad) & (ix >= pad) & (iy + pad + 1 <= grid.shape[0]) & (ix + pad + 1 <= grid.shape[1])
+    blocked, iy, ix = blocked[inside], iy[inside], ix[inside]
+    if len(blocked) == 0:
+        return pos, e
+    # every candidate's (2 pad + 1)^2 window at once: free cells, clearance, distance to the node
+    w = 2 * pad + 1
+    offs = np.arange(-pad, pad + 1)
+    wy, wx = iy[:, None, None] + offs[None, :, None], ix[:, None, None] + offs[None, None, :]  # [B, w, 1], [B, 1, w]
+    free = ~grid.inflated[wy, wx]  # [B, w, w]
+    # clearance in one transform: windows stacked with free rows between them, as many as the
+    # capped clearance spans, so no window sees another's margin within the cap (each node's own
+    # cell is a margin cell, so every window has one)
+    gap = int(math.ceil(_SNAP_CLEARANCE_CAP_M / res))
+    stack = np.concatenate([free, np.ones((len(blocked), gap, w), dtype=bool)], axis=1).reshape(-1, w)
+    clear = (ndimage.distance_transform_edt(stack) * res).reshape(len(blocked), w + gap, w)[:, :w]
+    cc = np.stack(np.broadcast_arrays(grid.origin_m[0] + (wx + 0.5) * res, grid.origin_m[1] + (wy + 0.5) * res), axis=-1)  # [B, w, w, 2]
+    dist = np.linalg.norm(cc - pos[blocked][:, None, None, :], axis=-1)
+    ok = free & (dist <= radius_m + 1e-9)
+    score = np.where(ok, np.minimum(clear, _SNAP_CLEARANCE_CAP_M) - 0.05 * dist, -np.inf).reshape(len(blocked), -1)
+    best = cc.reshape(len(blocked), -1, 2)[np.arange(len(blocked)), np.argmax(score, axis=1)]  # [B, 2]
+    keep = ok.any(axis=(1, 2))
+    blocked, best = blocked[keep], best[keep]
+    if len(blocked) == 0:
+        return pos, e
+    nbs = [nb[trav[nb]] for nb in (dst[src == i] for i in blocked)]
+    links = _links_clear(grid, best, pos, nbs)
     pos = pos.copy()
     new_edges = []
-    for i in blocked:
-        nb = dst[src == i]
-        nb = nb[trav[nb]]
+    for i, q, nb, link in zip(blocked, best, nbs, links, strict=True):
         if len(np.unique(lab[nb])) < 2:
-            continue  # nothing to join
-        iy, ix = grid.index(pos[i : i + 1])
-        iy, ix = int(iy[0]), int(ix[0])
-        y0, y1, x0, x1 = iy - pad, iy + pad + 1, ix - pad, ix + pad + 1
-        if y0 < 0 or x0 < 0 or y1 > grid.shape[0] or x1 > grid.shape[1]:
-            continue
-        free = ~grid.inflated[y0:y1, x0:x1]
-        if not free.any():
-            continue
-        clear = ndimage.distance_transform_edt(free) * res  # [m] to the nearest margin cell
-        oy, ox = np.mgrid[y0:y1, x0:x1]
-        cc = grid.cell_center(oy.ravel(), ox.ravel()).reshape(y1 - y0, x1 - x0, 2)
-        dist = np.linalg.norm(cc - pos[i], axis=2)
-        ok = free & (dist <= radius_m + 1e-9)
-        if not ok.any():
-            continue
-        score = np.where(ok, np.minimum(clear, 0.4) - 0.05 * dist, -np.inf)
-        q = cc[np.unravel_index(int(np.argmax(score)), score.shape)]
-        links = grid.segment_clear(np.repeat(q[None], len(nb), 0), pos[nb], allow_unknown=True)
-        joined = np.unique(lab[nb[links]])
+            continue  # nothing to join (any more)
+        joined = np.unique(lab[nb[link]])
         if len(joined) < 2:
             continue
         pos[i] = q
         lab[np.isin(lab, joined)] = joined[0]
         lab[i] = joined[0]
-        new_edges += [(min(i, j), max(i, j)) for j in nb[links]]
+        new_edges += [(min(i, j), max(i, j)) for j in nb[link]]
     if new_edges:
         e = np.concatenate([e, np.asarray(new_edges, dtype=e.dtype).reshape(-1, 2)])
     return pos, e
+
+
+def _links_clear(grid: OccupancyMap, q: np.ndarray, pos: np.ndarray, nbs: list[np.ndarray]) -> list[np.ndarray]:
+    """Per snapped position q[b] (# [B, 2]): which segments q[b] -> pos[nbs[b]] are clear, each
+    node's segments sampled as ``segment_clear`` samples them in one call of their own (every half
+    cell of the longest), in one call per sample count."""
+    n = len(q)
+    starts = np.repeat(q, [len(nb) for nb in nbs], axis=0)  # [L, 2]
+    ends = pos[np.concatenate(nbs)]
+    owner = np.repeat(np.arange(n), [len(nb) for nb in nbs])
+    length = np.linalg.norm(ends - starts, axis=1)
+    longest = np.zeros(n)
+    np.maximum.at(longest, owner, length)
+    n_samples = (np.ceil(longest / (0.5 * grid.resolution_m)) + 1).astype(int)[owner]
+    clear = np.zeros(len(owner), dtype=bool)
+    for k in np.unique(n_samples):
+        sel = n_samples == k
+        clear[sel] = grid.segment_clear(starts[sel], ends[sel], allow_unknown=True, n_samples=int(k))
+    return np.split(clear, np.cumsum([len(nb) for nb in nbs])[:-1])
 
 
 class GlobalRoadmap:
