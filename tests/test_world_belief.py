@@ -193,7 +193,7 @@ def _door_crossings(lr):
 
 
 def test_local_lattice_passes_a_door_between_lattice_rows():
-    from seeker.world.roadmap import RoadmapConfig, build_local_roadmap
+    from seeker.world import RoadmapConfig, build_local_roadmap
 
     w = _door_mapped([(8.0, 5.5, 0.0), (12.0, 5.5, 0.0), (8.5, 3.0, 0.0), (11.5, 8.0, 0.0)])
     plain = build_local_roadmap(w.grid, np.array([8.2, 5.4]), RoadmapConfig(snap_radius_frac=0.0))

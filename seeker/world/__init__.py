@@ -2,6 +2,7 @@
 
 from seeker.world.belief import WorldBelief, WorldConfig
 from seeker.world.grid import GridConfig, OccupancyMap
-from seeker.world.roadmap import GlobalRoadmap, RoadmapConfig, build_local_roadmap
+from seeker.world.lattice import build_local_roadmap
+from seeker.world.roadmap import GlobalRoadmap, RoadmapConfig
 
 __all__ = ["GlobalRoadmap", "GridConfig", "OccupancyMap", "RoadmapConfig", "WorldBelief", "WorldConfig", "build_local_roadmap"]

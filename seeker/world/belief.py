@@ -9,7 +9,8 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from seeker.belief.base import LocalRoadmap
 from seeker.world.grid import GridConfig, OccupancyMap
-from seeker.world.roadmap import GlobalRoadmap, RoadmapConfig, build_local_roadmap
+from seeker.world.lattice import build_local_roadmap
+from seeker.world.roadmap import GlobalRoadmap, RoadmapConfig
 
 
 class WorldConfig(BaseModel):

@@ -1,0 +1,139 @@
+"""Local IRM: a metre-level lattice around the robot (``build_local_roadmap`` ->
+``seeker.belief.base.LocalRoadmap``), 8-connected between traversable nodes, each edge's straight
+segment checked on the inflated grid (unknown space counts as traversable; obstacles never), with
+nodes in an obstacle margin snapped into doorways where that joins lattice parts.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import ndimage
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+
+from seeker.belief.base import LocalRoadmap
+from seeker.world.grid import OccupancyMap
+from seeker.world.roadmap import RoadmapConfig
+
+_SNAP_CLEARANCE_CAP_M = 0.4  # a snapped lattice node prefers clearance up to this [m]
+
+
+def build_local_roadmap(grid: OccupancyMap, robot_xy_m: np.ndarray, config: RoadmapConfig) -> LocalRoadmap:
+    """The local lattice centred on the lattice point nearest the robot (world-aligned, so
+    consecutive roadmaps share node positions). ``p_occ`` is the max occupancy probability within
+    a quarter spacing of the node (0.5 unknown)."""
+    s = config.local_spacing_m
+    rows, cols = config.local_rows, config.local_cols
+    c = np.round(np.asarray(robot_xy_m, dtype=float)[:2] / s) * s
+    xs = c[0] + (np.arange(cols) - (cols - 1) / 2) * s
+    ys = c[1] + (np.arange(rows) - (rows - 1) / 2) * s
+    gx, gy = np.meshgrid(xs, ys)
+    pos = np.stack([gx.ravel(), gy.ravel()], axis=1)  # [rows*cols, 2] row-major
+    p_occ = grid.occupancy_probability_at(pos, half_width_m=0.25 * s)
+    trav = grid.traversable_at(pos)
+    idx = np.arange(rows * cols).reshape(rows, cols)
+    pairs = []
+    for dy, dx in [(0, 1), (1, 0), (1, 1), (1, -1)]:  # dy >= 0: each undirected pair once
+        xa = slice(0, cols - dx) if dx >= 0 else slice(-dx, cols)
+        xb = slice(dx, cols) if dx >= 0 else slice(0, cols + dx)
+        a, b = idx[0 : rows - dy, xa], idx[dy:rows, xb]
+        pairs.append(np.stack([a.ravel(), b.ravel()], axis=1))
+    e = np.concatenate(pairs)
+    e_all = e
+    e = e[trav[e[:, 0]] & trav[e[:, 1]]]
+    if len(e):
+        e = e[grid.segment_clear(pos[e[:, 0]], pos[e[:, 1]], allow_unknown=True)]
+    if config.snap_radius_frac > 0:
+        pos, e = _snap_passages(grid, pos, trav, e, e_all, config.snap_radius_frac * s)
+        p_occ = grid.occupancy_probability_at(pos, half_width_m=0.25 * s)
+    return LocalRoadmap(positions_m=pos, p_occ=np.clip(p_occ, 0.0, 1.0), edges=e.astype(np.int64).reshape(-1, 2), center_m=c, shape=(rows, cols))
+
+
+def _snap_passages(grid: OccupancyMap, pos: np.ndarray, trav: np.ndarray, e: np.ndarray, e_all: np.ndarray,
+                   radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Doorway-aware lattice: a lattice node inside an obstacle margin is moved (within
+    ``radius_m``) to the free cell of most clearance near it, but only where that joins lattice
+    parts that are not connected otherwise (a 1.2 m door between two lattice columns has no node
+    of the world-aligned lattice in its free gap, so the local policy could never pass it; next to
+    a plain wall nothing moves). Returns (positions [n, 2], edges [e, 2])."""
+    n = len(pos)
+    blocked = np.nonzero(~trav)[0]
+    if len(blocked) == 0 or len(e) == 0:
+        return pos, e
+    ncomp, lab = connected_components(csr_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)), directed=False)
+    # lattice neighbours of each blocked node (from the full 8-neighbour pair list)
+    src = np.concatenate([e_all[:, 0], e_all[:, 1]])
+    dst = np.concatenate([e_all[:, 1], e_all[:, 0]])
+    # only blocked nodes whose traversable neighbours lie in two or more components can join
+    # anything (joining merges components, so the loop below never needs more)
+    to_trav = ~trav[src] & trav[dst]
+    lab_lo, lab_hi = np.full(n, ncomp), np.full(n, -1)
+    np.minimum.at(lab_lo, src[to_trav], lab[dst[to_trav]])
+    np.maximum.at(lab_hi, src[to_trav], lab[dst[to_trav]])
+    blocked = blocked[lab_hi[blocked] > lab_lo[blocked]]
+    res = grid.resolution_m
+    r = max(1, int(math.ceil(radius_m / res)))
+    pad = r + 3
+    iy, ix = grid.index(pos[blocked])
+    inside = (iy >= pad) & (ix >= pad) & (iy + pad + 1 <= grid.shape[0]) & (ix + pad + 1 <= grid.shape[1])
+    blocked, iy, ix = blocked[inside], iy[inside], ix[inside]
+    if len(blocked) == 0:
+        return pos, e
+    # every candidate's (2 pad + 1)^2 window at once: free cells, clearance, distance to the node
+    w = 2 * pad + 1
+    offs = np.arange(-pad, pad + 1)
+    wy, wx = iy[:, None, None] + offs[None, :, None], ix[:, None, None] + offs[None, None, :]  # [B, w, 1], [B, 1, w]
+    free = ~grid.inflated[wy, wx]  # [B, w, w]
+    # clearance in one transform: windows stacked with free rows between them, as many as the
+    # capped clearance spans, so no window sees another's margin within the cap (each node's own
+    # cell is a margin cell, so every window has one)
+    gap = int(math.ceil(_SNAP_CLEARANCE_CAP_M / res))
+    stack = np.concatenate([free, np.ones((len(blocked), gap, w), dtype=bool)], axis=1).reshape(-1, w)
+    clear = (ndimage.distance_transform_edt(stack) * res).reshape(len(blocked), w + gap, w)[:, :w]
+    cc = np.stack(np.broadcast_arrays(grid.origin_m[0] + (wx + 0.5) * res, grid.origin_m[1] + (wy + 0.5) * res), axis=-1)  # [B, w, w, 2]
+    dist = np.linalg.norm(cc - pos[blocked][:, None, None, :], axis=-1)
+    ok = free & (dist <= radius_m + 1e-9)
+    score = np.where(ok, np.minimum(clear, _SNAP_CLEARANCE_CAP_M) - 0.05 * dist, -np.inf).reshape(len(blocked), -1)
+    best = cc.reshape(len(blocked), -1, 2)[np.arange(len(blocked)), np.argmax(score, axis=1)]  # [B, 2]
+    keep = ok.any(axis=(1, 2))
+    blocked, best = blocked[keep], best[keep]
+    if len(blocked) == 0:
+        return pos, e
+    nbs = [nb[trav[nb]] for nb in (dst[src == i] for i in blocked)]
+    links = _links_clear(grid, best, pos, nbs)
+    pos = pos.copy()
+    new_edges = []
+    for i, q, nb, link in zip(blocked, best, nbs, links, strict=True):
+        if len(np.unique(lab[nb])) < 2:
+            continue  # nothing to join (any more)
+        joined = np.unique(lab[nb[link]])
+        if len(joined) < 2:
+            continue
+        pos[i] = q
+        lab[np.isin(lab, joined)] = joined[0]
+        lab[i] = joined[0]
+        new_edges += [(min(i, j), max(i, j)) for j in nb[link]]
+    if new_edges:
+        e = np.concatenate([e, np.asarray(new_edges, dtype=e.dtype).reshape(-1, 2)])
+    return pos, e
+
+
+def _links_clear(grid: OccupancyMap, q: np.ndarray, pos: np.ndarray, nbs: list[np.ndarray]) -> list[np.ndarray]:
+    """Per snapped position q[b] (# [B, 2]): which segments q[b] -> pos[nbs[b]] are clear, each
+    node's segments sampled as ``segment_clear`` samples them in one call of their own (every half
+    cell of the longest), in one call per sample count."""
+    n = len(q)
+    starts = np.repeat(q, [len(nb) for nb in nbs], axis=0)  # [L, 2]
+    ends = pos[np.concatenate(nbs)]
+    owner = np.repeat(np.arange(n), [len(nb) for nb in nbs])
+    length = np.linalg.norm(ends - starts, axis=1)
+    longest = np.zeros(n)
+    np.maximum.at(longest, owner, length)
+    n_samples = (np.ceil(longest / (0.5 * grid.resolution_m)) + 1).astype(int)[owner]
+    clear = np.zeros(len(owner), dtype=bool)
+    for k in np.unique(n_samples):
+        sel = n_samples == k
+        clear[sel] = grid.segment_clear(starts[sel], ends[sel], allow_unknown=True, n_samples=int(k))
+    return np.split(clear, np.cumsum([len(nb) for nb in nbs])[:-1])
