@@ -2,7 +2,8 @@
 frame or snapshot is due) the seeker's telemetry (``seeker.agent.Seeker.telemetry``).
 
 The video's top-down panel shows the belief as the paper's first figure does: the local posterior
-mean as a heat map, the global nodes as dots coloured by their posterior mean, the chosen plan
+mean as a heat map, the global nodes as dots coloured by their posterior mean (one colour scale
+over the frame's means), the chosen plan
 (local red, global white) and, for a global plan, its frontier sequence; the follow panel shows the
 latest measurements as spheres coloured by SNR.
 """
@@ -21,10 +22,12 @@ TRAIL_MARKERS = 100  # latest measurements drawn as spheres (each scene geom cos
 PLAN_RGB = {"local": (0.95, 0.2, 0.2), "global": (1.0, 1.0, 1.0)}
 TARGETS_RGB = (0.3, 0.85, 1.0)
 _OTHER_PLAN_RGB = (1.0, 0.6, 0.0)  # baseline planners' plans
+MIN_COLOUR_SPAN_DB = 3.0  # the overlay's colour scale spans at least this [dB]
 
 
 def map_overlay(tel: dict, snr_range_db: tuple[float, float]):
-    """The top-down panel's ``sim.render.MapOverlay`` from a telemetry dict (missing parts are left out)."""
+    """The top-down panel's ``sim.render.MapOverlay`` from a telemetry dict (missing parts are left
+    out); colours span the frame's posterior means, ``snr_range_db`` when it has none."""
     from sim.render import MapOverlay
 
     empty = np.zeros((0, 2))
@@ -37,12 +40,20 @@ def map_overlay(tel: dict, snr_range_db: tuple[float, float]):
         tg = np.asarray(tel.get("plan_targets_m", empty), float).reshape(-1, 2)
         if len(tg) >= 1 and len(wp):
             paths.append((np.vstack([wp[-1:], tg]), TARGETS_RGB))
+    heat = np.asarray(tel.get("local_mean", np.zeros(0)), float).reshape(-1)
+    dots = np.asarray(tel.get("global_mean", np.zeros(0)), float).reshape(-1)
+    # one colour scale for heat map and dots, stretched over this frame's posterior means (the
+    # local window spans a few dB of the scale's 50): the paper's figure shows the contrast
+    vals = np.concatenate([heat, dots])
+    vals = vals[np.isfinite(vals)]
+    lo, hi = (float(vals.min()), float(vals.max())) if vals.size else snr_range_db
+    if hi - lo < MIN_COLOUR_SPAN_DB:
+        mid = 0.5 * (lo + hi)
+        lo, hi = mid - MIN_COLOUR_SPAN_DB / 2, mid + MIN_COLOUR_SPAN_DB / 2
     return MapOverlay(
-        heat_xy_m=np.asarray(tel.get("local_nodes_m", empty), float).reshape(-1, 2),
-        heat_values=np.asarray(tel.get("local_mean", np.zeros(0)), float).reshape(-1),
-        dots_xy_m=np.asarray(tel.get("global_nodes_m", empty), float).reshape(-1, 2),
-        dots_values=np.asarray(tel.get("global_mean", np.zeros(0)), float).reshape(-1),
-        paths=tuple(paths), vmin=snr_range_db[0], vmax=snr_range_db[1],
+        heat_xy_m=np.asarray(tel.get("local_nodes_m", empty), float).reshape(-1, 2), heat_values=heat,
+        dots_xy_m=np.asarray(tel.get("global_nodes_m", empty), float).reshape(-1, 2), dots_values=dots,
+        paths=tuple(paths), vmin=lo, vmax=hi,
     )
 
 

@@ -176,3 +176,19 @@ def test_map_overlay_checks_shapes():
         render.MapOverlay(heat_xy_m=np.zeros((3, 2)), heat_values=np.zeros(2))
     with pytest.raises(ValueError, match="vmax"):
         render.MapOverlay(vmin=5.0, vmax=5.0)
+
+
+def test_map_overlay_from_telemetry():
+    from scenarios.video import MIN_COLOUR_SPAN_DB, PLAN_RGB, TARGETS_RGB, map_overlay
+
+    tel = {"policy": "global", "plan_waypoints_m": np.array([[0.0, 0.0], [1.0, 0.0]]), "plan_targets_m": np.array([[3.0, 1.0], [5.0, 2.0]]),
+           "local_nodes_m": np.array([[0.0, 0.0], [0.5, 0.0]]), "local_mean": np.array([10.0, 20.0]),
+           "global_nodes_m": np.array([[2.0, 2.0]]), "global_mean": np.array([np.nan])}
+    ov = map_overlay(tel, (-10.0, 40.0))
+    assert (ov.vmin, ov.vmax) == (10.0, 20.0)  # the frame's means, not the whole SNR scale
+    assert [rgb for _, rgb in ov.paths] == [PLAN_RGB["global"], TARGETS_RGB]
+    np.testing.assert_array_equal(ov.paths[1][0], [[1.0, 0.0], [3.0, 1.0], [5.0, 2.0]])  # from the plan's end through the frontiers
+    flat = map_overlay({**tel, "policy": "local", "local_mean": np.array([15.0, 15.0])}, (-10.0, 40.0))
+    assert flat.vmax - flat.vmin == MIN_COLOUR_SPAN_DB and [rgb for _, rgb in flat.paths] == [PLAN_RGB["local"]]
+    empty = map_overlay({}, (-10.0, 40.0))
+    assert (empty.vmin, empty.vmax) == (-10.0, 40.0) and empty.paths == () and len(empty.heat_values) == 0
