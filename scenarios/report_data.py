@@ -129,17 +129,15 @@ def sweep_ablation(root: Path) -> dict[str, tuple[str, str, str]]:
 
     The parameter names the dotted keys the sweep's override sets vary (comma-joined); a value
     lists a set's values in that order (``DEFAULT_LEVEL`` where the set leaves a key out); the
-    reference is the first set's. Empty when ``root`` holds no sweep file or the sweep has one override set."""
+    reference is the first set's. Empty when ``root`` holds no sweep file or the sweep has one
+    override set; raises ``SweepError`` for a sweep file that does not load."""
     from scenarios.loader import parse_override
-    from scenarios.sweep import SweepError, expand_runs, load_sweep
+    from scenarios.sweep import expand_runs, load_sweep
 
     path = root / "sweep.yaml"
     if not path.is_file():
         return {}
-    try:
-        sweep, spath = load_sweep(path)
-    except SweepError:
-        return {}
+    sweep, spath = load_sweep(path)
     if len(sweep.overrides) < 2:
         return {}
     sets = [dict((".".join(parse_override(o)[0]), o.partition("=")[2].strip()) for o in ov) for ov in sweep.overrides]
@@ -167,14 +165,21 @@ def _run_row(run_dir: Path, summary: dict, metrics: pd.DataFrame | None, ablatio
 
 
 def collect_runs(root: str | Path) -> tuple[pd.DataFrame, list[tuple[str, str]]]:
-    """(one row per run folder below ``root``, with ``CSV_COLUMNS`` and ``run_dir``; the skipped
-    runs as (folder, reason)). A run whose summary.json, or a finished run whose metrics.parquet,
-    cannot be read is skipped; a failed or interrupted run is kept with its status (no series). Raises ``ReportError`` when none is left."""
+    """(one row per run folder below ``root``, with ``CSV_COLUMNS`` and ``run_dir``; what was
+    skipped as (path, reason)). A run whose summary.json, or a finished run whose metrics.parquet,
+    cannot be read is skipped; a failed or interrupted run is kept with its status (no series); an
+    unreadable sweep.yaml leaves the ablation columns empty. Raises ``ReportError`` when no run is left."""
     root = Path(root)
     if not root.is_dir():
         raise ReportError(f"{root}: not a folder")
-    ablation = sweep_ablation(root)
+    from scenarios.sweep import SweepError
+
     rows, skipped = [], []
+    try:
+        ablation = sweep_ablation(root)
+    except SweepError as e:  # the runs are still there: report them without ablation labels
+        ablation = {}
+        skipped.append((str(root / "sweep.yaml"), f"unreadable, ablation columns left empty: {e}"))
     for sp in sorted(root.rglob("summary.json")):
         run_dir = sp.parent
         if run_dir == root or not is_complete_run_dir(run_dir, root):

@@ -274,6 +274,14 @@ def test_unreached_runs_get_a_trajectory_figure(tmp_path):
         assert (root / "report" / f"{k}.png").read_bytes()[:8] == PNG
 
 
+def test_unreadable_sweep_file_leaves_ablation_columns_empty(tmp_path):
+    root = _sweep_folder(tmp_path, {0: [20.0], 1: [21.0]}, overrides=[["seeker.planner_params.beta=3"], ["seeker.planner_params.beta=1"]])
+    (root / "sweep.yaml").write_text("seeds: [oops")
+    runs, skipped = collect_runs(root)
+    assert len(runs) == 4 and set(runs["ablation_value"]) == {""}
+    assert skipped[0][0] == str(root / "sweep.yaml") and "ablation columns left empty" in skipped[0][1]
+
+
 def test_read_csv_names_the_file_and_missing_columns(tmp_path):
     bad = tmp_path / "bad.csv"
     bad.write_text("scenario,model\nopen_room,fg\n")
