@@ -17,6 +17,7 @@ from sim.radio import (
     free_space_path_loss_db,
     fresnel_reflection_loss_db,
 )
+from sim.radio.bench import bench_layout
 from sim.radio.bounce import bounce_gain_grid
 
 F = 2.4e9
@@ -58,12 +59,15 @@ def test_sealed_metal_room_stays_dark_whatever_the_wall_order(build):
             scene = RadioScene.from_layout(_room_layout(order), F)
         else:
             scene = RadioScene.from_solids(_butted_room_solids(order), F)
-        on = PathSolver()(scene, _TX, ReceiverConfig(), _INSIDE, diffraction=True).path_gain_db
-        off = PathSolver()(scene, _TX, ReceiverConfig(), _INSIDE, diffraction=False).path_gain_db
+        kw = {"max_order": 6, "n_rays": 100_000} if order == (0, 1, 2, 3) else {}
+        on = PathSolver()(scene, _TX, ReceiverConfig(), _INSIDE, diffraction=True, **kw).path_gain_db
+        off = PathSolver()(scene, _TX, ReceiverConfig(), _INSIDE, diffraction=False, **kw).path_gain_db
         # No edge of the closed outline lets power in: diffraction adds nothing measurable, and
         # every point inside lies at least 60 dB below free space.
         assert np.max(on - off) < 0.1, (order, np.max(on - off))
         assert np.all(on < friis - 60.0), (order, np.max(on - friis))
+        if kw:  # no shot ray finds a way in either
+            continue
         if reference is None:
             reference = on
         np.testing.assert_allclose(on, reference, atol=1e-6)
@@ -146,3 +150,104 @@ def test_corner_reflector_double_bounce_is_the_diagonal_image():
     paths = PathSolver()(scene, TransmitterConfig(position_m=tuple(tx), frequency_hz=F), ReceiverConfig(), pts, max_order=1)
     first = sum((lam / (4 * np.pi * np.linalg.norm(pts - img, axis=1))) ** 2 for img in ([-3.0, 2.0, 3.0], [3.0, -2.0, 3.0]))
     np.testing.assert_allclose(paths.gain_db_by_type["reflection"], 10 * np.log10(first), atol=1e-6)
+
+
+def _corridor(length_m: float = 40.0, north: str = "metal") -> list[Solid]:
+    """A 4 m wide corridor: concrete floor, ceiling and south wall, a ``north`` wall, one parked car."""
+    c = length_m / 2
+    return [
+        Solid("floor", "floor", (c, 0.0, -0.15), (c + 5, 3.0, 0.15), "concrete", 0.3),
+        Solid("ceiling", "ceiling", (c, 0.0, 2.75), (c + 5, 3.0, 0.15), "concrete", 0.3),
+        Solid("south", "wall", (c, -2.1, 1.3), (c + 5, 0.1, 1.3), "concrete", 0.2),
+        Solid("north", "wall", (c, 2.1, 1.3), (c + 5, 0.1, 1.3), north, 0.2),
+        Solid("car", "car", (12.0, 0.8, 0.75), (2.25, 0.9, 0.75), "metal", 1.8),
+    ]
+
+
+@pytest.mark.parametrize("max_order", [2, 6])
+def test_shot_reflections_are_reciprocal(max_order):
+    scene = RadioScene.from_solids(_corridor(), F)
+    rng = np.random.default_rng(0)
+    a = np.column_stack([rng.uniform(2, 8, 4), rng.uniform(-1.5, 1.5, 4), np.full(4, 1.5)])
+    b = np.column_stack([rng.uniform(16, 36, 4), rng.uniform(-1.5, 1.5, 4), np.full(4, 0.8)])
+
+    def gain(tx, rx):
+        paths = PathSolver()(scene, TransmitterConfig(position_m=tuple(tx), frequency_hz=F), ReceiverConfig(), rx[None],
+                             max_order=max_order, n_rays=250_000)
+        return paths.gain_db_by_type["bounce"][0]
+
+    diff = np.array([gain(p, q) - gain(q, p) for p, q in zip(a, b, strict=True)])
+    # Each estimate carries ray-count noise (a few rays per node at order 2); a one-way bias would
+    # show in the mean.
+    assert abs(diff.mean()) < 0.75, diff
+    assert np.abs(diff).max() < (3.5 if max_order == 2 else 1.5), diff
+
+
+def test_power_never_drops_as_the_order_grows():
+    layout = bench_layout((30.0, 22.0))
+    scene = RadioScene.from_layout(layout, F)
+    xs, ys = np.meshgrid(np.arange(1.0, 29.0, 0.5), np.arange(1.0, 21.0, 0.5))
+    pts = np.column_stack([xs.ravel(), ys.ravel(), np.full(xs.size, 0.8)])
+    tx = TransmitterConfig(position_m=(16.0, 7.5, 1.0), frequency_hz=F)
+    prev = None
+    for order in range(7):
+        g = PathSolver()(scene, tx, ReceiverConfig(), pts, reflection=order > 0, max_order=max(order, 1), n_rays=200_000,
+                         grid_resolution_m=0.5).path_gain_db
+        if prev is not None:
+            ok = np.isfinite(g)
+            assert np.all(g[ok] >= prev[ok] - 1e-9), order
+            assert np.mean(g[ok] - prev[ok]) > 0.0, order  # each order adds paths somewhere
+        prev = g
+
+
+def _alternate_images(coord, lo, hi, k):
+    """Images of ``coord`` after k alternate mirrorings in the planes ``lo`` and ``hi`` (both first planes)."""
+    if k == 0:
+        return [coord]
+    out = []
+    for first in (lo, hi):
+        c, plane = coord, first
+        for _ in range(k):
+            c = 2 * plane - c
+            plane = hi if plane == lo else lo
+        out.append(c)
+    return out
+
+
+def _corridor_series(tx, pts, eta, max_order):
+    """Incoherent image series of a rectangular corridor (walls y = +-2, floor z = 0, ceiling z = 2.6,
+    all of permittivity ``eta``): every image with ky wall and kz slab bounces, ky + kz <= max_order,
+    Friis times prod |R|^2 at its (fixed) incidence angles, TE and TM averaged."""
+    lam = 299_792_458.0 / F
+    total = np.zeros(len(pts))
+    for ky in range(max_order + 1):
+        for kz in range(max_order + 1 - ky):
+            for y in _alternate_images(tx[1], -2.0, 2.0, ky):
+                for z in _alternate_images(tx[2], 0.0, 2.6, kz):
+                    v = pts - [tx[0], y, z]
+                    d = np.linalg.norm(v, axis=1)
+                    refl = 0.0
+                    for pol in ("te", "tm"):
+                        ry = 10 ** (-fresnel_reflection_loss_db(eta, np.abs(v[:, 1]) / d, pol) / 10)
+                        rz = 10 ** (-fresnel_reflection_loss_db(eta, np.abs(v[:, 2]) / d, pol) / 10)
+                        refl = refl + 0.5 * ry**ky * rz**kz
+                    total += (lam / (4 * np.pi * d)) ** 2 * refl
+    return 10 * np.log10(total)
+
+
+def test_corridor_matches_its_image_series_and_its_exponent_drops_with_the_order():
+    scene = RadioScene.from_solids(_corridor(80.0, north="concrete")[:4], F)
+    d = np.geomspace(3.0, 70.0, 25)
+    pts = np.column_stack([1.0 + d, np.full_like(d, 0.4), np.full_like(d, 0.8)])
+    tx = np.array([1.0, -0.5, 1.5])
+    dist = np.linalg.norm(pts - tx, axis=1)
+    slopes = {}
+    for order in (1, 3, 6):
+        g = PathSolver()(scene, TransmitterConfig(position_m=tuple(tx), frequency_hz=F), ReceiverConfig(), pts,
+                         max_order=order, n_rays=400_000).path_gain_db
+        ref = _corridor_series(tx, pts, scene.eta[0], order)
+        np.testing.assert_allclose(g, ref, atol=1.0 if order > 1 else 0.05)
+        slopes[order] = np.polyfit(10 * np.log10(dist), -g, 1)[0]
+        assert slopes[order] == pytest.approx(np.polyfit(10 * np.log10(dist), -ref, 1)[0], abs=0.05)
+    # The corridor guides the wave: every extra order makes the exponent shallower than free space.
+    assert slopes[6] < slopes[3] < slopes[1] < 2.0, slopes

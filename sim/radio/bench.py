@@ -9,7 +9,12 @@ import time
 import numpy as np
 
 from sim.layout import CarRow, Layout, Opening, OuterWalls, PillarGrid, Wall
-from sim.radio.config import RadioConfig, ShadowingConfig, TransmitterConfig
+from sim.radio.config import (
+    DEFAULT_REFLECTION_ORDER,
+    RadioConfig,
+    ShadowingConfig,
+    TransmitterConfig,
+)
 from sim.radio.field import compute_snr_map
 from sim.radio.scene import RadioScene
 from sim.radio.sensor import SnrSensor
@@ -47,21 +52,25 @@ def bench_layout(size_m: tuple[float, float] = (60.0, 40.0)) -> Layout:
     )
 
 
-def run_radio_bench(size_m: tuple[float, float] = (60.0, 40.0), resolution_m: float = 0.25, seed: int = 0) -> dict:
-    """Time the ground-truth map (no cache) with reflections and a sensor sample (median, us).
+def run_radio_bench(size_m: tuple[float, float] = (60.0, 40.0), resolution_m: float = 0.25, seed: int = 0,
+                    max_reflection_order: int = DEFAULT_REFLECTION_ORDER) -> dict:
+    """Time the ground-truth map (no cache) with reflections up to ``max_reflection_order`` and a
+    sensor sample (median, us).
 
-    Returns ``map_s``, ``sample_us`` and the per-path-type split (``los_s``, ``reflection_s``,
-    ``diffraction_s``, ``inside_s``), with the grid size, number of solids and reflection paths."""
+    Returns ``map_s`` (wall), ``map_cpu_s`` (this process's CPU time), ``sample_us`` and the
+    per-path-type split (``los_s``, ``reflection_s``, ``bounce_s``, ``diffraction_s``,
+    ``inside_s``), with the grid size, number of solids and reflection paths."""
     layout = bench_layout(size_m)
     sx, sy = layout.footprint.size_x_m, layout.footprint.size_y_m
     config = RadioConfig(
         transmitter=TransmitterConfig(position_m=_free_point(layout, (sx * 0.55, sy * 0.3), 1.0)),
         map_resolution_m=resolution_m,
         shadowing=ShadowingConfig(seed=seed),
+        max_reflection_order=max_reflection_order,
     )
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     snr_map = compute_snr_map(layout, config)
-    map_s = time.perf_counter() - t0
+    map_s, map_cpu_s = time.perf_counter() - t0, time.process_time() - c0
     sensor = SnrSensor(snr_map, config, seed=seed, inside_policy="nan")
     rng = np.random.default_rng(seed)
     pts = np.column_stack([rng.uniform(1.0, sx - 1.0, 5000), rng.uniform(1.0, sy - 1.0, 5000), np.full(5000, 0.8)])
@@ -76,6 +85,10 @@ def run_radio_bench(size_m: tuple[float, float] = (60.0, 40.0), resolution_m: fl
     finite = snr_map.snr_db[np.isfinite(snr_map.snr_db)]
     return {
         "map_s": map_s,
+        "map_cpu_s": map_cpu_s,
+        "max_reflection_order": config.max_reflection_order,
+        "bounce_rays": config.bounce_rays,
+        "bounce_s": tim["bounce_s"],
         "sample_us": float(np.median(times)) / 1e3,
         "sample_p99_us": float(np.percentile(times, 99)) / 1e3,
         "los_s": tim["los_s"],

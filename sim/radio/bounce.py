@@ -12,7 +12,8 @@ adds its power over the ray tube's footprint there, which makes the path gain of
 (Friis for a single ray tube in free space; ``w`` the ray's accumulated reflection and transmission
 power, theta_z its angle from the plane normal, A_node the node's area). TE and TM powers are
 carried separately and averaged at the end (``polarization='average'``), keeping each surface's
-plane of incidence (no depolarisation). Hits are splatted bilinearly onto the four nearest nodes.
+plane of incidence (no depolarisation). Each crossing spreads over the ray tube's footprint (longer for
+grazing rays), sampled bilinearly onto the nodes.
 Deterministic: the ray set is fixed by N, no random sampling.
 """
 
@@ -24,7 +25,8 @@ from sim.radio.em import C_M_PER_S, fresnel_reflection_loss_db, slab_transmissio
 from sim.radio.scene import RadioScene
 
 _N_COS = 1025  # nodes of the reflection / transmission tables over the incidence cosine
-_MIN_COS_Z = 0.02  # crossings more grazing than this spread over many nodes: their weight is capped (0.2 dB on the garages vs 0.05)
+_MAX_SPREAD = 64  # most samples one grazing ray tube's footprint is spread over
+_MIN_COS_Z = 0.005  # a guard for rays running in the plane: their footprint is spread, not their weight capped
 _MIN_WEIGHT = 1e-7  # rays whose power fell 70 dB below the transmitter's are dropped
 _MAX_TRANSMISSIONS = 8  # most slab crossings of a ray besides its reflections (each costs >= 0.5 dB but glass)
 _STEP_M = 1e-4  # distance a new ray starts from the surface it leaves [m]
@@ -69,6 +71,8 @@ def bounce_gain_grid(
     o = np.broadcast_to(np.asarray(tx_m, dtype=np.float32), u.shape).copy()
     w = np.ones((len(u), 2), dtype=np.float32)  # [K, 2] TE, TM power
     order = np.zeros(len(u), dtype=np.int8)
+    travelled = np.zeros(len(u), dtype=np.float32)  # unfolded path length at each ray's origin [m]
+    tube_m = 2.0 / np.sqrt(n_rays)  # a ray tube's radius per metre travelled (solid angle 4 pi / N)
     tables = _SurfaceTables(scene)
     corners = scene.centers_m[:, None, :] + np.einsum("mij,kj->mki", scene.rotations, _CORNERS) * scene.half_sizes_m[:, None, :]
     lo_m, hi_m = corners.reshape(-1, 3).min(axis=0), corners.reshape(-1, 3).max(axis=0)  # the scene's bounding box
@@ -84,9 +88,11 @@ def bounce_gain_grid(
         t_hit = np.where(prim >= 0, res["tfar"], np.float32(np.inf))
         counted = order >= min_order
         if counted.any():
-            _splat(acc, o[counted], u[counted], _weight(w[counted], polarization), t_hit[counted], height_m, origin_m, shape, resolution_m)
+            _splat(acc, o[counted], u[counted], _weight(w[counted], polarization), t_hit[counted], tube_m * travelled[counted],
+                   tube_m, height_m, origin_m, shape, resolution_m)
         hit = prim >= 0
         o, u, w, order, prim, t_hit = o[hit], u[hit], w[hit], order[hit], prim[hit], t_hit[hit]
+        s_hit = travelled[hit] + t_hit
         box = prim // 12
         normal = tri_normal[prim]  # [K, 3] outward normal of the face hit
         p = o + u * t_hit[:, None]
@@ -113,8 +119,9 @@ def bounce_gain_grid(
         u = np.concatenate([r_u, u[t_idx], u[k_idx]])
         w = np.concatenate([r_w, t_w, w[k_idx]])
         order = np.concatenate([order[r] + 1, order[t_idx], order[k_idx]])
+        travelled = np.concatenate([s_hit[r], s_hit[t_idx] + chord.astype(np.float32), s_hit[k_idx]])
         alive = _weight(w, polarization) > _MIN_WEIGHT
-        o, u, w, order = o[alive], u[alive], w[alive], order[alive]
+        o, u, w, order, travelled = o[alive], u[alive], w[alive], order[alive], travelled[alive]
     lam = C_M_PER_S / scene.frequency_hz
     scale = (lam / (4.0 * np.pi)) ** 2 * (4.0 * np.pi / n_rays) / resolution_m**2
     return (scale * acc).reshape(shape)
@@ -188,23 +195,49 @@ class _SurfaceTables:
         return out
 
 
-def _splat(acc, o, u, w, t_hit, height_m, origin_m, shape, resolution_m) -> None:
-    """Add w / |cos theta_z| of the legs ``o + t u`` (0 < t < t_hit) crossing z = h to the 4 nodes
-    around each crossing, bilinearly, in place; ``w`` [K] power, ``acc`` [ny * nx]."""
+def _splat(acc, o, u, w, t_hit, radius0_m, tube_m, height_m, origin_m, shape, resolution_m) -> None:
+    """Add w / |cos theta_z| of the legs ``o + t u`` (0 < t < t_hit) crossing z = h to the nodes
+    under each ray tube's footprint, in place; ``w`` [K] power, ``radius0_m`` [K] the tube radius at
+    ``o``, growing by ``tube_m`` per metre, ``acc`` [ny * nx].
+
+    A tube of radius r meets the plane in an ellipse 2 r / |cos theta_z| long along the ray: its
+    power is spread over that length in up to ``_MAX_SPREAD`` bilinear samples (the part of the
+    footprint beyond the leg's end is shadowed and dropped), so grazing rays do not pile into one
+    node."""
     ny, nx = shape
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (height_m - o[:, 2]) / u[:, 2]
     ok = np.isfinite(t) & (t > 0) & (t < t_hit)
     if not ok.any():
         return
-    t, o, u, w = t[ok], o[ok], u[ok], w[ok]
-    fx = (o[:, 0] + t * u[:, 0] - origin_m[0]) / resolution_m
-    fy = (o[:, 1] + t * u[:, 1] - origin_m[1]) / resolution_m
+    t, o, u, w, t_hit = t[ok], o[ok], u[ok], w[ok], t_hit[ok]
+    cos_z = np.maximum(np.abs(u[:, 2]), _MIN_COS_Z)
+    val = w / cos_z
+    length = 2.0 * (radius0_m[ok] + tube_m * t) / cos_z  # footprint length along the ray [m]
+    n_sub = np.clip(np.ceil(length / resolution_m), 1, _MAX_SPREAD)
+    n_sub = 2 ** np.ceil(np.log2(n_sub)).astype(np.int64)  # buckets 1, 2, 4, ...
+    u_h = np.hypot(u[:, 0], u[:, 1])
+    for n in np.unique(n_sub):
+        k = np.nonzero(n_sub == n)[0]
+        frac = (np.arange(n) + 0.5) / n - 0.5  # [n] positions along the footprint
+        # Ray parameter of each sample: the footprint is along the ray's horizontal direction.
+        dt = frac[None, :] * (length[k] / np.maximum(u_h[k], 1e-9))[:, None] if n > 1 else np.zeros((len(k), 1))
+        tt = t[k, None] + dt  # [k, n]
+        keep = (tt > 0) & (tt < t_hit[k, None])
+        x = o[k, 0, None] + tt * u[k, 0, None]
+        y = o[k, 1, None] + tt * u[k, 1, None]
+        _bilinear_add(acc, x[keep], y[keep], np.broadcast_to((val[k] / n)[:, None], tt.shape)[keep], origin_m, shape, resolution_m)
+
+
+def _bilinear_add(acc, x, y, v, origin_m, shape, resolution_m) -> None:
+    """Splat values ``v`` at points (x, y) [K] onto the 4 surrounding nodes of the grid, in place."""
+    ny, nx = shape
+    fx = (x - origin_m[0]) / resolution_m
+    fy = (y - origin_m[1]) / resolution_m
     ix, iy = np.floor(fx).astype(np.int64), np.floor(fy).astype(np.int64)
     ax, ay = fx - ix, fy - iy
-    val = w / np.maximum(np.abs(u[:, 2]), _MIN_COS_Z)
     jx = np.concatenate([ix, ix + 1, ix, ix + 1])
     jy = np.concatenate([iy, iy, iy + 1, iy + 1])
-    share = np.concatenate([(1 - ax) * (1 - ay), ax * (1 - ay), (1 - ax) * ay, ax * ay]) * np.tile(val, 4)
+    share = np.concatenate([(1 - ax) * (1 - ay), ax * (1 - ay), (1 - ax) * ay, ax * ay]) * np.tile(v, 4)
     inside = (jx >= 0) & (jx < nx) & (jy >= 0) & (jy < ny)
     acc += np.bincount(jy[inside] * nx + jx[inside], weights=share[inside], minlength=ny * nx)

@@ -13,7 +13,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-DEFAULT_REFLECTION_ORDER = 4  # chosen by agreement with Sionna RT and map time (docs/architecture.md)
+DEFAULT_REFLECTION_ORDER = 6  # chosen by agreement with Sionna RT (depth 6) and map time; see docs/architecture.md
 MAX_REFLECTION_ORDER = 8
 
 
