@@ -32,7 +32,7 @@ def _layout() -> Layout:
 def _config(tmp_path, **sionna) -> RadioConfig:
     return RadioConfig(
         kind="sionna", transmitter=TransmitterConfig(position_m=(4.0, 6.0, 1.2), tx_power_dbm=20.0),
-        map_resolution_m=0.5, sionna={"samples_per_tx": 400_000, "max_depth": 3, **sionna},
+        map_resolution_m=0.5, bounce_rays=100_000, sionna={"samples_per_tx": 400_000, "max_depth": 3, **sionna},
         cache_dir=str(tmp_path / "cache"),
     )
 
