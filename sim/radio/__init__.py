@@ -1,5 +1,5 @@
-"""Ray-traced radio propagation (Friis + ITU-R P.2040 slab penetration + first-order image-method
-reflections with Fresnel loss), correlated shadowing, fading, the SNR sensor and SNR maps.
+"""Ray-traced radio propagation (Friis + ITU-R P.2040 slab penetration + specular reflections with
+Fresnel loss up to ``max_reflection_order``), correlated shadowing, fading, the SNR sensor and SNR maps.
 
 Model (all paths add incoherently, in power):
 
@@ -10,8 +10,12 @@ Model (all paths add incoherently, in power):
 - first-order specular reflections off every box face (walls, pillars, cars, floor, ceiling) by the
   image method, Fresnel half-space loss (``polarization``: TE, TM or the average of their powers;
   metal reflects losslessly), each leg paying its own penetration;
+- reflections of order 2 to ``max_reflection_order`` (default 6) by shooting and bouncing
+  ``bounce_rays`` rays (``sim.radio.bounce``): Fresnel power per bounce, a split into reflected and
+  transmitted ray at dielectric faces, ray-tube density on the map plane;
 - diffraction (``diffraction=True``): a knife edge (ITU-R P.526 J(nu)) around the two outermost
-  vertical edges of each box blocking the direct ray (rays blocked by at most 3 boxes), and over the
+  vertical edges of each box blocking the direct ray (rays blocked by at most 3 boxes; an edge that
+  touches another solid is no edge of the merged outline and does not diffract), and over the
   tops of boxes lower than the ceiling (cars, low walls) after Deygout (main edge + one per side);
 - shadowing: a Gudmundson-correlated Gaussian field in dB (circulant embedding), fixed per scenario
   by ``shadowing.seed``; fading per sample: Gaussian in dB or Rician power with unit mean;
@@ -32,6 +36,7 @@ from sim.radio.config import (
     RadioConfigError,
     ReceiverConfig,
     ShadowingConfig,
+    SionnaConfig,
     TransmitterConfig,
 )
 from sim.radio.em import (
@@ -65,6 +70,7 @@ __all__ = [
     "RadioScene",
     "ReceiverConfig",
     "ShadowingConfig",
+    "SionnaConfig",
     "SnrField",
     "SnrMap",
     "SnrSensor",
