@@ -1,0 +1,41 @@
+"""The mission benchmark's figures (a few seconds of planar mission) and the seeker's stage timer."""
+
+from __future__ import annotations
+
+import pytest
+
+from scenarios.bench_mission import run_mission_bench
+from seeker.planner import base as planner_base
+from seeker.planner.base import STAGES, StageTimes
+
+
+def test_stage_times_are_exclusive_when_nested(monkeypatch):
+    clock = iter([0.0, 1.0, 3.0, 6.0, 10.0, 11.0])  # outer in, inner in, inner out, outer out, ...
+    monkeypatch.setattr(planner_base.time, "perf_counter", lambda: next(clock))
+    t = StageTimes()
+    with t.stage("local_plan"):
+        with t.stage("belief"):
+            pass
+    with t.stage("follower"):
+        pass
+    assert t.samples_s["belief"] == [2.0]
+    assert t.samples_s["local_plan"] == [1.0 + 3.0]  # 0 -> 1 and 3 -> 6, not the inner 1 -> 3
+    assert t.totals_s()["follower"] == 1.0
+    with pytest.raises(KeyError):
+        with t.stage("no such stage"):
+            pass
+
+
+@pytest.mark.slow
+def test_mission_bench_reports_every_figure():
+    res = run_mission_bench(bases=("planar",), budget_s=4.0)
+    r = res["planar"]
+    assert r["sim_time_s"] == pytest.approx(4.0, abs=0.06)
+    assert r["n_steps"] == 80  # 20 Hz
+    assert set(r["per_step_ms"]) == {"env", *STAGES}
+    assert all(v >= 0 for v in r["per_step_ms"].values()) and r["per_step_ms"]["occupancy"] > 0
+    assert r["replan_ms"]["n"] >= 1 and r["replan_ms"]["p95"] >= r["replan_ms"]["median"] > 0
+    assert r["occupancy_ms_per_scan"]["n"] == 41  # lidar at 10 Hz, and the scan at reset
+    assert r["status"] in ("reached", "not reached", "fallen")
+    assert r["real_time_factor"] > 0 and r["physics_real_time_factor"] > 0
+    assert r["loop_to_physics_ratio"] == pytest.approx(r["real_time_factor"] / r["physics_real_time_factor"])
