@@ -2,7 +2,9 @@
 
 The map is a square of ``2 * half_extent_m`` centred on the start position (the robot does not
 know the garage's size). Cells: ``L[iy, ix]`` covers ``origin + ((ix, iy) + 0.5) * resolution``.
-Updates are incremental: each scan recomputes the derived layers only in the window it touched.
+Updates are incremental: a scan changes the derived layers (occupied, inflated, occupied bounds)
+only around the cells whose occupancy it flipped; the whole scan is one compiled loop
+(``seeker.world.scan_kernel``).
 """
 
 from __future__ import annotations
@@ -57,8 +59,8 @@ class OccupancyMap:
         self.inflated = np.zeros(self.shape, dtype=bool)  # within robot radius of an obstacle
         self._inflate_cells = max(0, int(math.ceil(config.robot_radius_m / config.resolution_m - 0.25)))
         m = self._inflate_cells
-        self._disc_dy, self._disc_dx = np.nonzero(_disc(m))  # [D] offsets + m of the inflation disc
-        self._disc_dy, self._disc_dx = self._disc_dy - m, self._disc_dx - m
+        dy, dx = np.nonzero(_disc(m))
+        self._disc_dy, self._disc_dx = dy - m, dx - m  # [D] cell offsets of the inflation disc
         self._infl_count = np.zeros((n + 2 * m, n + 2 * m), dtype=np.int32)  # occupied cells within the disc, padded by m
         self._occ_rows = np.zeros(n, dtype=np.int64)  # occupied cells per row / column (bounds)
         self._occ_cols = np.zeros(n, dtype=np.int64)
