@@ -35,6 +35,18 @@ def stop_signals_interrupt() -> Iterator[None]:
             signal.signal(s, h)
 
 
+@contextmanager
+def signals_deferred() -> Iterator[None]:
+    """Within the block, SIGINT, SIGTERM and SIGHUP wait (blocked); one that came meanwhile is
+    delivered on exit, so the block's writes are never cut in half."""
+    signals = {signal.SIGINT, *STOP_SIGNALS}
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, signals)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def die_with_parent(parent_pid: int, poll_s: float = 1.0) -> None:
     """Make this (worker) process get SIGTERM when ``parent_pid`` dies, even by kill -9: the kernel's
     parent-death signal on Linux, a watchdog thread polling the parent elsewhere."""

@@ -53,6 +53,13 @@ def is_run_folder(path: str | Path) -> bool:
     return isinstance(summary, dict) and "status" in summary
 
 
+def run_status(run_dir: Path) -> str | None:
+    """The status recorded in a run folder's summary.json, or None when it is not a run folder."""
+    if not is_run_folder(run_dir):
+        return None
+    return json.loads((run_dir / SUMMARY_FILE).read_text()).get("status")
+
+
 def lock_path(folder: Path) -> Path:
     """The lock file of a run or sweep folder: ``<folder>.lock`` beside it (the folder itself is swapped)."""
     return folder.with_name(folder.name + ".lock")

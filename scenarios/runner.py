@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from scenarios.interrupts import stop_signals_interrupt
+from scenarios.interrupts import signals_deferred, stop_signals_interrupt
 from scenarios.loader import scenario_to_yaml
 from scenarios.run_folder import (
     DONE_STATUSES,  # noqa: F401 - re-exported: the CLI's exit status
@@ -203,9 +203,9 @@ def _run_locked(scenario: Scenario, out: Path, tmp: Path, video: bool, rerun: bo
         status, error = STATUS_ERROR, (e, traceback.format_exc())
     wall = (time.perf_counter() - wall0, time.perf_counter() - loop0)
     try:
-        summary = _finish(scenario, tmp, status, wall, env, agent, (recorder, stream), video_rec, rr_log, error)
-    except KeyboardInterrupt:  # a second Ctrl-C while writing: keep what is there
-        summary = {"status": STATUS_INTERRUPTED}
+        with signals_deferred():  # the folder is written whole; a signal meanwhile acts right after
+            summary = _finish(scenario, tmp, status, wall, env, agent, (recorder, stream), video_rec, rr_log, error)
+    except KeyboardInterrupt:  # a Ctrl-C or SIGTERM that came while writing: the folder is complete, stop
         interrupted = True
     swap_into_place(tmp, out)
     if interrupted:

@@ -351,8 +351,8 @@ def test_a_read_only_cache_still_serves_a_computed_map(tmp_path, monkeypatch):
 @pytest.mark.parametrize(
     "overrides, needle",
     [
-        (["mission.time_budget_s=.inf"], "mission.time_budget_s = inf"),
-        (["mission.time_budget_s=1e999"], "mission.time_budget_s = inf"),
+        (["mission.time_budget_s=.inf"], "finite number (from --set mission.time_budget_s=.inf)"),
+        (["mission.time_budget_s=1e999"], "finite number (from --set mission.time_budget_s=1e999)"),
         (["mission.goal_radius_m=.inf"], "mission.goal_radius_m = inf"),
         (["radio.transmitter.frequency_hz=.inf"], "frequency_hz"),
         (["radio.shadowing.sigma_db=.nan"], "radio.shadowing.sigma_db"),
