@@ -53,6 +53,7 @@ class StageTimes:
 
     def __init__(self) -> None:
         self.samples_s: dict[str, list[float]] = {k: [] for k in STAGES}
+        self._total_s = dict.fromkeys(STAGES, 0.0)
         self._open: list[list[float]] = []  # per open stage: [exclusive time so far, resumed at]
 
     @contextmanager
@@ -72,12 +73,13 @@ class StageTimes:
             entry[0] += now - entry[1]
             self._open.pop()
             samples.append(entry[0])
+            self._total_s[name] += entry[0]
             if self._open:
                 self._open[-1][1] = now
 
     def totals_s(self) -> dict[str, float]:
         """Total wall time per stage [s]."""
-        return {k: float(sum(v)) for k, v in self.samples_s.items()}
+        return dict(self._total_s)
 
 
 @dataclass
