@@ -44,8 +44,9 @@ class LocalRoadmap:
     """The local information roadmap handed to the belief: a lattice around the robot.
 
     ``positions_m`` [n, 2] node positions, ``p_occ`` [n] occupancy probabilities in [0, 1],
-    ``edges`` [e, 2] int node-index pairs (undirected, each once), ``shape`` (rows, cols)
-    when the nodes are a row-major grid, ``center_m`` [2] the robot position it was built at.
+    ``edges`` [e, 2] int node-index pairs (undirected, each once: the robot's traversability
+    lattice; the factor graph links a grid's cells from ``shape`` instead), ``shape`` (rows, cols)
+    when the nodes are a row-major grid, ``center_m`` [2] the lattice centre it was built at.
     """
 
     positions_m: np.ndarray

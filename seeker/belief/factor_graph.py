@@ -27,7 +27,7 @@ from scipy.spatial import cKDTree
 from seeker.belief.base import BeliefInputError, LocalRoadmap, ModelStats, Prediction
 from seeker.belief.config import FactorGraphConfig
 from seeker.belief.global_chain import GtsamChain, make_global_graph, predict_through_global
-from seeker.belief.local_graph import LocalFactors, assemble, make_solver
+from seeker.belief.local_graph import BandedSolve, GtsamSolve, LocalFactors, assemble, make_solver
 from seeker.belief.validation import (
     check_hypothetical_inputs,
     check_measurement,
@@ -44,7 +44,7 @@ class _Local:
     """A solved local graph for the installed roadmap."""
 
     factors: LocalFactors
-    solver: object  # BandedSolve | GtsamSolve
+    solver: BandedSolve | GtsamSolve
     tree: cKDTree  # over the graph nodes
     full_tree: cKDTree  # over every roadmap node
     global_idx: np.ndarray  # the k_g global nodes it was built from

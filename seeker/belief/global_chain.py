@@ -18,6 +18,8 @@ covariance):
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+
 import gtsam
 import numpy as np
 
@@ -40,7 +42,7 @@ class JointView:
         self.cov = cov_fn
 
 
-class GlobalGraph:
+class GlobalGraph(ABC):
     """Node positions, nearest-node search and the factor bookkeeping common to both backends."""
 
     def __init__(self, cfg: FactorGraphConfig):
@@ -72,16 +74,18 @@ class GlobalGraph:
         link_var = float(sigma2_dist(self.cfg, step_m)) if new_node and n > 0 else 0.0
         self._add_factors(self.n - 1, new_node, link_var, value)
 
+    @abstractmethod
     def _add_factors(self, i: int, new_node: bool, link_var: float, value: float) -> None:
-        raise NotImplementedError
+        """Add node ``i``'s factors: its link (when ``new_node``, variance ``link_var``; none for
+        node 0, which gets the weak prior) and the measurement ``value``."""
 
+    @abstractmethod
     def posterior(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Marginal means and variances [k] of nodes ``idx`` [k]."""
-        raise NotImplementedError
 
+    @abstractmethod
     def joint(self, needed: np.ndarray) -> JointView:
         """Means and covariances among the nodes ``needed`` (any int array)."""
-        raise NotImplementedError
 
 
 class NativeChain(GlobalGraph):

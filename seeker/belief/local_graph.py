@@ -27,6 +27,7 @@ columns solved once per local graph and kept; the tests check it against a re-so
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import gtsam
@@ -122,7 +123,7 @@ def assemble(cfg: FactorGraphConfig, rm: LocalRoadmap, global_pos: np.ndarray, g
     return lf, tree
 
 
-class _LowRank:
+class _LowRank(ABC):
     """Hypotheticals as an exact low-rank (Woodbury) update of a solved local posterior
     (``mean``, ``var`` [n]), from covariance columns solved once per local graph and kept
     (planner paths reuse the nodes near the robot). Subclasses solve the columns."""
@@ -134,9 +135,9 @@ class _LowRank:
         self._cov_rows = np.empty((n, n))  # row i = Sigma[i, :] (symmetric); valid where _have[i]
         self._have = np.zeros(n, dtype=bool)
 
+    @abstractmethod
     def _solve_columns(self, need: np.ndarray) -> np.ndarray:
         """Sigma[:, need] [n, len(need)]."""
-        raise NotImplementedError
 
     def columns(self, idx: np.ndarray) -> np.ndarray:
         """Posterior covariance columns Sigma[:, idx] [n, len(idx)]."""
