@@ -207,14 +207,15 @@ def run_ray(todo: Sequence[RunSpec], n_workers: int, address: str | None, done: 
 
 def _stop_ray(ray, pending: dict, done: Callable[[dict], None]) -> None:
     """Cancel every task (a running one gets KeyboardInterrupt and writes its folder marked
-    interrupted), wait up to ``STOP_GRACE_S``, then force the rest; queued tasks stay not started."""
+    interrupted), wait up to ``STOP_GRACE_S``, then force the ones still running; queued tasks stay
+    not started."""
     for ref in pending:
         ray.cancel(ref, force=False)
     try:
-        ray.wait(list(pending), num_returns=len(pending), timeout=STOP_GRACE_S)
+        _, left = ray.wait(list(pending), num_returns=len(pending), timeout=STOP_GRACE_S)
     except KeyboardInterrupt:
-        pass
-    for ref in pending:
+        left = list(pending)
+    for ref in left:  # a force-cancel of a finished task trips a check inside Ray: only the live ones
         ray.cancel(ref, force=True)
     for spec in pending.values():
         if run_status(Path(spec.out_dir)) == STATUS_INTERRUPTED:
