@@ -255,6 +255,23 @@ def test_a_second_ctrl_c_exits_at_once_and_kill_9_takes_the_workers_along(tmp_pa
     assert json.loads((out / "sweep_result.json").read_text())["interrupted"]
 
 
+@pytest.mark.slow
+def test_ctrl_c_stops_a_ray_sweep(tmp_path, tiny, cache_dir):
+    pytest.importorskip("ray")
+    sweep = _sweep_file(tmp_path, tiny, seeds=2, budget_s=3600)
+    out = tmp_path / "sw"
+    proc = _spawn("sweep", sweep, "--out", out, "--workers", "2", "--executor", "ray", "-q", cache=cache_dir)
+    _wait_for(lambda: len(_running_tmps(out)) == 2 or proc.poll() is not None, what="two running Ray tasks")
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and time.monotonic() - t0 < 30.0, err.decode()
+    res = json.loads((out / "sweep_result.json").read_text())
+    assert res["interrupted"] and res["n_interrupted"] == 2
+    for k in range(2):
+        assert json.loads((out / "runs" / f"tiny__default__default__s{k}" / "summary.json").read_text())["status"] == "interrupted"
+
+
 def test_a_locked_sweep_folder_is_refused(tmp_path, tiny):
     sweep = _sweep_file(tmp_path, tiny, seeds=1, budget_s=1)
     out = tmp_path / "sw"
