@@ -171,7 +171,7 @@ def collect_runs(root: str | Path) -> tuple[pd.DataFrame, list[tuple[str, str]]]
     unreadable sweep.yaml leaves the ablation columns empty. Raises ``ReportError`` when no run is left."""
     root = Path(root)
     if not root.is_dir():
-        raise ReportError(f"{root}: not a folder")
+        raise ReportError(f"{root}: no such folder")
     from scenarios.sweep import SweepError
 
     rows, skipped = [], []

@@ -290,7 +290,7 @@ def test_read_csv_names_the_file_and_missing_columns(tmp_path):
     with pytest.raises(ReportError, match="no readable run folders"):
         (tmp_path / "empty").mkdir()
         collect_runs(tmp_path / "empty")
-    with pytest.raises(ReportError, match="not a folder"):
+    with pytest.raises(ReportError, match="no such folder"):
         collect_runs(tmp_path / "missing")
 
 
