@@ -88,7 +88,7 @@ def plot_sim_results(runs: pd.DataFrame, path: Path, seed: int = 0) -> Path:
             mx, cs = _curves(g, grid)
             for ax, y in ((axes[i, 0], mx), (axes[i, 1], cs)):
                 for trial in y:
-                    ax.plot(grid, trial, color=_color(model), alpha=0.15, lw=0.8)
+                    ax.plot(grid, trial, color=_color(model), alpha=0.3, lw=0.8)
                 mean, lo, hi = _mean_band(y, rng)
                 ax.plot(grid, mean, color=_color(model), lw=2.0, label=f"{label(model)} (n={len(y)})")
                 ax.fill_between(grid, lo, hi, color=_color(model), alpha=0.25, lw=0)
