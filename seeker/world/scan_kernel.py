@@ -17,7 +17,7 @@ import numba
 FREE, HIT = 1, 2  # scratch marks: a ray passed the cell / a ray ended in it (wins)
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")  # IEEE division: no zero check per sample
 def integrate_rays(layers, counts, mark, touched, pose_xy, dwx, dwy, free_len, end_r, hit, t, origin_xy, res,
                    log_odds_update, occupied_log_odds, disc_dy, disc_dx):  # pragma: no cover - compiled
     """Integrate one scan into the grid layers in place; returns (touched cells, iy0, iy1, ix0, ix1).
