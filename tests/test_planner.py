@@ -240,3 +240,18 @@ def test_exploitation_targets_the_unmeasured_room_behind_a_strong_door():
     # below the exploitation threshold the unmeasured room is not a global target (frontiers only)
     off = plan_global(ctx, PlannerConfig(exploit_threshold=10.0))
     assert off is None or all(np.min(np.linalg.norm(fr - t, axis=1)) < 1e-6 for t in off.targets_m)
+
+
+@pytest.mark.parametrize("policies", ["local", "global"])
+def test_hierarchical_policy_ablation_uses_only_the_named_policy(policies):
+    w, truth = _corridor_world()
+    gp = TinyGP()
+    gp.add_measurement(np.array([12.0, 5.2]), 0.3, 0.0)
+    pose = np.array([12.0, 5.2, 0.0])
+    both = make_planner("hierarchical", PlannerConfig()).plan(_ctx(w, gp, pose))
+    plan = make_planner("hierarchical", PlannerConfig(policies=policies)).plan(_ctx(w, gp, pose))
+    assert both is not None and set(both.info["values"]) == {"local", "global"}
+    assert plan is not None and plan.policy == policies
+    assert set(plan.info["values"]) == {policies}
+    with pytest.raises(ValueError):
+        PlannerConfig(policies="neither")

@@ -42,6 +42,7 @@ class PlannerConfig(BaseModel):
     exploit_unmeasured_m: float = Field(2.0, ge=0, description="exploitation phase: known-free global roadmap nodes at least this far from every measurement are global targets too, like frontiers (a room seen by the lidar through its door has no frontier left but has not been measured); 0 disables [m]")
     exploit_gradient_weight: float = Field(2.0, ge=0, description="exploitation phase: gradient term weight of the local search (see gradient_weight)")
     goal_reached_m: float = Field(0.6, gt=0, description="a plan's end counts as reached within this distance [m]")
+    policies: Literal["both", "local", "global"] = Field("both", description="hierarchical planner: which policies compete (both, or an ablation with only the local UCB policy or only the global EI policy)")
 
 
 STAGES = ("occupancy", "roadmap", "belief", "local_plan", "global_plan", "follower")

@@ -76,11 +76,14 @@ class HierarchicalPlanner(Planner):
 
     def plan(self, ctx: PlanContext) -> Plan | None:
         timer = ctx.timer or StageTimes()
-        with timer.stage("local_plan"):
-            local = plan_local(ctx, self.config, "local")
-        with timer.stage("global_plan"):
-            commit = self._commit_target(ctx)
-            glob = plan_global(ctx, self.config, "global", commit_m=commit)
+        local = glob = commit = None
+        if self.config.policies != "global":
+            with timer.stage("local_plan"):
+                local = plan_local(ctx, self.config, "local")
+        if self.config.policies != "local":
+            with timer.stage("global_plan"):
+                commit = self._commit_target(ctx)
+                glob = plan_global(ctx, self.config, "global", commit_m=commit)
         chosen = select_plan([local, glob], ctx.active_policy, self.config.selection_hysteresis)
         # dwell: a freshly chosen policy is kept for min_policy_dwell_s (values fluctuate as the
         # belief moves with the robot; flip-flopping costs turns and time)
