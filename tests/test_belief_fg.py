@@ -83,22 +83,48 @@ def grid_links(rm):
     return out
 
 
-def local_factors(cfg, rm, gpos, gmean, gcov, hyp=None, hvals=None):
-    """Algorithm 2 (+ Algorithm 3 hypotheticals) factors on a roadmap, built independently; a
-    hypothetical's variance is meas_var or (``hypothetical_variance="prior"``) the node's
-    variance in the graph without hypotheticals."""
+def unanchored_nodes(n, links, anchored):
+    """Nodes whose linked part (breadth-first over ``links``) holds no node of ``anchored``."""
+    nbrs = [[] for _ in range(n)]
+    for i, j, _ in links:
+        nbrs[i].append(j), nbrs[j].append(i)
+    seen, out = [False] * n, []
+    for s in range(n):
+        if seen[s]:
+            continue
+        part, todo, seen[s] = [], [s], True
+        while todo:
+            i = todo.pop()
+            part.append(i)
+            for j in nbrs[i]:
+                if not seen[j]:
+                    seen[j] = True
+                    todo.append(j)
+        if not set(part) & set(anchored):
+            out += part
+    return out
+
+
+def local_factors(cfg, rm, gpos, gmean, gcov, hyp=None, hvals=None, links=None):
+    """Algorithm 2 (+ Algorithm 3 hypotheticals) factors on a roadmap, built independently: no
+    prior on a value linked to a global factor, the weak local prior on the values of a linked
+    part without one; a hypothetical's variance is meas_var or (``hypothetical_variance="prior"``)
+    the node's variance in the graph without hypotheticals. ``links`` [(i, j, var)] replace the
+    roadmap's own (a subsampled graph's series links)."""
     n = len(rm.positions_m)
-    unary = [(i, cfg.prior_mean, cfg.local_prior_var) for i in range(n)]
-    links = []
-    for i, j in (rm.edges if rm.shape is None else grid_links(rm)):
-        d = np.linalg.norm(rm.positions_m[i] - rm.positions_m[j])
-        links.append((int(i), int(j), float(sig_dist(cfg, d) + cfg.alpha_occ * (rm.p_occ[i] + rm.p_occ[j]))))
+    unary = []
+    if links is None:
+        links = []
+        for i, j in (rm.edges if rm.shape is None else grid_links(rm)):
+            d = np.linalg.norm(rm.positions_m[i] - rm.positions_m[j])
+            links.append((int(i), int(j), float(sig_dist(cfg, d) + cfg.alpha_occ * (rm.p_occ[i] + rm.p_occ[j]))))
     if len(gpos):
         near = np.argsort(np.linalg.norm(gpos - rm.center_m, axis=1), kind="stable")[: cfg.k_global]
         for g in near:
             dl = np.linalg.norm(rm.positions_m - gpos[g], axis=1)
             li = int(np.argmin(dl))
             unary.append((li, gmean[g], gcov[g, g] + float(sig_dist(cfg, dl[li]))))
+    unary += [(i, cfg.prior_mean, cfg.local_prior_var) for i in unanchored_nodes(n, links, [u[0] for u in unary])]
     if hyp is not None:
         base_var = np.diag(dense_gaussian(n, unary, links)[1])
         for h, v in zip(hyp, hvals, strict=True):
@@ -324,6 +350,34 @@ def test_wall_variance_grows_smoothly_with_its_occupancy():
     assert np.all(np.isfinite(wall)) and wall.max() < 0.2 * cfg.local_prior_var
 
 
+def test_values_linked_to_data_have_no_prior_of_their_own():
+    """Algorithm 2 puts no prior on a local value: a chain of cells fed by one global node reads
+    that node's mean everywhere (no pull to prior_mean, however many unmeasured cells) with the
+    series variance of the links, in closed form; a cell no link joins to the data keeps the weak
+    local prior exactly."""
+    occ = np.array([0.0, 0.2, 1.0, 0.5, 0.5, 0.5, 0.5])
+    pos = np.stack([np.arange(7) * 1.0 + 0.1, np.zeros(7)], axis=1)
+    chain = LocalRoadmap(pos, occ, np.zeros((0, 2), int), center_m=np.zeros(2), shape=(1, 7))
+    for backend in ("native", "gtsam"):
+        cfg = FactorGraphConfig(k_global=1, backend=backend)
+        m = make_model("fg", config=cfg)
+        m.add_measurement(np.array([0.0, 0.0]), 0.9, 0.0)
+        g = m.global_posterior()
+        m.set_local_roadmap(chain)
+        p = m.predict_local()
+        link = sig_dist(cfg, 1.0) + cfg.alpha_occ * (occ[:-1] + occ[1:])
+        var0 = g.var[0] + sig_dist(cfg, 0.1)
+        np.testing.assert_allclose(p.mean, g.mean[0], atol=1e-12)
+        np.testing.assert_allclose(p.var, var0 + np.concatenate([[0.0], np.cumsum(link)]), atol=1e-12)
+    # the robot's lattice (no shape) joins cells 0-1 only: cells 2..6 are cut off from the data
+    lattice = LocalRoadmap(pos, occ, np.array([[0, 1]]), center_m=np.zeros(2))
+    m.set_local_roadmap(lattice)
+    p = m.predict_local()
+    np.testing.assert_allclose(p.mean[:2], g.mean[0], atol=1e-12)
+    np.testing.assert_allclose(p.mean[2:], cfg.prior_mean, atol=1e-12)
+    np.testing.assert_allclose(p.var[2:], cfg.local_prior_var, rtol=1e-12)
+
+
 @pytest.mark.parametrize("subsample", [1, 2])
 @pytest.mark.parametrize("hyp_var", ["prior", "measurement"])
 def test_backends_native_and_gtsam_agree(subsample, hyp_var):
@@ -379,7 +433,7 @@ def test_subsampled_local_graph_equals_dense_series_links():
     sub = LocalRoadmap(kpos, occ[kept.ravel()], np.zeros((0, 2), int), center_m=rm.center_m)
     nodes, unary, links = global_factors(cfg, pos, vals)
     gmean, gcov = dense_gaussian(len(nodes), unary, links)
-    n, u, _ = local_factors(cfg, sub, nodes, gmean, gcov)
+    n, u, _ = local_factors(cfg, sub, nodes, gmean, gcov, links=klinks)
     mean, cov = dense_gaussian(n, u, klinks)
     rr, cc = np.divmod(np.arange(63), 9)
     nearest = (rr // 2) * 5 + cc // 2  # documented: grid node (r, c) reads kept node (r//2, c//2)

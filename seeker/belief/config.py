@@ -20,7 +20,7 @@ class FactorGraphConfig(BaseModel):
     k_global: int = Field(200, ge=1, description="k_g: global nodes nearest the robot that feed the local graph (paper robot profile: 100)")
     prior_mean: float = Field(0.5, description="weak prior mean on the first global value and on every local / query value [model units]")
     prior_var: float = Field(1.0, gt=0, description="weak prior variance matching prior_mean [model units^2]")
-    local_prior_var: float = Field(10.0, gt=0, description="weak prior N(prior_mean, local_prior_var) on every local value, so nodes cut off from data keep a finite, large variance; weaker than prior_var because the many per-node priors of a 2-D lattice act together [model units^2]")
+    local_prior_var: float = Field(10.0, gt=0, description="weak prior N(prior_mean, local_prior_var) on the local values of a linked part with no global factor (no data yet, or cells no link reaches), so they keep a finite, large variance; values linked to the data have no prior (the paper's Algorithm 2) [model units^2]")
     local_subsample: int = Field(1, ge=1, le=4, description="keep every k-th grid row/column in the local graph (2 = the paper's field trial); needs LocalRoadmap.shape")
     local_snap_m: float = Field(1.0, gt=0, description="a query within this distance of a local node is answered by the local graph, else by the global graph [m]")
     query_k_global: int = Field(4, ge=1, description="a query answered by the global graph is linked to this many nearest global nodes")

@@ -1,10 +1,15 @@
 """The local factor graph (the paper's Algorithm 2) and its conditioning on hypothetical
 measurements (Algorithm 3) (internal).
 
-One value per cell of the local window with a weak prior N(l | prior_mean, local_prior_var), link
-factors N(l_i - l_j | 0, sigma2_dist(i, j) + alpha_occ * (p_occ(i) + p_occ(j))) and, for each of
-the k_g global nodes nearest the robot, a unary factor on the closest local value with the global
-posterior mean and variance + sigma2_dist(local, global).
+One value per cell of the local window, link factors
+N(l_i - l_j | 0, sigma2_dist(i, j) + alpha_occ * (p_occ(i) + p_occ(j))) and, for each of the k_g
+global nodes nearest the robot, a unary factor on the closest local value with the global posterior
+mean and variance + sigma2_dist(local, global). As in the paper, a value linked (through any chain)
+to a global factor has no prior of its own: its level comes from the measurements alone. Only the
+values of a linked part with no global factor (no data yet, or cells the links do not reach) get a
+weak prior N(l | prior_mean, local_prior_var), so that they keep a finite, large variance; a prior
+on every cell would pull the many unmeasured cells (unknown space, the far side of walls) together
+towards prior_mean and drag the measured region with them.
 
 The signal's links are not the robot's: for a grid roadmap (``LocalRoadmap.shape``) every cell
 (free, unknown or occupied) is linked to its 8 grid neighbours, so a wall raises the uncertainty
@@ -34,7 +39,7 @@ import gtsam
 import numpy as np
 from scipy.linalg import solve_triangular
 from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import reverse_cuthill_mckee
+from scipy.sparse.csgraph import connected_components, reverse_cuthill_mckee
 from scipy.spatial import cKDTree
 
 from seeker.belief._linalg import BlockTridiagonal
@@ -49,8 +54,9 @@ GRID_NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))  # (drow, dcol), each undire
 class LocalFactors:
     """The factors of one local graph: values are graph nodes ``nodes`` [n] (roadmap indices),
     links ``edges`` [e, 2] (graph indices) with variances ``link_var`` [e], global unary factors
-    on ``unary_idx`` [u] with ``unary_mean`` / ``unary_var`` [u], a weak prior on every value,
-    ``full_map`` [N] (roadmap node -> graph node; None when they coincide)."""
+    on ``unary_idx`` [u] with ``unary_mean`` / ``unary_var`` [u], the weak prior on the values
+    ``prior_idx`` [p] (those of linked parts without a global factor), ``full_map`` [N]
+    (roadmap node -> graph node; None when they coincide)."""
 
     positions_m: np.ndarray  # [n, 2]
     nodes: np.ndarray
@@ -59,6 +65,7 @@ class LocalFactors:
     unary_idx: np.ndarray
     unary_mean: np.ndarray
     unary_var: np.ndarray
+    prior_idx: np.ndarray
     full_map: np.ndarray | None
     grid_shape: tuple[int, int] | None  # (rows, cols) of the graph's own grid, if any
 
@@ -119,8 +126,16 @@ def assemble(cfg: FactorGraphConfig, rm: LocalRoadmap, global_pos: np.ndarray, g
     else:
         unary_idx, unary_var = np.zeros(0, dtype=int), np.zeros(0)
     lf = LocalFactors(rm.positions_m[nodes], nodes, edges, link_var, unary_idx, np.asarray(global_mean, float),
-                      unary_var, full_map, grid_shape)
+                      unary_var, unanchored(len(nodes), edges, unary_idx), full_map, grid_shape)
     return lf, tree
+
+
+def unanchored(n: int, edges: np.ndarray, unary_idx: np.ndarray) -> np.ndarray:
+    """Graph nodes [p] whose linked part (``edges`` [e, 2] over ``n`` nodes) holds none of the
+    global factors on ``unary_idx`` [u]: the only values that need the weak local prior."""
+    adj = coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n))
+    _, label = connected_components(adj, directed=False)
+    return np.nonzero(~np.isin(label, label[unary_idx]))[0]
 
 
 class _LowRank(ABC):
@@ -168,9 +183,10 @@ class BandedSolve(_LowRank):
         nb = -(-n // block)
         diag_b = np.zeros((nb, block, block))
         lower_b = np.zeros((max(nb - 1, 0), block, block))
-        dvals = np.full(n, 1.0 / cfg.local_prior_var)
+        dvals = np.zeros(n)
+        dvals[lf.prior_idx] = 1.0 / cfg.local_prior_var
         eta = np.zeros(nb * block)
-        eta[inv] = cfg.prior_mean / cfg.local_prior_var
+        eta[inv[lf.prior_idx]] = cfg.prior_mean / cfg.local_prior_var
         np.add.at(dvals, lf.unary_idx, 1.0 / lf.unary_var)
         np.add.at(eta, inv[lf.unary_idx], lf.unary_mean / lf.unary_var)
         e = lf.edges
@@ -226,7 +242,7 @@ class GtsamSolve(_LowRank):
         g = gtsam.GaussianFactorGraph()
         one = np.eye(1)
         prior = gtsam.noiseModel.Isotropic.Variance(1, cfg.local_prior_var)
-        for i in range(n):
+        for i in lf.prior_idx.tolist():
             g.add(gtsam.JacobianFactor(i, one, np.array([cfg.prior_mean]), prior))
         for i, y, var in zip(lf.unary_idx.tolist(), lf.unary_mean.tolist(), lf.unary_var.tolist(), strict=True):
             g.add(gtsam.JacobianFactor(i, one, np.array([y]), gtsam.noiseModel.Isotropic.Variance(1, var)))
