@@ -107,8 +107,8 @@ def unanchored_nodes(n, links, anchored):
 
 def local_factors(cfg, rm, gpos, gmean, gcov, hyp=None, hvals=None, links=None):
     """Algorithm 2 (+ Algorithm 3 hypotheticals) factors on a roadmap, built independently: no
-    prior on a value linked to a global factor, the weak local prior on the values of a linked
-    part without one; a hypothetical's variance is meas_var or (``hypothetical_variance="prior"``)
+    prior on every value (``local_prior="every_cell"``) or only on the values of a linked part
+    without a global factor (``"unanchored"``); a hypothetical's variance is meas_var or (``hypothetical_variance="prior"``)
     the node's variance in the graph without hypotheticals. ``links`` [(i, j, var)] replace the
     roadmap's own (a subsampled graph's series links)."""
     n = len(rm.positions_m)
@@ -124,7 +124,8 @@ def local_factors(cfg, rm, gpos, gmean, gcov, hyp=None, hvals=None, links=None):
             dl = np.linalg.norm(rm.positions_m - gpos[g], axis=1)
             li = int(np.argmin(dl))
             unary.append((li, gmean[g], gcov[g, g] + float(sig_dist(cfg, dl[li]))))
-    unary += [(i, cfg.prior_mean, cfg.local_prior_var) for i in unanchored_nodes(n, links, [u[0] for u in unary])]
+    weak = range(n) if cfg.local_prior == "every_cell" else unanchored_nodes(n, links, [u[0] for u in unary])
+    unary += [(i, cfg.prior_mean, cfg.local_prior_var) for i in weak]
     if hyp is not None:
         base_var = np.diag(dense_gaussian(n, unary, links)[1])
         for h, v in zip(hyp, hvals, strict=True):
@@ -350,8 +351,8 @@ def test_wall_variance_grows_smoothly_with_its_occupancy():
     assert np.all(np.isfinite(wall)) and wall.max() < 0.2 * cfg.local_prior_var
 
 
-def test_values_linked_to_data_have_no_prior_of_their_own():
-    """Algorithm 2 puts no prior on a local value: a chain of cells fed by one global node reads
+def test_unanchored_local_prior_leaves_values_linked_to_data_without_prior():
+    """local_prior="unanchored" (Algorithm 2 has no local prior): a chain of cells fed by one global node reads
     that node's mean everywhere (no pull to prior_mean, however many unmeasured cells) with the
     series variance of the links, in closed form; a cell no link joins to the data keeps the weak
     local prior exactly."""
@@ -359,7 +360,7 @@ def test_values_linked_to_data_have_no_prior_of_their_own():
     pos = np.stack([np.arange(7) * 1.0 + 0.1, np.zeros(7)], axis=1)
     chain = LocalRoadmap(pos, occ, np.zeros((0, 2), int), center_m=np.zeros(2), shape=(1, 7))
     for backend in ("native", "gtsam"):
-        cfg = FactorGraphConfig(k_global=1, backend=backend)
+        cfg = FactorGraphConfig(k_global=1, backend=backend, local_prior="unanchored")
         m = make_model("fg", config=cfg)
         m.add_measurement(np.array([0.0, 0.0]), 0.9, 0.0)
         g = m.global_posterior()
@@ -378,9 +379,9 @@ def test_values_linked_to_data_have_no_prior_of_their_own():
     np.testing.assert_allclose(p.var[2:], cfg.local_prior_var, rtol=1e-12)
 
 
-@pytest.mark.parametrize("subsample", [1, 2])
+@pytest.mark.parametrize("subsample,local_prior", [(1, "every_cell"), (2, "every_cell"), (1, "unanchored")])
 @pytest.mark.parametrize("hyp_var", ["prior", "measurement"])
-def test_backends_native_and_gtsam_agree(subsample, hyp_var):
+def test_backends_native_and_gtsam_agree(subsample, local_prior, hyp_var):
     rng = np.random.default_rng(8)
     pos, vals = stream(rng, 300, step=0.4)
     occ = rng.uniform(0, 1, 9 * 11) * (rng.uniform(size=9 * 11) < 0.4)
@@ -391,7 +392,7 @@ def test_backends_native_and_gtsam_agree(subsample, hyp_var):
     out = {}
     for backend in ("native", "gtsam"):
         cfg = FactorGraphConfig(k_global=60, backend=backend, gtsam_flush_every=16, local_subsample=subsample,
-                                hypothetical_variance=hyp_var)
+                                hypothetical_variance=hyp_var, local_prior=local_prior)
         m = fed_model(cfg, pos[:250], vals[:250])
         m.set_local_roadmap(rm, robot_m=pos[249])
         first = m.predict_local(hyp, hv)
@@ -448,11 +449,12 @@ def test_subsampled_local_graph_equals_dense_series_links():
     seed=st.integers(0, 10_000),
     edge_p=st.floats(0.0, 0.5),
     n_hyp=st.integers(0, 6),
+    local_prior=st.sampled_from(["every_cell", "unanchored"]),
 )
-def test_property_random_graphs_fast_path_equals_dense(n, seed, edge_p, n_hyp):
+def test_property_random_graphs_fast_path_equals_dense(n, seed, edge_p, n_hyp, local_prior):
     """Arbitrary (non-grid, possibly disconnected) roadmaps through the RCM/block solver."""
     rng = np.random.default_rng(seed)
-    cfg = FactorGraphConfig(k_global=5, local_snap_m=100.0)
+    cfg = FactorGraphConfig(k_global=5, local_snap_m=100.0, local_prior=local_prior)
     pts = rng.uniform(0, 6, (n, 2))
     pairs = np.array([(i, j) for i in range(n) for j in range(i + 1, n) if rng.uniform() < edge_p], int).reshape(-1, 2)
     rm = LocalRoadmap(pts, rng.uniform(0, 1, n), pairs, center_m=np.array([3.0, 3.0]))

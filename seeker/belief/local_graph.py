@@ -4,12 +4,12 @@ measurements (Algorithm 3) (internal).
 One value per cell of the local window, link factors
 N(l_i - l_j | 0, sigma2_dist(i, j) + alpha_occ * (p_occ(i) + p_occ(j))) and, for each of the k_g
 global nodes nearest the robot, a unary factor on the closest local value with the global posterior
-mean and variance + sigma2_dist(local, global). As in the paper, a value linked (through any chain)
-to a global factor has no prior of its own: its level comes from the measurements alone. Only the
-values of a linked part with no global factor (no data yet, or cells the links do not reach) get a
-weak prior N(l | prior_mean, local_prior_var), so that they keep a finite, large variance; a prior
-on every cell would pull the many unmeasured cells (unknown space, the far side of walls) together
-towards prior_mean and drag the measured region with them.
+mean and variance + sigma2_dist(local, global). A weak prior N(l | prior_mean, local_prior_var) sits
+on every value (``local_prior="every_cell"``), or, as in the paper (whose Algorithm 2 has no local
+prior), only on the values of a linked part with no global factor (``"unanchored"``: no data yet,
+or cells no link joins to the data), so that those keep a finite, large variance. On every cell the
+priors act together: they pull the many unmeasured cells the signal links reach (unknown space, the
+far side of walls) towards prior_mean, and the measured region with them.
 
 The signal's links are not the robot's: for a grid roadmap (``LocalRoadmap.shape``) every cell
 (free, unknown or occupied) is linked to its 8 grid neighbours, so a wall raises the uncertainty
@@ -55,7 +55,7 @@ class LocalFactors:
     """The factors of one local graph: values are graph nodes ``nodes`` [n] (roadmap indices),
     links ``edges`` [e, 2] (graph indices) with variances ``link_var`` [e], global unary factors
     on ``unary_idx`` [u] with ``unary_mean`` / ``unary_var`` [u], the weak prior on the values
-    ``prior_idx`` [p] (those of linked parts without a global factor), ``full_map`` [N]
+    ``prior_idx`` [p] (see ``FactorGraphConfig.local_prior``), ``full_map`` [N]
     (roadmap node -> graph node; None when they coincide)."""
 
     positions_m: np.ndarray  # [n, 2]
@@ -125,8 +125,10 @@ def assemble(cfg: FactorGraphConfig, rm: LocalRoadmap, global_pos: np.ndarray, g
         unary_idx, unary_var = np.asarray(li, dtype=int), global_var + sigma2_dist(cfg, dl)
     else:
         unary_idx, unary_var = np.zeros(0, dtype=int), np.zeros(0)
+    n = len(nodes)
+    prior_idx = np.arange(n) if cfg.local_prior == "every_cell" else unanchored(n, edges, unary_idx)
     lf = LocalFactors(rm.positions_m[nodes], nodes, edges, link_var, unary_idx, np.asarray(global_mean, float),
-                      unary_var, unanchored(len(nodes), edges, unary_idx), full_map, grid_shape)
+                      unary_var, prior_idx, full_map, grid_shape)
     return lf, tree
 
 
