@@ -217,11 +217,11 @@ def test_exploitation_targets_the_unmeasured_room_behind_a_strong_door():
     for x in np.arange(1.0, 11.01, 1.5):
         for y in np.arange(1.0, 11.01, 1.5):
             gp.add_measurement(np.array([x, y]), 0.2 + 0.09 * x - 0.05 * abs(y - 6.0), 0.0)
-    gp.add_measurement(np.array([11.0, 6.0]), 1.2, 0.0)
+    gp.add_measurement(np.array([11.0, 6.0]), 1.6, 0.0)
     pose = np.array([10.5, 6.0, 0.0])
     meas = np.array([p for p, _ in gp._pts.values()])
     inc = float(np.max(gp.predict(meas).mean))
-    assert inc > 1.0  # strong signal at the door
+    assert inc > PlannerConfig().exploit_threshold  # strong signal at the door: the exploitation phase
     ctx = _ctx(w, gp, pose, incumbent=inc)
     ctx.measured_xy, ctx.best_xy = meas, meas[int(np.argmax(gp.predict(meas).mean))]
     fr = w.roadmap.frontier_positions()
