@@ -27,7 +27,7 @@ GRAVITY_M_S2 = 9.81
 
 
 class GaitConfig(BaseModel):
-    """Trot gait parameters. Defaults: the notes' setting (shared/notes/legged-gait.md) retuned on this model
+    """Trot gait parameters. Defaults: a trot setting measured on a similar Spot-like MJCF (period 0.5 s, duty 0.5, kp 400, kv about 5, gravity feed-forward, Raibert landing gain about sqrt(h/g)) retuned on this model
     for random-command robustness (duty 0.6, attitude gain 1, step clip 0.3 m, reach 0.78, yaw-rate
     landing term, small clamped velocity and yaw-rate integrals, combined-command envelope, ramps
     1 m/s^2 and 2 rad/s^2); the
