@@ -205,13 +205,19 @@ def _running_tmps(out: Path) -> list[Path]:
     return [p for p in (out / "runs").glob("*.tmp") if any((p / CHUNKS_DIR).glob("chunk-*.parquet"))]
 
 
-@pytest.mark.slow
-def test_ctrl_c_stops_a_sweep_and_resume_redoes_exactly_the_unfinished(tmp_path, tiny, cache_dir):
-    sweep = _sweep_file(tmp_path, tiny, seeds=3, budget_s=3600)
+def _sweep_with_two_running(tmp_path, tiny, cache_dir, seeds: int):
+    """A 2-worker sweep of ``seeds`` hour-long runs, returned once two runs are writing:
+    (sweep file, sweep folder, the sweep process, its worker pids)."""
+    sweep = _sweep_file(tmp_path, tiny, seeds=seeds, budget_s=3600)
     out = tmp_path / "sw"
     proc = _spawn("sweep", sweep, "--out", out, "--workers", "2", "-q", cache=cache_dir)
     _wait_for(lambda: len(_running_tmps(out)) == 2 or proc.poll() is not None, what="two running runs")
-    workers = _children(proc.pid)
+    return sweep, out, proc, _children(proc.pid)
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_a_sweep_and_resume_redoes_exactly_the_unfinished(tmp_path, tiny, cache_dir):
+    sweep, out, proc, workers = _sweep_with_two_running(tmp_path, tiny, cache_dir, seeds=3)
     assert len(workers) >= 2
     t0 = time.monotonic()
     proc.send_signal(signal.SIGINT)
@@ -233,11 +239,7 @@ def test_ctrl_c_stops_a_sweep_and_resume_redoes_exactly_the_unfinished(tmp_path,
 
 @pytest.mark.slow
 def test_a_second_ctrl_c_exits_at_once_and_kill_9_takes_the_workers_along(tmp_path, tiny, cache_dir):
-    sweep = _sweep_file(tmp_path, tiny, seeds=2, budget_s=3600)
-    out = tmp_path / "sw"
-    proc = _spawn("sweep", sweep, "--out", out, "--workers", "2", "-q", cache=cache_dir)
-    _wait_for(lambda: len(_running_tmps(out)) == 2 or proc.poll() is not None, what="two running runs")
-    workers = _children(proc.pid)
+    sweep, out, proc, workers = _sweep_with_two_running(tmp_path, tiny, cache_dir, seeds=2)
     proc.kill()  # SIGKILL: no handler runs in the sweep
     proc.wait(timeout=30)
     _wait_for(lambda: not any(_alive(p) for p in workers), timeout_s=30, what="orphaned workers to exit")
