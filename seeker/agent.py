@@ -3,9 +3,10 @@
 Each ``act`` integrates the lidar scan into the world belief, adds a fresh finite SNR sample to the
 signal belief, (re)plans at ``planner.replan_hz`` and on events (plan finished, plan blocked by a
 newly seen obstacle, stuck), and follows the active plan. Compute time counts: a plan computed at
-sim time t becomes active at t + wall_time * cpu_factor (``latency="measured"``); meanwhile the
-robot follows the previous plan, and no new plan starts before that. With measured latency, runs
-are reproducible only up to timing jitter; ``latency="zero"`` activates plans at once and makes
+sim time t becomes active at t + cpu_time * cpu_factor (``latency="measured"``; the process CPU
+time of the replan, so a machine loaded by other jobs does not slow the robot down, while the
+planning work itself counts in full); meanwhile the robot follows the previous plan, and no new
+plan starts before that. With measured latency, runs are reproducible only up to timing jitter; ``latency="zero"`` activates plans at once and makes
 runs exactly deterministic for a given seed.
 """
 
@@ -185,7 +186,7 @@ class Seeker:
 
     def _replan(self, r: Readings) -> None:
         cfg = self.config.planner_params
-        t_wall = time.perf_counter()
+        t_wall, t_cpu = time.perf_counter(), time.process_time()
         timer = self.timer
         with timer.stage("roadmap"):
             self.world.sync()  # roadmap update counts as planning time
@@ -206,6 +207,7 @@ class Seeker:
         with timer.stage(self.planner.stage):
             plan = self.planner.plan(ctx)
         wall = time.perf_counter() - t_wall
+        cpu = time.process_time() - t_cpu
         self.last_plan_wall_s = wall
         self.planner_time_s += wall
         self.counters["plans"] += 1
@@ -213,7 +215,7 @@ class Seeker:
         self._last_local = local
         if plan is None:
             self.counters["no_plan"] += 1
-        delay = 0.0 if cfg.latency == "zero" else wall * cfg.cpu_factor
+        delay = 0.0 if cfg.latency == "zero" else cpu * cfg.cpu_factor
         self.pending, self.pending_at_s = plan, r.time_s + delay
         self.busy_until_s = r.time_s + delay
         if delay <= 0.0:
