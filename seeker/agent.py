@@ -115,6 +115,7 @@ class Seeker:
         self.model_time_s = 0.0
         self.planner_time_s = 0.0
         self.last_plan_wall_s = 0.0
+        self.last_plan_cpu_s = 0.0
         self._meas_xy: list[np.ndarray] = []
         self._meas_v: list[float] = []
         self._hist: deque = deque()
@@ -209,6 +210,7 @@ class Seeker:
         wall = time.perf_counter() - t_wall
         cpu = time.process_time() - t_cpu
         self.last_plan_wall_s = wall
+        self.last_plan_cpu_s = cpu
         self.planner_time_s += wall
         self.counters["plans"] += 1
         self.last_plan_s = r.time_s
@@ -347,6 +349,7 @@ class Seeker:
             "model_time_s": self.model_time_s,
             "planner_time_s": self.planner_time_s,
             "last_plan_wall_s": self.last_plan_wall_s,
+            "last_plan_cpu_s": self.last_plan_cpu_s,
             "n_measurements": self.counters["snr_used"],
             "counters": dict(self.counters),
             "stage_time_s": self.timer.totals_s(),  # wall time per seeker stage (seeker.planner.base.STAGES)

@@ -74,7 +74,9 @@ def test_measured_latency_delays_plan_activation():
     ag.act(make_obs(pose, 0.1, TRUTH, _snr))
     assert ag.pending is not None and ag.active is None
     delay = ag.pending_at_s - 0.1
-    assert delay == pytest.approx(1000.0 * ag.last_plan_wall_s)
+    # The delay is the replan's process CPU time (not its wall time) times cpu_factor.
+    assert delay == pytest.approx(1000.0 * ag.last_plan_cpu_s)
+    assert 0.0 < ag.last_plan_cpu_s <= ag.last_plan_wall_s * 1.05 + 1e-3
     ag.act(make_obs(pose, 0.1 + 0.5 * delay, TRUTH, _snr))
     assert ag.active is None  # still thinking
     ag.act(make_obs(pose, 0.1 + delay + 1e-6, TRUTH, _snr))
