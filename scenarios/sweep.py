@@ -191,7 +191,7 @@ def prepare_sweep_dir(sweep: SweepConfig, sweep_path: Path, out_dir: Path, resum
             )
         if not resume:
             raise SweepError(f"{out_dir}: already holds this sweep; pass --resume to finish it or choose another --out")
-        return [r for r in runs if run_status(Path(r.out_dir)) not in DONE_STATUSES]
+        return _seed_major([r for r in runs if run_status(Path(r.out_dir)) not in DONE_STATUSES])
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "sweep.yaml").write_bytes(sweep_path.read_bytes())
     meta = {
@@ -201,7 +201,13 @@ def prepare_sweep_dir(sweep: SweepConfig, sweep_path: Path, out_dir: Path, resum
     tmp = meta_path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(meta, indent=2))
     os.replace(tmp, meta_path)
-    return runs
+    return _seed_major(runs)
+
+
+def _seed_major(runs: list[RunSpec]) -> list[RunSpec]:
+    """Execution order: every scenario, model and override of a seed before the next seed, so a
+    sweep stopped part-way (and resumed days later) holds complete paired sets of seeds."""
+    return sorted(runs, key=lambda r: r.seed)  # stable: the grid order within a seed
 
 
 def check_ray_address(address: str, timeout_s: float = 3.0) -> None:

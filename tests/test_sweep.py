@@ -19,6 +19,7 @@ from scenarios.sweep import (
     expand_runs,
     load_sweep,
     run_status,
+    prepare_sweep_dir,
     run_sweep,
 )
 
@@ -49,6 +50,18 @@ def test_grid_expansion(tmp_path):
             "mission.time_budget_s=1"} == set(ov)
     s = load_scenario(r.scenario, ov)
     assert (s.seeker.model, s.seeker.planner, s.seed, s.robot.base) == ("gp", "greedy", 3, "planar")
+
+
+def test_runs_execute_seed_by_seed(tmp_path):
+    # A sweep stopped part-way must hold complete paired sets: all models of seed 0 first.
+    p = _write_sweep(tmp_path / "o.yaml", scenarios=["open_room", "garage_a"], models=["fg", "gp"], seeds=3)
+    sweep, path = load_sweep(p)
+    todo = prepare_sweep_dir(sweep, path, tmp_path / "out", resume=False)
+    assert [r.seed for r in todo] == sorted(r.seed for r in todo)
+    first = todo[:4]
+    assert {(Path(r.scenario).stem, r.model) for r in first} == {(s, m) for s in ("open_room", "garage_a") for m in ("fg", "gp")}
+    assert {r.seed for r in first} == {0}
+    assert len(expand_runs(sweep, path, tmp_path / "out")) == len(todo) == 12
 
 
 def test_bad_sweep_file_names_field(tmp_path):
