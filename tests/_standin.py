@@ -57,6 +57,10 @@ class TinyGP:
     def predict_local(self, hypothetical_m=None, hypothetical_values=None):
         return self.predict(self._local.positions_m, hypothetical_m, hypothetical_values)
 
+    def predict_local_batch(self, hypothetical_m, hypothetical_values):
+        rows = [self.predict_local(h, v) for h, v in zip(hypothetical_m, hypothetical_values, strict=True)]
+        return Prediction(np.stack([p.mean for p in rows]), np.stack([p.var for p in rows]))
+
     @property
     def stats(self):
         return self._stats

@@ -154,3 +154,50 @@ def test_a_replan_solves_the_local_graph_once():
         hits = m.stats.cache_hits
         m.predict_local()  # the base posterior is cached: a hit, no solve
         assert (m.stats.cache_hits, m.stats.local_solves) == (hits + 1, k + 1)
+
+
+@pytest.mark.parametrize("name", MODELS)
+@pytest.mark.parametrize("seed", range(4))
+def test_batched_local_prediction_equals_one_set_at_a_time(name, seed):
+    """Random sets (repeats, permutations of one set, several on one node, none) answered in one
+    ``predict_local_batch`` call agree with ``predict_local`` per set, on a fresh model each."""
+    rng = np.random.default_rng(seed)
+    rm = grid(rows=7, cols=8, origin=(rng.uniform(-1, 3), rng.uniform(-1, 3)), p=rng.uniform(0, 1, 56) * (rng.uniform(size=56) < 0.3))
+    h = int(rng.integers(0, 7))
+    n_sets = int(rng.integers(1, 10))
+    hyp = rm.positions_m[rng.integers(0, 56, (n_sets, h))] + rng.normal(0, 0.2, (n_sets, h, 2))
+    vals = rng.uniform(0, 1, (n_sets, h))
+    if n_sets > 2 and h > 1:
+        order = rng.permutation(h)
+        hyp[2], vals[2] = hyp[0][order], vals[0][order]  # the same set in another order
+        hyp[1], vals[1] = hyp[0], vals[0]  # and once more as it is
+    one, batch = fed(name), fed(name)
+    one.set_local_roadmap(rm)
+    batch.set_local_roadmap(rm)
+    got = batch.predict_local_batch(hyp, vals)
+    assert got.mean.shape == got.var.shape == (n_sets, 56)
+    for b in range(n_sets):
+        ref = one.predict_local(hyp[b], vals[b])
+        np.testing.assert_allclose(got.mean[b], ref.mean, atol=1e-10, rtol=0)
+        np.testing.assert_allclose(got.var[b], ref.var, atol=1e-10, rtol=0)
+    if name == "fg":  # the same cache: as many hits and misses as one set at a time
+        assert (batch.stats.cache_hits, batch.stats.cache_misses) == (one.stats.cache_hits, one.stats.cache_misses)
+        assert batch.stats.predict_calls == one.stats.predict_calls
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_batched_local_prediction_rejects_bad_input(name):
+    m = fed(name)
+    with pytest.raises(BeliefInputError, match="local roadmap"):
+        m.predict_local_batch(np.zeros((1, 1, 2)), np.zeros((1, 1)))
+    m.set_local_roadmap(grid())
+    before = m.predict_local()
+    for hyp, vals, match in ((np.zeros((2, 2)), np.zeros(2), r"hypothetical_m must have shape \[B, H, 2\]"),
+                             (np.zeros((0, 1, 2)), np.zeros((0, 1)), "B >= 1"),
+                             (np.zeros((2, 3, 2)), np.zeros((2, 2)), "hypothetical_values shape"),
+                             (np.full((1, 2, 2), np.nan), np.zeros((1, 2)), "hypothetical_m contains non-finite"),
+                             (np.zeros((1, 2, 2)), np.array([[0.5, np.inf]]), "hypothetical_values contains non-finite")):
+        with pytest.raises(BeliefInputError, match=match):
+            m.predict_local_batch(hyp, vals)
+    assert m.stats.rejected_inputs == 5
+    np.testing.assert_array_equal(m.predict_local().mean, before.mean)

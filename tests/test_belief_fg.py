@@ -266,6 +266,29 @@ def test_hypothetical_low_rank_equals_dense_and_gtsam(local_setup, hyp_var):
     np.testing.assert_allclose(pq.mean, mean[[3, 40]], atol=TOL, rtol=0)
 
 
+@pytest.mark.parametrize("hyp_var", ["prior", "measurement"])
+def test_batched_hypotheticals_equal_dense(local_setup, hyp_var):
+    """One ``predict_local_batch`` call: each set's posterior equals the dense Gaussian with that
+    set's hypothetical factors (Algorithm 3 per set, independently of the others)."""
+    cfg, m, rm, nodes, gmean, gcov = local_setup
+    if hyp_var != cfg.hypothetical_variance:
+        cfg = cfg.model_copy(update={"hypothetical_variance": hyp_var})
+        m = make_model("fg", config=cfg)
+        m.add_measurements(*_local_stream())
+        m.set_local_roadmap(rm)
+    rng = np.random.default_rng(8)
+    n_sets, h = 5, 6
+    hyp = rm.positions_m[rng.choice(len(rm.positions_m), (n_sets, h))] + rng.normal(0, 0.1, (n_sets, h, 2))
+    hyp[3, 1] = hyp[3, 0] + 0.01  # two hypotheticals on one node
+    hv = rng.uniform(0, 1, (n_sets, h))
+    got = m.predict_local_batch(hyp, hv)
+    for b in range(n_sets):
+        n, unary, links = local_factors(cfg, rm, nodes, gmean, gcov, hyp[b], hv[b])
+        mean, cov = dense_gaussian(n, unary, links)
+        np.testing.assert_allclose(got.mean[b], mean, atol=TOL, rtol=0)
+        np.testing.assert_allclose(got.var[b], np.diag(cov), atol=TOL, rtol=0)
+
+
 def test_cache_hits_equal_fresh_solve_and_invalidation():
     rng = np.random.default_rng(5)
     cfg = FactorGraphConfig(k_global=30)

@@ -97,6 +97,31 @@ def test_gp_limited_uses_exactly_k_nearest():
     np.testing.assert_array_equal(m.active_indices(), np.sort(near))
 
 
+@pytest.mark.parametrize("name", ["gp", "gp_limited"])
+def test_gp_batched_local_prediction_equals_sklearn(name):
+    """Each set of one ``predict_local_batch`` call is the GP with that set's hypotheticals as
+    extra observations (noise_var each), fitted by scikit-learn on its own."""
+    rng = np.random.default_rng(3)
+    m = make_model(name, **({"limit_k": 30} if name == "gp_limited" else {}))
+    cfg = m.config
+    pos, vals = stream(rng, 120, step=0.5)
+    for t, (p, v) in enumerate(zip(pos, vals, strict=True)):
+        m.add_measurement(p, v, float(t))
+    x, y, alpha = thinned(cfg, pos, vals)
+    centre = pos[-1]
+    nodes = np.stack(np.meshgrid(np.arange(6.0), np.arange(5.0)), -1).reshape(-1, 2) + centre - 2.5
+    m.set_local_roadmap(LocalRoadmap(nodes, np.zeros(len(nodes)), np.zeros((0, 2), int), center_m=centre), robot_m=centre)
+    use = np.argsort(np.linalg.norm(x - centre, axis=1))[:30] if name == "gp_limited" else np.arange(len(x))
+    hyp = nodes[rng.integers(0, len(nodes), (4, 3))] + rng.normal(0, 0.1, (4, 3, 2))
+    hv = rng.uniform(0, 1, (4, 3))
+    got = m.predict_local_batch(hyp, hv)
+    for b in range(4):
+        mean, var = sk_predict(cfg, np.vstack([x[use], hyp[b]]), np.concatenate([y[use], hv[b]]),
+                               np.concatenate([alpha[use], np.full(3, cfg.noise_var)]), nodes)
+        np.testing.assert_allclose(got.mean[b], mean, atol=TOL, rtol=0)
+        np.testing.assert_allclose(got.var[b], var, atol=TOL, rtol=0)
+
+
 def test_gp_empty_prior_and_bad_input_leaves_model_unchanged():
     m = make_model("gp")
     p = m.predict(np.array([[0.0, 0.0]]))

@@ -69,7 +69,8 @@ class LocalRoadmap:
 
 @dataclass(frozen=True)
 class Prediction:
-    """Posterior marginals at query points: ``mean`` [Q], ``var`` [Q] in model units."""
+    """Posterior marginals at query points: ``mean`` [Q], ``var`` [Q] in model units (for a batch
+    of hypothetical sets [B, Q])."""
 
     mean: np.ndarray
     var: np.ndarray
@@ -130,6 +131,11 @@ class SignalModel(Protocol):
         self, hypothetical_m: np.ndarray | None = None, hypothetical_values: np.ndarray | None = None
     ) -> Prediction:
         """Posterior at every node of the current local roadmap (fast path for the planner)."""
+
+    def predict_local_batch(self, hypothetical_m: np.ndarray, hypothetical_values: np.ndarray) -> Prediction:
+        """``predict_local`` for B hypothetical sets in one call: ``hypothetical_m`` [B, H, 2],
+        ``hypothetical_values`` [B, H] -> ``mean``, ``var`` [B, n]; row b is what
+        ``predict_local(hypothetical_m[b], hypothetical_values[b])`` answers (up to round-off)."""
 
     @property
     def stats(self) -> ModelStats: ...

@@ -29,6 +29,7 @@ from seeker.belief.config import FactorGraphConfig
 from seeker.belief.global_chain import GtsamChain, make_global_graph, predict_through_global
 from seeker.belief.local_graph import BandedSolve, GtsamSolve, LocalFactors, assemble, make_solver
 from seeker.belief.validation import (
+    check_hypothetical_batch,
     check_hypothetical_inputs,
     check_measurement,
     check_points,
@@ -156,36 +157,53 @@ class FactorGraphModel:
             self._clear_cache()
             self._build_local()
 
-    def _local_conditioned(self, hyp: np.ndarray, vals: np.ndarray) -> Prediction:
-        """Algorithm 3 on the local graph with the cache (hyp [H, 2], vals [H])."""
-        raw = (hyp.tobytes(), vals.tobytes())
-        key = self._raw_keys.get(raw)
-        idx = None
-        if key is None:
-            if len(hyp) == 0:
-                key = b""
+    def _set_key(self, raw: tuple[bytes, bytes], idx: np.ndarray, vals: np.ndarray) -> bytes:
+        """Cache key of one hypothetical set: its nodes ``idx`` [H] and values [H] sorted, so
+        the same set in another order is a hit; remembered for the raw bytes ``raw``."""
+        order = np.lexsort((vals, idx))
+        key = idx[order].astype(np.int64).tobytes() + vals[order].tobytes()
+        if len(self._raw_keys) > 4 * self.config.cache_size:
+            self._raw_keys.clear()
+        self._raw_keys[raw] = key
+        return key
+
+    def _local_conditioned(self, hyp: np.ndarray, vals: np.ndarray) -> list[Prediction]:
+        """Algorithm 3 on the local graph with the cache, for B sets at once (hyp [B, H, 2],
+        vals [B, H]): one prediction per set, the sets not cached conditioned in one batch."""
+        n_sets, h = vals.shape
+        tree = self._local.tree
+        raws = [(hyp[b].tobytes(), vals[b].tobytes()) for b in range(n_sets)]
+        keys = [b"" if h == 0 else self._raw_keys.get(raw) for raw in raws]
+        new = [b for b in range(n_sets) if keys[b] is None]
+        if new:
+            idx_new = np.asarray(tree.query(hyp[new].reshape(-1, 2))[1], dtype=int).reshape(len(new), h)
+            for b, idx in zip(new, idx_new, strict=True):
+                keys[b] = self._set_key(raws[b], idx, vals[b])
+        out: list[Prediction | None] = [None] * n_sets
+        miss: dict[bytes, list[int]] = {}  # key -> the sets asking for it, in order
+        for b, key in enumerate(keys):
+            hit = self._cache.get(key)
+            if hit is not None:
+                self._cache.move_to_end(key)
+                out[b] = hit
             else:
-                idx = np.asarray(self._local.tree.query(hyp)[1], dtype=int)
-                order = np.lexsort((vals, idx))
-                key = idx[order].astype(np.int64).tobytes() + vals[order].tobytes()
-            if len(self._raw_keys) > 4 * self.config.cache_size:
-                self._raw_keys.clear()
-            self._raw_keys[raw] = key
-        hit = self._cache.get(key)
-        if hit is not None:
-            self._cache.move_to_end(key)
-            self._stats.cache_hits += 1
-            return hit
-        self._stats.cache_misses += 1
-        if idx is None:
-            idx = np.asarray(self._local.tree.query(hyp)[1], dtype=int)
-        solver = self._local.solver
-        noise = solver.var[idx] if self.config.hypothetical_variance == "prior" else np.full(len(idx), self.config.meas_var)
-        out = self._finish(*solver.condition(idx, vals, noise))
-        self._cache[key] = out
-        if len(self._cache) > self.config.cache_size:
-            self._cache.popitem(last=False)
-        self._stats.solves += 1
+                miss.setdefault(key, []).append(b)
+        self._stats.cache_hits += n_sets - len(miss)
+        self._stats.cache_misses += len(miss)
+        if miss:
+            first = [sets[0] for sets in miss.values()]
+            idx = np.asarray(tree.query(hyp[first].reshape(-1, 2))[1], dtype=int).reshape(len(first), h)
+            solver = self._local.solver
+            noise = solver.var[idx] if self.config.hypothetical_variance == "prior" else np.full(idx.shape, self.config.meas_var)
+            mean, var = solver.condition(idx, vals[first], noise)  # [M, n] each
+            for r, (key, sets) in enumerate(miss.items()):
+                pred = self._finish(mean[r], var[r])
+                for b in sets:
+                    out[b] = pred
+                self._cache[key] = pred
+                if len(self._cache) > self.config.cache_size:
+                    self._cache.popitem(last=False)
+            self._stats.solves += len(miss)
         return out
 
     def predict_local(self, hypothetical_m=None, hypothetical_values=None) -> Prediction:
@@ -193,13 +211,30 @@ class FactorGraphModel:
         Raises ``BeliefInputError`` on bad input or when no local roadmap is set."""
         t0 = time.perf_counter()
         hyp, vals = check_hypothetical_inputs(self._stats, hypothetical_m, hypothetical_values)
-        if self._roadmap is None:
-            raise BeliefInputError("predict_local needs a local roadmap (set_local_roadmap)")
-        self._ensure_local()
-        out = self._local_conditioned(hyp, vals)
+        self._require_local()
+        out = self._local_conditioned(hyp[None], vals[None])[0]
         self._stats.predict_calls += 1
         self._stats.predict_time_s += time.perf_counter() - t0
         return out
+
+    def predict_local_batch(self, hypothetical_m, hypothetical_values) -> Prediction:
+        """``predict_local`` for B sets at once (``hypothetical_m`` [B, H, 2],
+        ``hypothetical_values`` [B, H] -> mean, var [B, n]), through the same cache: row b equals
+        ``predict_local(hypothetical_m[b], hypothetical_values[b])``. Raises
+        ``BeliefInputError`` on bad input or when no local roadmap is set."""
+        t0 = time.perf_counter()
+        hyp, vals = check_hypothetical_batch(self._stats, hypothetical_m, hypothetical_values)
+        self._require_local()
+        rows = self._local_conditioned(hyp, vals)
+        out = Prediction(np.stack([p.mean for p in rows]), np.stack([p.var for p in rows]))
+        self._stats.predict_calls += len(rows)
+        self._stats.predict_time_s += time.perf_counter() - t0
+        return out
+
+    def _require_local(self) -> None:
+        if self._roadmap is None:
+            raise BeliefInputError("predict_local needs a local roadmap (set_local_roadmap)")
+        self._ensure_local()
 
     # ------------------------------------------------------------------ queries
     def predict(self, query_m, hypothetical_m=None, hypothetical_values=None) -> Prediction:
@@ -215,7 +250,7 @@ class FactorGraphModel:
             d, i = self._local.full_tree.query(q)
             inside = d <= self.config.local_snap_m
             if np.any(inside):
-                loc = self._local_conditioned(hyp, vals)
+                loc = self._local_conditioned(hyp[None], vals[None])[0]
                 mean[inside] = loc.mean[i[inside]]
                 var[inside] = loc.var[i[inside]]
             outside = ~inside

@@ -23,6 +23,7 @@ from seeker.belief.base import BeliefInputError, LocalRoadmap, ModelStats, Predi
 from seeker.belief.cholesky import GrowingCholesky
 from seeker.belief.config import GPConfig
 from seeker.belief.validation import (
+    check_hypothetical_batch,
     check_hypothetical_inputs,
     check_measurement,
     check_points,
@@ -145,7 +146,10 @@ class GPModel:
         return np.sort(np.argpartition(d, k - 1)[:k])
 
     def _posterior(self, q: np.ndarray, hyp: np.ndarray, vals: np.ndarray):
+        """Mean, var [B, Q] at ``q`` [Q, 2] for B hypothetical sets ``hyp`` [B, H, 2], ``vals``
+        [B, H]; the training-data part is solved once for all sets."""
         c, d = self.config, self._data
+        n_sets, h = vals.shape
         if self._chol is not None:
             chol = self._chol
             x = d["x"][: self._n]
@@ -158,8 +162,8 @@ class GPModel:
             chol = GrowingCholesky()
             chol.reset(k)
             y = d["ysum"][idx] / d["cnt"][idx] - c.prior_mean
-        if len(x) + len(hyp) == 0:
-            return np.full(len(q), c.prior_mean), np.full(len(q), c.signal_var)
+        if len(x) + h == 0:
+            return np.full((n_sets, len(q)), c.prior_mean), np.full((n_sets, len(q)), c.signal_var)
         # Posterior from the (possibly extended) factor [[L, 0], [L21, L22]] by partitioned
         # triangular solves; alpha = K^-1 y depends on the training data only (full GP: cached).
         z1 = chol.solve_lower(y[:, None])  # [n, 1]
@@ -171,18 +175,21 @@ class GPModel:
                 self._alpha = alpha
         ks = self.kernel(x, q)  # [n, Q]
         v1 = chol.solve_lower(ks)
-        mean = c.prior_mean + ks.T @ alpha
-        var = c.signal_var - np.sum(v1 * v1, axis=0)
-        if len(hyp):
-            # Rank-H Cholesky extension with the hypothetical observations (noise_var each).
-            l21 = chol.solve_lower(self.kernel(x, hyp)).T  # [H, n]
-            k22 = self.kernel(hyp, hyp) + c.noise_var * np.eye(len(hyp))
-            l22 = cholesky(k22 - l21 @ l21.T, lower=True)
+        mean = np.tile(c.prior_mean + ks.T @ alpha, (n_sets, 1))  # [B, Q]
+        var = np.tile(c.signal_var - np.sum(v1 * v1, axis=0), (n_sets, 1))
+        if h:
+            # Rank-H Cholesky extension per set with its hypothetical observations (noise_var each).
+            flat = hyp.reshape(-1, 2)  # [B*H, 2]
+            sets = np.arange(n_sets)
+            l21 = chol.solve_lower(self.kernel(x, flat)).T.reshape(n_sets, h, -1)  # [B, H, n]
+            k22 = self.kernel(flat, flat).reshape(n_sets, h, n_sets, h)[sets, :, sets, :] + c.noise_var * np.eye(h)  # [B, H, H]
+            l22 = cholesky(k22 - l21 @ l21.transpose(0, 2, 1), lower=True)
             # Innovation of the hypotheticals given the data, whitened: z = L22^-1 (y_h - m_h).
-            z2 = solve_triangular(l22, (vals - c.prior_mean) - l21 @ z1[:, 0], lower=True, check_finite=False)
-            v2 = solve_triangular(l22, self.kernel(hyp, q) - l21 @ v1, lower=True, check_finite=False)
-            mean = mean + v2.T @ z2
-            var = var - np.sum(v2 * v2, axis=0)
+            z2 = solve_triangular(l22, ((vals - c.prior_mean) - l21 @ z1[:, 0])[:, :, None], lower=True, check_finite=False)
+            kq = self.kernel(flat, q).reshape(n_sets, h, -1)  # [B, H, Q]
+            v2 = solve_triangular(l22, kq - l21 @ v1, lower=True, check_finite=False)  # [B, H, Q]
+            mean = mean + (v2.transpose(0, 2, 1) @ z2)[:, :, 0]
+            var = var - np.sum(v2 * v2, axis=1)
         self._stats.solves += 1
         return mean, var
 
@@ -190,10 +197,10 @@ class GPModel:
         """Posterior mean / variance [Q] at ``query_m`` [Q, 2] given optional hypotheticals."""
         t0 = time.perf_counter()
         q, hyp, vals = check_prediction_inputs(self._stats, query_m, hypothetical_m, hypothetical_values)
-        mean, var = self._posterior(q, hyp, vals)
+        mean, var = self._posterior(q, hyp[None], vals[None])
         self._stats.predict_calls += 1
         self._stats.predict_time_s += time.perf_counter() - t0
-        return Prediction(mean, var)
+        return Prediction(mean[0], var[0])
 
     def predict_global(self, query_m, hypothetical_m=None, hypothetical_values=None) -> Prediction:
         """The same as ``predict``: a GP has no local graph, its one belief is global."""
@@ -202,9 +209,22 @@ class GPModel:
     def predict_local(self, hypothetical_m=None, hypothetical_values=None) -> Prediction:
         """Posterior at every node of the local roadmap; raises if none is set."""
         hyp, vals = check_hypothetical_inputs(self._stats, hypothetical_m, hypothetical_values)
+        return self.predict(self._local_nodes(), hyp, vals)
+
+    def predict_local_batch(self, hypothetical_m, hypothetical_values) -> Prediction:
+        """``predict_local`` for B hypothetical sets at once ([B, H, 2], [B, H] -> mean, var
+        [B, n]); the training data is solved once for all of them. Raises if no roadmap is set."""
+        t0 = time.perf_counter()
+        hyp, vals = check_hypothetical_batch(self._stats, hypothetical_m, hypothetical_values)
+        mean, var = self._posterior(self._local_nodes(), hyp, vals)
+        self._stats.predict_calls += len(vals)
+        self._stats.predict_time_s += time.perf_counter() - t0
+        return Prediction(mean, var)
+
+    def _local_nodes(self) -> np.ndarray:
         if self._roadmap is None:
             raise BeliefInputError("predict_local needs a local roadmap (set_local_roadmap)")
-        return self.predict(self._roadmap.positions_m, hyp, vals)
+        return self._roadmap.positions_m
 
     @property
     def stats(self) -> ModelStats:

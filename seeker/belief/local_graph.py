@@ -156,21 +156,26 @@ class _LowRank(ABC):
     def _solve_columns(self, need: np.ndarray) -> np.ndarray:
         """Sigma[:, need] [n, len(need)]."""
 
-    def columns(self, idx: np.ndarray) -> np.ndarray:
-        """Posterior covariance columns Sigma[:, idx] [n, len(idx)]."""
+    def rows(self, idx: np.ndarray) -> np.ndarray:
+        """Posterior covariance rows Sigma[idx, :] (# idx [...] -> [..., n]); the columns not yet
+        solved are solved together, once."""
         need = np.unique(idx[~self._have[idx]])
         if len(need):
             self._cov_rows[need] = self._solve_columns(need).T
             self._have[need] = True
-        return self._cov_rows[idx].T
+        return self._cov_rows[idx]
 
     def condition(self, idx: np.ndarray, vals: np.ndarray, noise_var: np.ndarray):
-        """Mean, var [n] given unary factors N(l_idx | vals, noise_var) ([H] each)."""
-        cols = self.columns(idx)  # [n, H]
+        """Mean, var [B, n] of B conditionings at once: row b given the unary factors
+        N(l_idx[b] | vals[b], noise_var[b]) ([B, H] each)."""
+        cols = self.rows(idx).transpose(0, 2, 1)  # [B, n, H] Sigma[:, idx[b]]
+        h = idx.shape[1]
+        s_ss = np.take_along_axis(cols, idx[:, :, None], axis=1)  # [B, H, H] Sigma[idx[b], idx[b]]
         # K = Sigma_SS + R is H x H SPD and well conditioned (>= R on the diagonal): invert it
         # once rather than solve against n right-hand sides.
-        gain = cols @ np.linalg.inv(cols[idx] + np.diag(noise_var))  # [n, H]
-        return self.mean + gain @ (vals - self.mean[idx]), self.var - np.sum(gain * cols, axis=1)
+        gain = cols @ np.linalg.inv(s_ss + noise_var[:, :, None] * np.eye(h))  # [B, n, H]
+        innov = vals - self.mean[idx]  # [B, H]
+        return self.mean + (gain @ innov[:, :, None])[:, :, 0], self.var - np.sum(gain * cols, axis=2)
 
 
 class BandedSolve(_LowRank):

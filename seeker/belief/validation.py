@@ -60,6 +60,21 @@ def check_hypotheticals(hyp_m, hyp_values) -> tuple[np.ndarray, np.ndarray]:
     return pts, check_values("hypothetical_values", hyp_values, len(pts))
 
 
+def check_hypothetical_batch(stats: ModelStats, hyp_m, hyp_values) -> tuple[np.ndarray, np.ndarray]:
+    """B hypothetical sets of H each: positions [B, H, 2] and values [B, H] (B >= 1, H may be 0),
+    each checked as ``check_hypotheticals``; a rejected call is counted in ``stats.rejected_inputs``."""
+    with counted(stats):
+        pts = np.asarray(hyp_m, dtype=float)
+        vals = np.asarray(hyp_values, dtype=float)
+        if pts.ndim != 3 or pts.shape[2] != 2 or len(pts) == 0:
+            raise BeliefInputError(f"hypothetical_m must have shape [B, H, 2] with B >= 1, got {pts.shape}")
+        if vals.shape != pts.shape[:2]:
+            raise BeliefInputError(f"hypothetical_values shape {vals.shape} does not match hypothetical_m {pts.shape[:2]}")
+        check_points("hypothetical_m", pts.reshape(-1, 2))
+        check_values("hypothetical_values", vals.reshape(-1), vals.size)
+    return pts, vals
+
+
 def check_prediction_inputs(stats: ModelStats, query_m, hyp_m, hyp_values) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A query's inputs: (query [Q, 2], hypotheticals [H, 2], values [H]); a rejected call is
     counted in ``stats.rejected_inputs`` before the error propagates."""

@@ -2,9 +2,10 @@
 
 Reward of visiting node ``n`` at step k: ``gamma^(k-1) * UCB(n | hypothetical measurements at the
 path's earlier nodes)``; hypothetical values are the predicted means there, so a path collects
-little for information it has already gathered (non-myopic). Each beam state costs one
-``model.predict_local(prefix positions, prefix values)`` which scores all its children at once;
-repeated prefixes are answered from the model's cache. Nodes are not revisited within a path.
+little for information it has already gathered (non-myopic). Each depth of the search costs one
+``model.predict_local_batch(prefix positions, prefix values)`` over all its beams, which scores
+every child at once; repeated prefixes are answered from the model's cache. Nodes are not
+revisited within a path.
 """
 
 from __future__ import annotations
@@ -76,37 +77,39 @@ def plan_local(ctx: PlanContext, cfg: PlannerConfig, name: str = "local") -> Pla
     if gw > 0 and ctx.gradient is not None and np.all(np.isfinite(ctx.gradient)):
         grad_bonus = gw * ((pos - ctx.pose[:2]) @ ctx.gradient)  # [n] predicted climb
     w_node = ctx.world.frontier_weight(pos)  # [n] structure prior (1 inside, outside_weight beyond)
-    # beam state: (score, path nodes, hyp values, per-step (mean, var))
+    nbr_lists = [a.tolist() for a in adj]
+    # beam state: (score, path nodes, hyp values, per-step (mean, var)); all beams of a depth
+    # have the same length, so one batched prediction answers them all
     beams = [(0.0, [s], [float(base.mean[s])], [])]
     finished = []
     n_calls = 0
     for k in range(cfg.horizon_steps):
         disc = cfg.gamma**k
-        # child key (node, visited set) -> (score, parent beam, node, parent's prediction); a
-        # better score replaces an entry in place, so ties keep the first-seen order
+        pred = model.predict_local_batch(pos[[b[1] for b in beams]], np.array([b[2] for b in beams]))  # [B, n]
+        n_calls += len(beams)
+        r = ucb(pred.mean, pred.var, cfg.beta)
+        if grad_bonus is not None:
+            r = r + grad_bonus
+        r = r * w_node
+        # child key (node, visited set) -> (score, parent beam, node); a better score replaces an
+        # entry in place, so ties keep the first-seen order
         children: dict = {}
-        for bi, (score, path, vals, _) in enumerate(beams):
-            pred = model.predict_local(pos[path], np.asarray(vals))
-            n_calls += 1
-            r = ucb(pred.mean, pred.var, cfg.beta)
-            if grad_bonus is not None:
-                r = r + grad_bonus
-            r = r * w_node
-            nbrs = adj[path[-1]]
-            nbrs = nbrs[~np.isin(nbrs, path)]
-            if len(nbrs) == 0:
+        for bi, (score, path, _, _) in enumerate(beams):
+            visited = frozenset(path)
+            nbrs = [j for j in nbr_lists[path[-1]] if j not in visited]
+            if not nbrs:
                 finished.append(beams[bi])
                 continue
-            visited = frozenset(path)
-            for j, sc in zip(nbrs.tolist(), (score + disc * r[nbrs]).tolist(), strict=True):
+            for j, sc in zip(nbrs, (score + disc * r[bi, nbrs]).tolist(), strict=True):
                 old = children.get((j, visited))
                 if old is None or old[0] < sc:
-                    children[(j, visited)] = (sc, bi, j, pred)
+                    children[(j, visited)] = (sc, bi, j)
         if not children:
             break
         best = sorted(children.values(), key=lambda c: -c[0])[: cfg.beam_width]
-        beams = [(sc, beams[bi][1] + [j], beams[bi][2] + [float(pred.mean[j])], beams[bi][3] + [(float(pred.mean[j]), float(pred.var[j]))])
-                 for sc, bi, j, pred in best]
+        mean, var = pred.mean.tolist(), pred.var.tolist()
+        beams = [(sc, beams[bi][1] + [j], beams[bi][2] + [mean[bi][j]], beams[bi][3] + [(mean[bi][j], var[bi][j])])
+                 for sc, bi, j in best]
     pool = beams + finished
     pool = [b for b in pool if len(b[1]) > 1]
     if not pool:
