@@ -55,9 +55,19 @@ class GrowingKNN:
             cand_i.append(np.asarray(i).reshape(len(q), kt))
         if n > self.n_tree:
             tail = pts_all[self.n_tree :]
-            d = np.linalg.norm(q[:, None, :] - tail[None, :, :], axis=2)
+            dx, dy = q[:, 0:1] - tail[:, 0], q[:, 1:2] - tail[:, 1]  # [Q, T] each
+            d = np.sqrt(dx * dx + dy * dy)  # numpy's norm over the pair, without its slow short-axis reduction
+            i = np.broadcast_to(np.arange(self.n_tree, n), d.shape)
+            if k < d.shape[1]:
+                # only the tail's k nearest per query can win: select them (in index order, as
+                # the stable sort below would meet them) unless a tie at the k-th distance
+                # makes the choice depend on the order, then keep the whole tail
+                kth = np.partition(d, k - 1, axis=1)[:, k - 1 : k]  # [Q, 1]
+                sel = d <= kth
+                if np.all(np.count_nonzero(sel, axis=1) == k):
+                    d, i = d[sel].reshape(len(q), k), i[sel].reshape(len(q), k)
             cand_d.append(d)
-            cand_i.append(np.broadcast_to(np.arange(self.n_tree, n), d.shape))
+            cand_i.append(i)
         d = np.concatenate(cand_d, axis=1)
         i = np.concatenate(cand_i, axis=1)
         order = np.argsort(d, axis=1, kind="stable")[:, :k]
