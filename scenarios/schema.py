@@ -2,7 +2,7 @@
 
 A scenario is ``layout`` (an inline ``sim.layout.Layout`` or ``{random: {seed, size_m}}``; the
 loader inlines ``layout_file:`` references), ``radio`` (``sim.radio.RadioConfig``), ``robot``
-(``sim.robot.RobotConfig`` plus the start pose), ``env`` (``sim.env.EnvConfig``), ``mission``
+(``sim.walker.config.RobotConfig`` plus the start pose), ``env`` (``sim.env.EnvConfig``), ``mission``
 (time budget, goal radius, stop rules), ``seeker`` (``seeker.agent.SeekerConfig``) and a seed.
 Validation checks the parts against each other: the start pose must be free, the transmitter inside
 the footprint, between the floor and the ceiling and outside every solid, its carrier inside
@@ -29,7 +29,7 @@ from seeker.agent import SeekerConfig  # belief model, planner, parameters
 from sim.env import EnvConfig, check_whole_steps  # rates, sensors
 from sim.layout import Layout
 from sim.radio.config import RadioConfig  # transmitter, receiver, shadowing, fading
-from sim.robot import RobotConfig  # base, limits, gait
+from sim.walker.config import RobotConfig  # base, limits, gait
 
 # Carriers the radio model is valid for: the ITU-R P.2040 material models (its Table 3) span at
 # most 0.1 to 100 GHz.
@@ -105,7 +105,7 @@ class StartPose(_Model):
 
 
 class RobotSection(RobotConfig):
-    """``sim.robot.RobotConfig`` plus ``start``; ``robot_config()`` gives the plain config."""
+    """``sim.walker.config.RobotConfig`` plus ``start``; ``robot_config()`` gives the plain config."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -146,7 +146,7 @@ class Scenario(_Model):
     seed: int = Field(0, ge=0, description="master seed: env, sensors and agent seeds derive from it")
     layout: LayoutSpec = Field(default_factory=Layout, description="inline layout or {random: {seed, size_m}}")
     radio: RadioConfig = Field(default_factory=RadioConfig, description="radio model and transmitter (sim.radio)")
-    robot: RobotSection = Field(default_factory=RobotSection, description="robot config and start pose (sim.robot)")
+    robot: RobotSection = Field(default_factory=RobotSection, description="robot config and start pose (sim.walker)")
     env: EnvConfig = Field(
         default_factory=EnvConfig,
         description="environment rates and sensors (sim.env); its time_limit_s is replaced by mission.time_budget_s",
@@ -183,34 +183,16 @@ class Scenario(_Model):
             return self.robot.start.as_tuple()
         return _auto_start(self.resolved_layout(), _clearance_m(self.robot))
 
-    def with_updates(self, **sections: Any) -> Scenario:
-        """A validated copy with top-level sections replaced (dicts are merged into the section)."""
-        data = self.model_dump(mode="python")
-        for k, v in sections.items():
-            if k not in type(self).model_fields:
-                raise ValueError(f"unknown scenario section {k!r}")
-            if isinstance(v, dict) and isinstance(data.get(k), dict):
-                data[k] = {**data[k], **v}
-            else:
-                data[k] = v
-        return type(self).model_validate(data)
-
-
-MODELS = ("fg", "gp", "gp_limited")
 
 
 def _check_seeker(seeker: SeekerConfig) -> None:
-    """Model and planner names and the model's parameters, checked at load time (not mid-run)."""
+    """The model's parameters, checked at load time (not mid-run); its name and the planner's are
+    checked by ``SeekerConfig`` itself."""
     from pydantic import ValidationError
 
-    from seeker.belief.config import FactorGraphConfig, GPConfig
-    from seeker.planner.planners import PLANNERS
+    from seeker.belief.config import FactorGraphConfig, GPConfig, ModelName
 
-    if seeker.model not in MODELS:
-        raise ValueError(f"seeker.model: unknown model {seeker.model!r}; known: {', '.join(MODELS)}")
-    if seeker.planner not in PLANNERS:
-        raise ValueError(f"seeker.planner: unknown planner {seeker.planner!r}; known: {', '.join(PLANNERS)}")
-    cfg = FactorGraphConfig if seeker.model == "fg" else GPConfig
+    cfg = FactorGraphConfig if seeker.model == ModelName.fg else GPConfig
     try:
         cfg(**seeker.model_params)
     except ValidationError as e:
@@ -250,10 +232,8 @@ def solid_containing(layout: Layout, point_m: tuple[float, float, float]):
     return solids[int(np.argmax(inside))] if inside.any() else None
 
 
-def _clearance_m(robot: Any) -> float:
-    from sim.garage import robot_radius_m
-
-    return float(robot_radius_m(robot))
+def _clearance_m(robot: RobotConfig) -> float:
+    return float(robot.clearance_radius_m)
 
 
 def _check_start(layout: Layout, robot: Any, start: StartPose) -> None:

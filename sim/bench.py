@@ -2,8 +2,9 @@
 
 ``run_sim_bench(...)`` returns a JSON-able dict:
 ``{"physics_steps_per_s", "physics_real_time_factor", "scene", "legged": {...}, "planar": {...}}``
-where each base has ``real_time_factor`` (controller + lidar at its rate, garage scene, at the
-base's ``physics_timestep_s``), ``raw_physics_real_time_factor`` and ``closed_loop_over_raw``,
+where each base has ``real_time_factor`` (the composer environment, ``sim.env.make_env``: controller,
+lidar and pose sensor at their rates, garage scene, at the base's ``physics_timestep_s``),
+``raw_physics_real_time_factor`` (``mj_step`` alone, same scene) and ``closed_loop_over_raw``,
 ``tracking_error`` (fractions, flat floor), ``falls`` (random piecewise-constant commands within
 the limits, flat floor) and the run sizes; the legged base adds ``recovery`` (self-righting from
 random falls), the planar base ``real_time_factor_at_legged_timestep``; ``video_ms_per_frame``
@@ -16,57 +17,35 @@ from __future__ import annotations
 
 import math
 import time
-import warnings
 
 import mujoco
 import numpy as np
 
-from sim.physics import SpotPhysics
-from sim.robot import (
-    LEGGED_TIMESTEP_S,
-    RobotConfig,
-    attach_robot,
-    build_physics,
-    flat_ground_spec,
-    make_controller,
-)
+from sim.arena.garage import GarageArena
+from sim.env import EnvConfig, make_env
+from sim.layout import Layout
+from sim.random_garage import find_free_pose, random_layout
+from sim.walker.config import LEGGED_TIMESTEP_S, RobotConfig
+from sim.walker.controllers import make_controller
+from sim.walker.recovery import DONE, RUNNING, RecoveryConfig, SelfRighting, drop
+from sim.world import build_physics
 
 _VIDEO_TRAIL_MARKERS = 100  # measurement spheres a run's video draws (scenarios.video.TRAIL_MARKERS)
 _TRACKING_CASES = {"forward": ([1.0, 0.0, 0.0], 0), "lateral": ([0.0, 0.4, 0.0], 1), "yaw": ([0.0, 0.0, 0.8], 2)}
+_CIRCLE_COMMAND = (0.5, 0.0, 0.4)  # a ~1.25 m circle, inside the free disc around the start
 
 
-def _garage_scene(seed: int, timestep_s: float = LEGGED_TIMESTEP_S):
-    """(arena spec, start pose, description): a generated garage, or the flat floor if unavailable."""
-    try:
-        from sim.garage import arena_spec
-        from sim.random_garage import find_free_pose, random_layout
-    except ImportError:  # the garage module is optional for this benchmark
-        return flat_ground_spec(timestep_s=timestep_s), (0.0, 0.0, 0.0), "flat floor"
+def _garage_scene(seed: int) -> tuple[Layout, tuple[float, float, float], str]:
+    """(layout, start pose, description) of the benchmark's generated garage."""
     layout = random_layout(seed)
     pose = find_free_pose(layout, np.random.default_rng(seed), radius_m=2.5)
-    return arena_spec(layout, timestep_s), pose, f"random_layout({seed})"
+    return layout, pose, f"random_layout({seed})"
 
 
-def _make_lidar(physics: SpotPhysics):
-    try:
-        from sim.sensors import Lidar, LidarConfig
-    except ImportError:
-        return None, 0.0
-    cfg = LidarConfig()
-    return Lidar(cfg, physics.model.ptr, np.random.default_rng(0)), cfg.rate_hz
-
-
-def _compile(spec) -> SpotPhysics:
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=".*empty prefix.*")
-        physics = SpotPhysics.from_model(spec.compile())
-    physics.reset_home()
-    return physics
-
-
-def _raw_physics_speed(spec_pose, n_steps: int, config: RobotConfig | None = None) -> tuple[float, int]:
-    spec, pose = spec_pose
-    physics = _compile(attach_robot(spec, config or RobotConfig(), pose))
+def _raw_physics_speed(layout: Layout | None, pose, n_steps: int, config: RobotConfig) -> tuple[float, int]:
+    """mj_step calls per second of the walker standing in ``layout`` (None: the flat floor), and ngeom."""
+    arena = None if layout is None else GarageArena(layout, config.default_timestep_s)
+    physics = build_physics(arena, config, pose)
     m, d = physics.model.ptr, physics.data.ptr
     mujoco.mj_step(m, d, 10)  # warm up
     t0 = time.perf_counter()
@@ -74,25 +53,17 @@ def _raw_physics_speed(spec_pose, n_steps: int, config: RobotConfig | None = Non
     return n_steps / (time.perf_counter() - t0), int(m.ngeom)
 
 
-def _closed_loop_rtf(config: RobotConfig, spec, pose, duration_s: float) -> float:
-    """Real-time factor of physics + controller (+ lidar) driving slow circles in the scene."""
-    physics = _compile(attach_robot(spec, config, pose))
-    ctl = make_controller(config)
-    ctl.reset(physics)
-    lidar, lidar_hz = _make_lidar(physics)
-    n_sub = int(round(ctl.control_period_s / physics.model.opt.timestep))
-    lidar_every = max(1, int(round(config.control_rate_hz / lidar_hz))) if lidar is not None else 0
-    cmd = np.array([0.5, 0.0, 0.4])  # a ~1.25 m circle, inside the free disc around the start
-    n = int(round(duration_s / ctl.control_period_s))
-    m, d = physics.model.ptr, physics.data.ptr
+def _closed_loop_rtf(config: RobotConfig, layout: Layout, pose, duration_s: float) -> float:
+    """Real-time factor of the composer environment (controller, lidar, pose sensor, collisions)
+    driving slow circles in the scene."""
+    env = make_env(layout, config, EnvConfig(time_limit_s=duration_s + 1.0), pose, seed=0)
+    env.reset()
+    n = int(round(duration_s / env.control_timestep_s))
+    cmd = np.array(_CIRCLE_COMMAND)
     t0 = time.perf_counter()
-    for k in range(n):  # stepped as sim.env.GarageEnv steps it: raw mj_step, kinematics before a scan
-        ctl.apply(physics, cmd)
-        mujoco.mj_step(m, d, n_sub)
-        if lidar_every and k % lidar_every == 0:
-            mujoco.mj_kinematics(m, d)
-            lidar.scan(d)
-    return physics.data.time / (time.perf_counter() - t0)
+    for _ in range(n):
+        env.step(cmd)
+    return env.time_s / (time.perf_counter() - t0)
 
 
 def _tracking(config: RobotConfig, duration_s: float) -> dict:
@@ -108,9 +79,9 @@ def _tracking(config: RobotConfig, duration_s: float) -> dict:
             ctl.apply(physics, cmd)
             physics.step(n_sub)
             vel.append(physics.base_velocity()[axis])
-            if physics.fallen(config):
+            if physics.fallen(config.fall_min_height_m, config.fall_max_tilt_rad):
                 break
-        if physics.fallen(config):
+        if physics.fallen(config.fall_min_height_m, config.fall_max_tilt_rad):
             out[name] = None
             continue
         window = int(round(4 * config.gait.period_s * config.control_rate_hz))  # 4 cycles
@@ -136,7 +107,7 @@ def _falls(config: RobotConfig, duration_s: float, seeds: int, hold_s: float) ->
                 cmd = rng.uniform(lo, hi)
             ctl.apply(physics, cmd)
             physics.step(n_sub)
-            if physics.fallen(config):
+            if physics.fallen(config.fall_min_height_m, config.fall_max_tilt_rad):
                 fall_times.append(round(float(physics.data.time), 2))
                 break
     return {"falls": len(fall_times), "fall_times_s": fall_times, "seeds": seeds, "duration_s": duration_s,
@@ -145,8 +116,6 @@ def _falls(config: RobotConfig, duration_s: float, seeds: int, hold_s: float) ->
 
 def _recovery(config: RobotConfig, trials: int, seed: int = 0) -> dict:
     """Self-righting from ``trials`` falls: dropped from 0.4 m at a random roll and pitch, settled 2 s."""
-    from sim.recovery import DONE, RUNNING, RecoveryConfig, SelfRighting, drop
-
     rng = np.random.default_rng(seed)
     physics = build_physics(None, config)
     m, d = physics.model.ptr, physics.data.ptr
@@ -189,8 +158,8 @@ def _video_cost(scene_seed: int, frames: int, width: int = 480, height: int = 36
     except RenderUnavailable as e:
         return {"video_ms_per_frame": None, "video_unavailable": str(e)}
     config = RobotConfig(base="legged")  # the legs are most of the robot's geoms
-    spec, pose, _ = _garage_scene(scene_seed, config.default_timestep_s)
-    physics = _compile(attach_robot(spec, config, pose))
+    layout, pose, _ = _garage_scene(scene_seed)
+    physics = build_physics(GarageArena(layout, config.default_timestep_s), config, pose)
     ctl = make_controller(config)
     ctl.reset(physics)
     rng = np.random.default_rng(scene_seed)
@@ -211,7 +180,7 @@ def _video_cost(scene_seed: int, frames: int, width: int = 480, height: int = 36
     with tempfile.TemporaryDirectory() as tmp, VideoRecorder(physics, f"{tmp}/bench.mp4", width=width, height=height) as rec:
         for k in range(frames + 2):
             for _ in range(5):  # 0.1 s of walking between frames
-                ctl.apply(physics, np.array([0.5, 0.0, 0.4]))
+                ctl.apply(physics, np.array(_CIRCLE_COMMAND))
                 physics.step(n_sub)
             t0, c0 = time.perf_counter(), time.process_time()
             rec.capture(markers, overlay)
@@ -245,9 +214,10 @@ def run_sim_bench(
     if quick:
         duration_s, seeds, tracking_duration_s, rtf_duration_s, raw_steps = 30.0, 2, 6.0, 5.0, 5_000
     t0 = time.perf_counter()
-    spec, pose, scene = _garage_scene(scene_seed)
-    steps_per_s, ngeom = _raw_physics_speed((spec, pose), raw_steps)
-    flat_steps_per_s, _ = _raw_physics_speed((flat_ground_spec(), (0.0, 0.0, 0.0)), raw_steps)
+    layout, pose, scene = _garage_scene(scene_seed)
+    legged = RobotConfig(base="legged")
+    steps_per_s, ngeom = _raw_physics_speed(layout, pose, raw_steps, legged)
+    flat_steps_per_s, _ = _raw_physics_speed(None, (0.0, 0.0, 0.0), raw_steps, legged)
     result = {
         "scene": scene,
         "scene_ngeom": ngeom,
@@ -258,10 +228,8 @@ def run_sim_bench(
     for base in ("legged", "planar"):
         config = RobotConfig(base=base)
         dt = config.default_timestep_s
-        # attach consumes the spec: a fresh one per use
-        raw, _ = _raw_physics_speed(_garage_scene(scene_seed, dt)[:2], raw_steps, config)
-        spec, pose, _ = _garage_scene(scene_seed, dt)
-        rtf = _closed_loop_rtf(config, spec, pose, rtf_duration_s)
+        raw, _ = _raw_physics_speed(layout, pose, raw_steps, config)
+        rtf = _closed_loop_rtf(config, layout, pose, rtf_duration_s)
         result[base] = {
             "real_time_factor": rtf,
             "physics_timestep_s": dt,
@@ -274,8 +242,8 @@ def run_sim_bench(
         if base == "legged":
             result[base]["recovery"] = _recovery(config, 4 if quick else 20)
         if dt != LEGGED_TIMESTEP_S:  # the same loop at the legged step, for comparison
-            spec, pose, _ = _garage_scene(scene_seed, LEGGED_TIMESTEP_S)
-            result[base]["real_time_factor_at_legged_timestep"] = _closed_loop_rtf(config, spec, pose, rtf_duration_s)
+            at_legged = config.model_copy(update={"planar": config.planar.model_copy(update={"timestep_s": LEGGED_TIMESTEP_S})})
+            result[base]["real_time_factor_at_legged_timestep"] = _closed_loop_rtf(at_legged, layout, pose, rtf_duration_s)
     result.update(_video_cost(scene_seed, 10 if quick else 60))
     result["wall_s"] = time.perf_counter() - t0
     return result

@@ -20,7 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
+from sim import constants as C
+
 BACKENDS = ("egl", "osmesa")
+_CAMERAS = (C.walker_name(C.FOLLOW_CAMERA), C.TOPDOWN_CAMERA)  # follow panel, top-down panel
 _PACKAGES = {"egl": "libegl-mesa0 libgl1-mesa-dri", "osmesa": "libosmesa6"}
 _PROBE = (
     "import mujoco, sys; "
@@ -276,11 +279,9 @@ class FrameRenderer:
     ``RenderUnavailable`` when no GL context can be made, ``ValueError`` for a bad size or camera.
     """
 
-    def __init__(self, model, width: int = 480, height: int = 360, cameras: Sequence[str] = ("follow", "topdown"),
+    def __init__(self, model, width: int = 480, height: int = 360, cameras: Sequence[str] = _CAMERAS,
                  max_markers: int = 5000, multisamples: int = 0):
         import mujoco
-
-        from sim import constants as C
 
         model = getattr(model, "ptr", model)
         if width < 16 or height < 16 or width % 2 or height % 2:
@@ -314,11 +315,11 @@ class FrameRenderer:
             cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name)
             if cid >= 0:
                 self._cams.append(cid)
-            elif name == C.FOLLOW_CAMERA:
+            elif name == C.walker_name(C.FOLLOW_CAMERA):
                 # No follow camera in the model: track the robot's root body from behind and above.
                 cam = mujoco.MjvCamera()
                 cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
-                cam.trackbodyid = max(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, C.ROOT_BODY), 0)
+                cam.trackbodyid = max(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, C.walker_name(C.ROOT_BODY)), 0)
                 cam.distance, cam.elevation, cam.azimuth = 4.0, -25.0, 180.0
                 self._cams.append(cam)
             else:
@@ -331,7 +332,7 @@ class FrameRenderer:
         ortho = top >= 0 and top in [c for c in self._cams if isinstance(c, int)] and (
             model.cam_projection[top] == mujoco.mjtProjection.mjPROJ_ORTHOGRAPHIC and model.cam_mode[top] == mujoco.mjtCamLight.mjCAMLIGHT_FIXED)
         self._map_cam = top if ortho else None
-        self._root = max(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, C.ROOT_BODY), 0)
+        self._root = max(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, C.walker_name(C.ROOT_BODY)), 0)
         self._background: np.ndarray | None = None
         self._view: _OrthoView | None = None
 
@@ -395,7 +396,7 @@ class VideoRecorder:
     """
 
     def __init__(self, physics, path: str | Path, fps: float = 20.0, width: int = 480, height: int = 360,
-                 cameras: Sequence[str] = ("follow", "topdown")):
+                 cameras: Sequence[str] = _CAMERAS):
         import imageio.v2 as imageio
 
         if not fps > 0:

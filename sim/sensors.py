@@ -1,14 +1,13 @@
-"""Robot sensors over MuJoCo physics: a ray-cast lidar, a pose sensor with noise and drift, and the
-SNR sensor slot the environment samples at the antenna site.
+"""Robot sensors over MuJoCo physics: a ray-cast lidar with its noise and dropouts, a pose sensor
+with noise and drift, and ``ConstantSnr``, a stand-in for ``sim.radio.SnrSensor`` in tests.
 
-Sensors take a ``numpy.random.Generator`` (no global RNG); the environment spawns one per sensor
-from its seed.
+No global RNG: the lidar's noise is drawn from the random state it is handed (composer passes the
+environment's to the observable's corruptor); the pose sensor takes a ``numpy.random.Generator``.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Protocol, runtime_checkable
 
 import mujoco
 import numpy as np
@@ -110,7 +109,11 @@ class LidarScan(tuple):
 
 class Lidar:
     """Casts ``config.n_rays`` rays with ``mujoco.mj_multiRay`` from the lidar site, ignoring the
-    robot's own geoms (every body under ``exclude_root_body``)."""
+    robot's own geoms (every body under ``exclude_root_body``).
+
+    ``true_ranges`` is the noise-free scan; ``corrupt`` adds the noise and dropouts (a composer
+    corruptor: ``corrupt(value, random_state=...)``) and keeps the scan's hit mask as ``last_hit``.
+    """
 
     _MAX_PASSES = 4  # re-casts past own-body hits (a ray can cross a leg and then the torso)
 
@@ -118,15 +121,11 @@ class Lidar:
         self,
         config: LidarConfig,
         model: mujoco.MjModel,
-        rng: np.random.Generator,
-        site: str = C.LIDAR_SITE,
-        exclude_root_body: str | int | None = C.ROOT_BODY,
+        site: str = C.walker_name(C.LIDAR_SITE),
+        exclude_root_body: str | int | None = C.walker_name(C.ROOT_BODY),
     ):
-        if not isinstance(rng, np.random.Generator):
-            raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
         self.config = config
         self._model = model
-        self._rng = rng
         self._site_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, site)
         if self._site_id < 0:
             raise ValueError(f"lidar site {site!r} not found in the model")
@@ -153,7 +152,7 @@ class Lidar:
         else:
             self._geomgroup = np.zeros(mujoco.mjNGROUP, dtype=np.uint8)
             self._geomgroup[list(config.geom_groups)] = 1
-        self.scans = 0
+        self.last_hit = np.zeros(n, dtype=bool)  # [n] hit mask of the last corrupted scan
 
     @property
     def n_rays(self) -> int:
@@ -196,18 +195,24 @@ class Lidar:
             out[i] = travelled + dist if g >= 0 and not self._own_geom[g] else np.inf
         return out
 
-    def scan(self, data: mujoco.MjData) -> LidarScan:
-        """One scan: ranges [n] (``max_range_m`` where no return) and the hit mask [n] bool."""
+    def corrupt(self, true_ranges_m: np.ndarray, random_state) -> np.ndarray:
+        """Ranges [n] m (``max_range_m`` where no return) from noise-free ones [n] (``inf``: none):
+        Gaussian noise and dropouts drawn from ``random_state`` (``numpy.random.RandomState`` or
+        ``Generator``); the hit mask [n] is left in ``last_hit``."""
         cfg = self.config
-        r = self.true_ranges(data)
+        r = true_ranges_m
         hit = np.isfinite(r) & (r <= cfg.max_range_m) & (r >= cfg.min_range_m)
         if cfg.noise_std_m > 0:
-            r = r + self._rng.normal(0.0, cfg.noise_std_m, size=r.shape)
+            r = r + random_state.normal(0.0, cfg.noise_std_m, size=r.shape)
         if cfg.dropout_probability > 0:
-            hit &= self._rng.random(r.shape) >= cfg.dropout_probability
-        ranges = np.where(hit, np.clip(r, 0.0, cfg.max_range_m), cfg.max_range_m)
-        self.scans += 1
-        return LidarScan((ranges, hit))
+            hit &= random_state.random(r.shape) >= cfg.dropout_probability
+        self.last_hit = hit
+        return np.where(hit, np.clip(r, 0.0, cfg.max_range_m), cfg.max_range_m)
+
+    def scan(self, data: mujoco.MjData, random_state) -> LidarScan:
+        """One scan at ``data``'s kinematics: ranges [n] (``max_range_m`` where no return) and the hit mask [n] bool."""
+        ranges = self.corrupt(self.true_ranges(data), random_state)
+        return LidarScan((ranges, self.last_hit))
 
 
 # ---- pose sensor --------------------------------------------------------------------------------
@@ -275,28 +280,20 @@ class PoseSensor:
         return out
 
 
-# ---- SNR sensor slot ----------------------------------------------------------------------------
-
-
-@runtime_checkable
-class SnrSensor(Protocol):
-    """Anything the environment can sample for SNR at the antenna.
-
-    ``sample`` returns the SNR [dB] at ``position_m`` # [3] and ``time_s``; NaN marks a dropout.
-    Optionally ``reset(rng: numpy.random.Generator)``: the environment then calls it on every
-    episode reset with a generator spawned from its seed, so noisy sensors stay reproducible.
-    """
-
-    def sample(self, position_m: np.ndarray, time_s: float) -> float: ...
+# ---- SNR stand-in ------------------------------------------------------------------------------
 
 
 class ConstantSnr:
-    """A trivial SNR sensor (tests, smoke runs): a fixed value, or free-space decay from a source."""
+    """A trivial SNR sensor with ``sim.radio.SnrSensor``'s interface (tests, smoke runs): a fixed
+    value, or free-space decay from a source; no randomness."""
 
     def __init__(self, snr_db: float = 20.0, source_m: np.ndarray | None = None, reference_m: float = 1.0):
         self.snr_db = float(snr_db)
         self.source_m = None if source_m is None else np.asarray(source_m, dtype=float)
         self.reference_m = float(reference_m)
+
+    def reset(self, seed: np.random.Generator | None = None) -> None:
+        """New episode; nothing to reseed."""
 
     def sample(self, position_m: np.ndarray, time_s: float) -> float:
         if self.source_m is None:

@@ -26,7 +26,7 @@ def test_kinematic_closed_loop_finds_the_transmitter_behind_a_wall():
         return 35.0 - 20.0 * np.log10(max(np.linalg.norm(p - tx), 0.5)) - (10.0 if p[0] < 10.0 else 0.0)
 
     ag = Seeker(SeekerConfig(planner_params=dict(latency="zero", time_budget_s=150.0)),
-                dict(forward_m_s=1.0, backward_m_s=0.5, lateral_m_s=0.4, yaw_rad_s=0.8), seed=0, model=TinyGP())
+                VelocityLimits(forward_m_s=1.0, backward_m_s=0.5, lateral_m_s=0.4, yaw_rad_s=0.8), seed=0, model=TinyGP())
     pose, dt = np.array([2.0, 2.0, 0.0]), 0.1
     ag.reset(make_obs(pose, 0.0, truth, snr))
     bumps, t_found = 0, None
@@ -43,8 +43,8 @@ def test_kinematic_closed_loop_finds_the_transmitter_behind_a_wall():
 
 def _real_follow(base: str, waypoints, t_max_s: float):
     from sim.env import EnvConfig, make_env
-    from sim.robot import RobotConfig
     from sim.sensors import ConstantSnr
+    from sim.walker.config import RobotConfig
 
     lay = Layout(footprint=dict(size_x_m=12.0, size_y_m=10.0))
     rc = RobotConfig(base=base)
@@ -85,7 +85,7 @@ def test_planar_closed_loop_finds_the_transmitter_in_the_open_room(tmp_path):
     # Zero latency: the outcome must not depend on how loaded the test machine is.
     sc = load_scenario("scenarios/open_room.yaml", ["mission.time_budget_s=45", "mission.stop_at_source=true",
                                                      "seeker.planner_params.latency=zero"])
-    summary = run_scenario(sc, tmp_path / "run", quiet=True)
+    summary = run_scenario(sc, tmp_path / "run")
     assert summary["status"] == "reached", summary
     assert summary["time_to_source_s"] < 45.0
     assert summary["collisions"] == 0 and summary["collisions_by_obstacle"] == {}
@@ -103,7 +103,7 @@ def test_robot_leaves_a_small_room_through_a_narrow_door():
     )
     truth = occupancy_grid(lay, 0.05)
     ag = Seeker(SeekerConfig(planner="frontier", planner_params=dict(latency="zero")),
-                dict(forward_m_s=1.0, backward_m_s=0.5, lateral_m_s=0.4, yaw_rad_s=0.8), seed=0, model=TinyGP())
+                VelocityLimits(forward_m_s=1.0, backward_m_s=0.5, lateral_m_s=0.4, yaw_rad_s=0.8), seed=0, model=TinyGP())
     pose, dt = np.array([3.0, 37.0, 0.0]), 0.1
     ag.reset(make_obs(pose, 0.0, truth, lambda p: 20.0, max_range_m=30.0))
     t_out = None
@@ -136,7 +136,7 @@ def test_transmitter_in_a_sealed_room_ends_not_reached_with_full_metrics(tmp_pat
     raw["seeker"]["planner_params"] = {"latency": "zero"}
     path = tmp_path / "sealed.yaml"
     path.write_text(yaml.safe_dump(raw))
-    summary = run_scenario(load_scenario(path), tmp_path / "run", quiet=True)
+    summary = run_scenario(load_scenario(path), tmp_path / "run")
     assert summary["status"] == "not reached" and summary["time_to_source_s"] is None
     assert summary["sim_time_s"] == pytest.approx(40.0, abs=0.1)
     assert summary["min_distance_m"] > 2.0  # the wall at x = 8 keeps it 2.5 m minus its half length away

@@ -1,4 +1,6 @@
-"""The dm_env loop: specs, smoke run, rates, determinism, action checks, collisions, falls, time limit."""
+"""The composer environment: specs, smoke run, the hooks (controller rate, observables' update
+intervals, corruptor noise from the environment's random state, termination on fall, time limit
+and invalid state), determinism, action checks, collisions."""
 
 from __future__ import annotations
 
@@ -10,11 +12,13 @@ import pytest
 from pydantic import ValidationError
 
 from sim import constants as C
-from sim.env import STATUS_FALLEN, STATUS_RUNNING, STATUS_TIME_LIMIT, EnvConfig, make_env
-from sim.garage import StartPoseError
+from sim.arena.garage import StartPoseError
+from sim.env import EnvConfig, EpisodeStatus, make_env
 from sim.layout import Footprint, Layout, PillarGrid
-from sim.robot import RobotConfig
 from sim.sensors import ConstantSnr, LidarConfig, PoseSensorConfig
+from sim.walker.config import RobotConfig
+
+STATUS_FALLEN, STATUS_RUNNING, STATUS_TIME_LIMIT = EpisodeStatus.FALLEN, EpisodeStatus.RUNNING, EpisodeStatus.TIME_LIMIT
 
 ROOM = Layout(
     footprint=Footprint(size_x_m=12.0, size_y_m=10.0),
@@ -53,8 +57,7 @@ def test_smoke_random_commands(base):
             a = rng.uniform(spec.minimum, spec.maximum)
         ts = env.step(a)
         _check_obs(env, ts.observation)
-        snr = ts.observation[C.OBS_SNR]
-        assert np.isfinite(snr) == bool(ts.observation[C.OBS_SNR_FRESH])
+        assert np.isfinite(ts.observation[C.OBS_SNR])  # 10 Hz samples, held in between
     assert ts.mid() and env.status == STATUS_RUNNING, env.events
     assert ts.observation[C.OBS_TIME] == pytest.approx(2.0)
     assert env.stats["steps"] == 40 and env.stats["clipped_actions"] == 0
@@ -94,27 +97,81 @@ def test_clipped_actions_counted_and_speed_bounded():
     assert ts.observation[C.OBS_BASE_VELOCITY][0] == pytest.approx(PLANAR.limits.forward_m_s, abs=0.03)
 
 
+class _Recorder:
+    """Stands in for a walker's apply_action and an SNR sensor: records the physics time of each call."""
+
+    def __init__(self, wrapped):
+        self.times: list[float] = []
+        self._wrapped = wrapped
+
+    def __call__(self, physics, *args):
+        self.times.append(float(physics.data.time))
+        return self._wrapped(physics, *args)
+
+
 def test_rates_and_controller_period():
     env = _env(control_rate_hz=20.0, snr_rate_hz=5.0)
-    calls = []
-    apply = env.world.controller.apply
-    env.world.controller.apply = lambda physics, cmd: calls.append(physics.data.time) or apply(physics, cmd)
+    walker = env.task.walker
+    calls = walker.apply_action = _Recorder(walker.apply_action)
+    lidar_obs = env.task.observables[C.OBS_LIDAR_RANGES]
+    assert lidar_obs.update_interval == 20  # 10 Hz at the planar base's 5 ms step
     ts = env.reset()
     assert ts.observation[C.OBS_LIDAR_FRESH] and ts.observation[C.OBS_SNR_FRESH]
-    lidar_fresh, snr_fresh = [], []
+    lidar_fresh, snr_fresh, snr, ranges = [], [], [], []
     for _ in range(20):
         ts = env.step([0.3, 0.0, 0.1])
         lidar_fresh.append(bool(ts.observation[C.OBS_LIDAR_FRESH]))
         snr_fresh.append(bool(ts.observation[C.OBS_SNR_FRESH]))
-        if not snr_fresh[-1]:
-            assert math.isnan(ts.observation[C.OBS_SNR])
+        snr.append(float(ts.observation[C.OBS_SNR]))
+        ranges.append(ts.observation[C.OBS_LIDAR_RANGES])
+        assert ts.reward == (snr[-1] if snr_fresh[-1] else 0.0)
     # 10 Hz lidar at 20 Hz control: every second step; 5 Hz SNR: every fourth.
     assert lidar_fresh == [False, True] * 10
     assert snr_fresh == [False, False, False, True] * 5
     assert env.stats["lidar_scans"] == 11 and env.stats["snr_samples"] == 6
+    # Between updates composer holds the last value: the robot moves, the stale readings do not.
+    for k in range(0, 20, 2):
+        assert not lidar_fresh[k] and np.array_equal(ranges[k], ranges[k - 1] if k else ranges[k])
+    assert snr[0] == snr[1] == snr[2] != snr[3]
     # Controller at 50 Hz: 50 calls in 1 s, at multiples of 0.02 s.
-    assert len(calls) == 50
-    np.testing.assert_allclose(np.diff(calls), PLANAR.control_period_s, atol=1e-9)
+    assert len(calls.times) == 50
+    np.testing.assert_allclose(np.diff(calls.times), PLANAR.control_period_s, atol=1e-9)
+
+
+def test_lidar_updates_at_10_hz_on_the_legged_step():
+    """At 500 Hz physics and 20 Hz control, composer updates the lidar every 50 physics steps: a
+    fresh scan (the noise-free ranges of that moment) every second step, held in between."""
+    env = _env(RobotConfig(base="legged"), lidar=LidarConfig(horizontal_resolution_deg=4.0, noise_std_m=0.0))
+    assert env.task.observables[C.OBS_LIDAR_RANGES].update_interval == 50
+    last = env.reset().observation[C.OBS_LIDAR_RANGES]
+    lidar = env.task.sensors.lidar
+    fresh = []
+    for _ in range(10):
+        obs = env.step([0.0, 0.0, 0.6]).observation  # turning: every scan differs
+        fresh.append(bool(obs[C.OBS_LIDAR_FRESH]))
+        truth = np.minimum(lidar.true_ranges(env.physics.data.ptr), lidar.config.max_range_m)
+        if fresh[-1]:
+            np.testing.assert_allclose(obs[C.OBS_LIDAR_RANGES], truth, atol=1e-9)
+        else:
+            np.testing.assert_array_equal(obs[C.OBS_LIDAR_RANGES], last)
+            assert not np.allclose(obs[C.OBS_LIDAR_RANGES], truth, atol=1e-6)
+        last = obs[C.OBS_LIDAR_RANGES]
+    assert fresh == [False, True] * 5
+
+
+def test_lidar_noise_is_a_corruptor_seeded_by_the_environment():
+    """Noise-free ranges against the corruptor's output: Gaussian with the configured std, the
+    same draws for the same environment seed, others for another seed."""
+    cfg = dict(lidar=LidarConfig(horizontal_resolution_deg=4.0, noise_std_m=0.05))
+    a, b, c = (_env(seed=s, **cfg) for s in (7, 7, 8))
+    obs = [e.reset().observation[C.OBS_LIDAR_RANGES] for e in (a, b, c)]
+    true = a.task.sensors.lidar.true_ranges(a.physics.data.ptr)
+    hit = a.reset().observation[C.OBS_LIDAR_HIT]
+    np.testing.assert_array_equal(obs[0], obs[1])
+    assert not np.array_equal(obs[0], obs[2])
+    err = (obs[0] - true)[hit]
+    assert abs(err.mean()) < 0.05 * 4 / math.sqrt(err.size)
+    assert err.std() == pytest.approx(0.05, rel=0.25)
 
 
 def test_no_snr_sensor_gives_nan():
@@ -177,13 +234,13 @@ def test_time_limit_truncates_then_restarts():
 def test_fall_terminates():
     env = _env(RobotConfig(base="legged"))
     env.reset()
-    q = env.physics.named.data.qpos[C.FREE_JOINT]
     roll = 1.4  # beyond fall_max_tilt_rad
-    q[3:7] = [math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0]
+    env.physics.place_base(env.physics.base_position(), [math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0])
     env.physics.forward()
     ts = env.step([0.0, 0.0, 0.0])
     assert ts.last() and ts.discount == 0.0
     assert env.status == STATUS_FALLEN and env.events[-1][1] == STATUS_FALLEN
+    assert env.task.should_terminate_episode(env.physics)
 
 
 def test_collision_with_wall_is_counted_and_blocks_motion():

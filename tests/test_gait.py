@@ -2,18 +2,16 @@
 
 from __future__ import annotations
 
-import warnings
-
 import mujoco
 import numpy as np
 import pytest
 
 from models import SPOT_XML
 from sim import constants as C
-from sim.gait import GaitConfig, LegGeometry, TrotGait, leg_fk, leg_ik, leg_jacobian
-from sim.robot import RobotConfig, build_physics, make_controller
-
-warnings.filterwarnings("ignore", message=".*empty prefix.*")
+from sim.walker.config import RobotConfig
+from sim.walker.controllers import make_controller
+from sim.walker.gait import GaitConfig, LegGeometry, TrotGait, leg_fk, leg_ik, leg_jacobian
+from sim.world import build_physics
 
 
 @pytest.fixture(scope="module")
@@ -110,7 +108,7 @@ def _run(cmd, duration_s, config=None, physics=None):
     for _ in range(int(round(duration_s / ctl.control_period_s))):
         ctl.apply(ph, cmd)
         ph.step(n)
-        assert not ph.fallen(config), f"fell at t={ph.data.time:.2f} s"
+        assert not ph.fallen(config.fall_min_height_m, config.fall_max_tilt_rad), f"fell at t={ph.data.time:.2f} s"
         vel.append(ph.base_velocity())
         pos.append(ph.base_pose())
     return ph, ctl, np.array(vel), np.array(pos)
@@ -171,7 +169,7 @@ def test_stops_stepping_after_the_command_returns_to_zero():
         ctl.apply(ph, [0.0, 0.0, 0.0])
         ph.step(n)
     assert np.hypot(*(ph.base_position() - p0)[:2]) < 0.02
-    assert not ph.fallen(cfg)
+    assert not ph.fallen(cfg.fall_min_height_m, cfg.fall_max_tilt_rad)
 
 
 def test_same_commands_give_identical_trajectories():
@@ -232,4 +230,4 @@ def test_random_commands_no_fall():
                 cmd = rng.uniform([-0.5, -0.4, -0.8], [1.0, 0.4, 0.8])
             ctl.apply(ph, cmd)
             ph.step(10)
-            assert not ph.fallen(cfg), f"seed {seed} fell at {ph.data.time:.1f} s"
+            assert not ph.fallen(cfg.fall_min_height_m, cfg.fall_max_tilt_rad), f"seed {seed} fell at {ph.data.time:.1f} s"

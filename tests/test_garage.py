@@ -14,11 +14,18 @@ from scipy import ndimage
 from shapely.geometry import Polygon
 
 from sim import constants as C
-from sim.garage import HIDDEN_GEOM_GROUP, StartPoseError, arena_spec, build_world, check_start_pose
+from sim.arena.garage import (
+    HIDDEN_GEOM_GROUP,
+    GarageArena,
+    StartPoseError,
+    check_start_pose,
+    obstacle_geom_mask,
+)
+from sim.env import make_env
 from sim.geometry import occupancy_grid, radio_mesh
 from sim.layout import Car, Footprint, Layout, LayoutError, Opening, PillarGrid, Ramp, Wall
 from sim.random_garage import find_free_pose, random_garage, random_layout
-from sim.robot import RobotConfig
+from sim.walker.config import RobotConfig
 
 PILLAR_XY = (6.0, 5.0)
 PILLAR_SIDE = 0.6
@@ -40,7 +47,7 @@ def _layout() -> Layout:
 @pytest.fixture(scope="module")
 def arena():
     layout = _layout()
-    model = arena_spec(layout).compile()
+    model = mujoco.MjModel.from_xml_string(GarageArena(layout).mjcf_model.to_xml_string())
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     return layout, model, data
@@ -164,16 +171,17 @@ def test_topdown_camera_sees_the_footprint(arena):
 
 def test_robot_geoms_collide_with_every_solid():
     layout = _layout()
-    world = build_world(layout, RobotConfig(base="planar"), (3.0, 3.0, 0.0))
-    m = world.physics.model.ptr
-    torso = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, C.TORSO_GEOM)
+    env = make_env(layout, RobotConfig(base="planar"), start_pose=(3.0, 3.0, 0.0))
+    m = env.physics.model.ptr
+    torso = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, C.walker_name(C.TORSO_GEOM))
     for s in layout.solids():
         if s.kind == "floor":
             continue  # the floor plane collides instead of the slab under it
         g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, C.ARENA_PREFIX + s.name)
         assert (m.geom_contype[torso] & m.geom_conaffinity[g]) or (m.geom_contype[g] & m.geom_conaffinity[torso]), s.name
-    assert world.obstacle_geom_mask.sum() == sum(1 for s in layout.solids() if s.blocks_motion or s.kind == "ceiling")
-    assert world.robot_geom_mask[torso] and not world.robot_geom_mask[world.solid_geom_ids["pillar_0_0_0"]]
+    obstacle = obstacle_geom_mask(m, layout)
+    assert obstacle.sum() == sum(1 for s in layout.solids() if s.blocks_motion or s.kind == "ceiling")
+    assert not obstacle[torso] and obstacle[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, C.ARENA_PREFIX + "pillar_0_0_0")]
 
 
 # ---- bad layouts and start poses ---------------------------------------------------------------
@@ -220,7 +228,7 @@ def test_bad_fields_raise(make, needle):
 def test_bad_start_pose(pose, needle):
     layout = _layout()
     with pytest.raises(StartPoseError) as err:
-        build_world(layout, RobotConfig(base="planar"), pose)
+        make_env(layout, RobotConfig(base="planar"), start_pose=pose)
     assert needle in str(err.value) and ("start_pose" in str(err.value))
     # 0.6 m clearance: 0.5 m east of the pillar face is too close, 0.7 m is fine.
     with pytest.raises(StartPoseError):
@@ -294,8 +302,9 @@ def test_random_garage_sizes_and_errors():
 
 def test_random_garage_builds_in_mujoco_and_free_pose():
     g = random_garage(4)
-    world = build_world(g.layout, RobotConfig(base="planar"), g.start_pose)
-    assert world.physics.base_pose()[0] == pytest.approx(g.start_pose[0], abs=1e-6)
+    env = make_env(g.layout, RobotConfig(base="planar"), start_pose=g.start_pose)
+    env.reset()
+    assert env.physics.base_pose()[0] == pytest.approx(g.start_pose[0], abs=1e-6)
     rng = np.random.default_rng(0)
     for _ in range(5):
         x, y, _ = find_free_pose(g.layout, rng, radius_m=0.6)

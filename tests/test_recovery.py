@@ -10,10 +10,12 @@ import pytest
 from pydantic import ValidationError
 
 from sim import constants as C
-from sim.env import STATUS_FALLEN, STATUS_RUNNING, EnvConfig, make_env
+from sim.env import EnvConfig, EpisodeStatus, make_env
 from sim.layout import Footprint, Layout
-from sim.recovery import DONE, FAILED, RUNNING, RecoveryConfig, SelfRighting, drop
-from sim.robot import RobotConfig, build_physics, make_controller
+from sim.walker.config import RobotConfig
+from sim.walker.controllers import make_controller
+from sim.walker.recovery import DONE, FAILED, RUNNING, RecoveryConfig, SelfRighting, drop
+from sim.world import build_physics
 
 LEGGED = RobotConfig()
 ENABLED = RecoveryConfig(enabled=True)
@@ -38,7 +40,7 @@ def _run_righting(ph, config=ENABLED, limit_s=30.0) -> tuple[str, SelfRighting]:
 def test_gets_up_from_side_back_and_belly(roll_deg):
     ph = build_physics(None, LEGGED)
     drop(ph, math.radians(roll_deg), pitch_rad=0.2)
-    assert ph.fallen(LEGGED) or roll_deg == 30.0  # 30 deg: it lands on its feet or belly
+    assert ph.fallen(LEGGED.fall_min_height_m, LEGGED.fall_max_tilt_rad) or roll_deg == 30.0  # 30 deg: it lands on its feet or belly
     status, r = _run_righting(ph)
     assert status == DONE, f"not up after {r.maneuvers} maneuvers (last {r.last_maneuver})"
     # independent of the routine's own test: upright and at standing height
@@ -50,7 +52,7 @@ def test_gets_up_from_side_back_and_belly(roll_deg):
     for _ in range(int(3.0 / LEGGED.control_period_s)):
         ctl.apply(ph, [0.5, 0.0, 0.0])
         ph.step(10)
-    assert not ph.fallen(LEGGED)
+    assert not ph.fallen(LEGGED.fall_min_height_m, LEGGED.fall_max_tilt_rad)
     assert np.linalg.norm(ph.base_position()[:2] - x0[:2]) > 0.8
 
 
@@ -86,9 +88,8 @@ def test_recovery_config_is_validated():
 
 
 def _knock_over(env, roll=1.5):
-    q = env.physics.named.data.qpos[C.FREE_JOINT]
-    q[2] = 0.35
-    q[3:7] = [math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0]
+    x, y, _ = env.physics.base_position()
+    env.physics.place_base([x, y, 0.35], [math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0])
     env.physics.forward()
 
 
@@ -106,7 +107,7 @@ def test_env_fall_then_recovered_episode_goes_on():
             break
     kinds = [e[1] for e in env.events]
     assert kinds.count("fall") == 1 and kinds.count("recovered") == 1
-    assert env.stats["falls"] == 1 and env.stats["recoveries"] == 1 and env.status == STATUS_RUNNING
+    assert env.stats["falls"] == 1 and env.stats["recoveries"] == 1 and env.status == EpisodeStatus.RUNNING
     assert any(recovering) and not recovering[-1]
     assert 0.0 < env.stats["recovery_time_s"] < 30.0
     # commands act again: it walks
@@ -122,5 +123,5 @@ def test_env_fall_ends_episode_without_recovery(recovery):
     env.reset()
     _knock_over(env)
     ts = env.step([0.0, 0.0, 0.0])
-    assert ts.last() and env.status == STATUS_FALLEN and env.stats["falls"] == 1
+    assert ts.last() and env.status == EpisodeStatus.FALLEN and env.stats["falls"] == 1
     assert "fall" not in [e[1] for e in env.events]

@@ -31,7 +31,7 @@ except RenderUnavailable as e:
     print(e); sys.exit({skip})
 from sim.env import EnvConfig, make_env
 from sim.layout import Footprint, Layout
-from sim.robot import RobotConfig
+from sim.walker.config import RobotConfig
 from sim.render import FrameRenderer, Marker, VideoRecorder, snr_markers
 from sim.sensors import LidarConfig
 

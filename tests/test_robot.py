@@ -1,9 +1,8 @@
-"""The walker model, its specs in both base modes, the getters, limits and collisions."""
+"""The walker model, its MJCF in both base modes, the getters, limits and collisions."""
 
 from __future__ import annotations
 
 import math
-import warnings
 
 import mujoco
 import numpy as np
@@ -12,21 +11,18 @@ import pytest
 
 from models import SPOT_XML
 from sim import constants as C
-from sim.physics import SpotPhysics
-from sim.robot import (
+from sim.arena.garage import FlatArena
+from sim.walker.config import RobotConfig, VelocityLimits
+from sim.walker.controllers import (
     BaseController,
     LeggedController,
     PlanarController,
-    RobotConfig,
-    VelocityLimits,
-    attach_robot,
-    build_physics,
-    flat_ground_spec,
     make_controller,
-    robot_spec,
 )
+from sim.walker.spot import LeggedSpot, PlanarSpot, make_walker
+from sim.world import build_physics, compile_world
 
-warnings.filterwarnings("ignore", message=".*empty prefix.*")
+HOME_LEGS = mujoco.MjModel.from_xml_path(str(SPOT_XML)).key(C.HOME_KEYFRAME).qpos[7:]  # [12] the MJCF's home
 
 
 def test_model_compiles_with_spot_proportions():
@@ -118,14 +114,14 @@ def test_gait_state_agrees_with_the_single_getters(base):
 def test_fallen_by_tilt_and_height():
     cfg = RobotConfig()
     ph = build_physics(None, cfg)
-    assert not ph.fallen(cfg)
+    assert not ph.fallen(cfg.fall_min_height_m, cfg.fall_max_tilt_rad)
     ph.data.qpos[3:7] = [math.cos(0.5), math.sin(0.5), 0, 0]  # 1 rad roll
     mujoco.mj_forward(ph.model.ptr, ph.data.ptr)
     assert ph.torso_tilt_rad() == pytest.approx(1.0)
-    assert ph.fallen(cfg)
+    assert ph.fallen(cfg.fall_min_height_m, cfg.fall_max_tilt_rad)
     ph.reset_home()
     ph.data.qpos[2] = 0.2
-    assert ph.fallen(cfg)
+    assert ph.fallen(cfg.fall_min_height_m, cfg.fall_max_tilt_rad)
 
 
 def test_velocity_limits_clip():
@@ -151,8 +147,8 @@ def test_config_is_frozen_and_strict():
         cfg.base = "planar"
     with pytest.raises(pydantic.ValidationError, match="fall_min_height_m"):
         RobotConfig(fall_min_height_m=0.5)
-    with pytest.raises(ValueError, match="start_pose"):
-        robot_spec(cfg, (0.0, float("nan"), 0.0))
+    with pytest.raises(ValueError, match="y_m must be finite"):
+        build_physics(None, cfg, (0.0, float("nan"), 0.0))
 
 
 @pytest.mark.parametrize("base", ["legged", "planar"])
@@ -192,8 +188,7 @@ def test_planar_tracks_commands(cmd, axis):
     v = ph.base_velocity()
     assert v[axis] == pytest.approx(cmd[axis], rel=0.05)
     # legs hold the home pose, the body keeps its height
-    legged_home = build_physics(None, RobotConfig()).model.key_qpos[0, 7:]
-    np.testing.assert_allclose(ph.joint_angles(), legged_home, atol=1e-12)
+    np.testing.assert_allclose(ph.joint_angles(), HOME_LEGS, atol=1e-12)
     assert ph.torso_height() == pytest.approx(0.48, abs=1e-9)
     if axis == 2:  # heading integrates the yaw rate
         dyaw = np.unwrap(poses[:, 2])
@@ -205,12 +200,11 @@ def _n_sub(ph, ctl) -> int:
     return int(round(ctl.control_period_s / ph.model.opt.timestep))
 
 
-def _walled_arena(wall_x_m: float, timestep_s: float):
-    spec = flat_ground_spec(timestep_s=timestep_s)
-    g = spec.worldbody.add_geom(name="garage/wall", type=mujoco.mjtGeom.mjGEOM_BOX,
-                                size=[0.1, 3.0, 1.0], pos=[wall_x_m + 0.1, 0.0, 1.0])
-    g.contype, g.conaffinity = C.ARENA_CONTYPE, C.ARENA_CONAFFINITY
-    return spec
+def _walled_arena(wall_x_m: float, timestep_s: float) -> FlatArena:
+    arena = FlatArena(timestep_s=timestep_s)
+    arena.mjcf_model.worldbody.add("geom", name="wall", type="box", size=[0.1, 3.0, 1.0], pos=[wall_x_m + 0.1, 0.0, 1.0],
+                                   contype=C.ARENA_CONTYPE, conaffinity=C.ARENA_CONAFFINITY)
+    return arena
 
 
 @pytest.mark.parametrize("base", ["legged", "planar"])
@@ -227,22 +221,24 @@ def test_wall_stops_the_robot(base):
         ph.step(_n_sub(ph, ctl))
         xs.append(ph.base_position()[0])
         touching |= {ph.model.geom(c.geom[i]).name for c in ph.data.contact[: ph.data.ncon] for i in (0, 1)}
-    bumper_half_x = ph.model.geom(C.BUMPER_GEOM).size[0]
+    bumper_half_x = ph.model.geom(C.walker_name(C.BUMPER_GEOM)).size[0]
     assert max(xs) + bumper_half_x < wall_x + 0.05
-    assert not ph.fallen(cfg)  # the legged stall guard stops it pushing ever harder
+    assert not ph.fallen(cfg.fall_min_height_m, cfg.fall_max_tilt_rad)  # the legged stall guard stops it pushing ever harder
     assert xs[-1] > wall_x - bumper_half_x - 0.4  # it did reach the wall
-    assert "garage/wall" in touching
+    assert "wall" in touching
 
 
-def test_attach_robot_to_arena_keeps_names_and_pose():
-    arena = flat_ground_spec()
-    spec = attach_robot(arena, RobotConfig(), (4.0, 5.0, -1.2))
-    ph = SpotPhysics.from_model(spec.compile())
-    ph.reset_home()
+@pytest.mark.parametrize("base", ["legged", "planar"])
+def test_walker_attached_to_an_arena_scopes_its_names(base):
+    walker = make_walker(RobotConfig(base=base))
+    assert isinstance(walker, LeggedSpot if base == "legged" else PlanarSpot)
+    ph = compile_world(FlatArena(), walker)
+    ph.reset_home(4.0, 5.0, -1.2)
     np.testing.assert_allclose(ph.base_pose(), [4.0, 5.0, -1.2], atol=1e-9)
-    assert ph.model.geom(C.FLOOR_GEOM).id >= 0
-    ph2 = SpotPhysics.from_xml_string(robot_spec(RobotConfig(base="planar")).to_xml())
-    assert ph2.base_mode == "planar"
+    assert ph.base_mode == base
+    assert ph.model.geom(C.FLOOR_GEOM).id >= 0  # the arena's names stay unscoped
+    assert ph.model.geom(C.walker_name(C.TORSO_GEOM)).id >= 0 and ph.model.camera(C.walker_name(C.FOLLOW_CAMERA)).id >= 0
+    assert ph.model.nkey == 0  # the home posture lives in numerics
 
 
 def test_planar_legs_are_welded_at_the_legged_home_pose():
@@ -259,5 +255,6 @@ def test_planar_legs_are_welded_at_the_legged_home_pose():
     np.testing.assert_allclose(planar.joint_angles(), legged.joint_angles(), atol=1e-12)
     assert np.all(planar.joint_velocities() == 0.0)
     for name in C.SHANK_BODIES:
-        b = mujoco.mj_name2id(legged.model.ptr, mujoco.mjtObj.mjOBJ_BODY, name)
-        np.testing.assert_allclose(planar.data.ptr.xquat[b], legged.data.ptr.xquat[b], atol=1e-9)
+        b_legged, b_planar = (mujoco.mj_name2id(ph.model.ptr, mujoco.mjtObj.mjOBJ_BODY, C.walker_name(name))
+                              for ph in (legged, planar))
+        np.testing.assert_allclose(planar.data.ptr.xquat[b_planar], legged.data.ptr.xquat[b_legged], atol=1e-9)

@@ -11,18 +11,18 @@ import pytest
 from pydantic import ValidationError
 
 from sim import constants as C
-from sim.garage import build_world
+from sim.arena.garage import GarageArena
 from sim.layout import Footprint, Layout
-from sim.robot import RobotConfig
 from sim.sensors import (
     ConstantSnr,
     Lidar,
     LidarConfig,
     PoseSensor,
     PoseSensorConfig,
-    SnrSensor,
     lidar_directions,
 )
+from sim.walker.config import RobotConfig
+from sim.world import build_physics
 
 ROOM = (10.0, 8.0)  # footprint; outer walls 0.3 m thick, so the free interior is [0.3, 9.7] x [0.3, 7.7]
 T = 0.3
@@ -30,11 +30,9 @@ POSE = (3.0, 4.0, 0.3)
 
 
 @pytest.fixture(scope="module")
-def room_world():
+def room_physics():
     layout = Layout(footprint=Footprint(size_x_m=ROOM[0], size_y_m=ROOM[1]))
-    world = build_world(layout, RobotConfig(base="legged"), POSE)
-    world.physics.reset_home(*POSE)
-    return world
+    return build_physics(GarageArena(layout), RobotConfig(base="legged"), POSE)
 
 
 def _box_distance(x, y, angles):
@@ -46,9 +44,9 @@ def _box_distance(x, y, angles):
     return np.minimum(tx, ty)
 
 
-def _site(world):
-    m, d = world.physics.model.ptr, world.physics.data.ptr
-    sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, C.LIDAR_SITE)
+def _site(physics):
+    m, d = physics.model.ptr, physics.data.ptr
+    sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, C.walker_name(C.LIDAR_SITE))
     return m, d, d.site_xpos[sid].copy(), d.site_xmat[sid].reshape(3, 3).copy()
 
 
@@ -61,13 +59,13 @@ def test_directions_are_unit_and_ordered():
     np.testing.assert_allclose(np.degrees(np.arctan2(d[180 + 45, 1], d[180 + 45, 0])), 90.0, atol=1e-9)
 
 
-def test_horizontal_ranges_match_room_geometry(room_world):
-    m, d, pos, xmat = _site(room_world)
+def test_horizontal_ranges_match_room_geometry(room_physics):
+    m, d, pos, xmat = _site(room_physics)
     yaw = math.atan2(xmat[1, 0], xmat[0, 0])
     assert yaw == pytest.approx(POSE[2], abs=1e-6)
     noise = 0.01
-    lidar = Lidar(LidarConfig(noise_std_m=noise), m, np.random.default_rng(1))
-    ranges, hit = lidar.scan(d)
+    lidar = Lidar(LidarConfig(noise_std_m=noise), m)
+    ranges, hit = lidar.scan(d, np.random.default_rng(1))
     az = np.arange(360) * math.pi / 180
     expected = _box_distance(pos[0], pos[1], yaw + az)
     assert hit.all()
@@ -78,11 +76,11 @@ def test_horizontal_ranges_match_room_geometry(room_world):
     np.testing.assert_allclose(lidar.true_ranges(d), expected, atol=1e-9)
 
 
-def test_max_range_gives_no_return(room_world):
-    m, d, pos, xmat = _site(room_world)
+def test_max_range_gives_no_return(room_physics):
+    m, d, pos, xmat = _site(room_physics)
     yaw = math.atan2(xmat[1, 0], xmat[0, 0])
-    lidar = Lidar(LidarConfig(noise_std_m=0.0, max_range_m=3.0), m, np.random.default_rng(0))
-    ranges, hit = lidar.scan(d)
+    lidar = Lidar(LidarConfig(noise_std_m=0.0, max_range_m=3.0), m)
+    ranges, hit = lidar.scan(d, np.random.default_rng(0))
     expected = _box_distance(pos[0], pos[1], yaw + np.arange(360) * math.pi / 180)
     np.testing.assert_array_equal(hit, expected <= 3.0)
     np.testing.assert_allclose(ranges[~hit], 3.0)
@@ -90,37 +88,38 @@ def test_max_range_gives_no_return(room_world):
 
 
 @pytest.mark.parametrize("groups", [(0, 3), None])  # group filter, or the re-cast past own geoms
-def test_own_body_is_excluded(room_world, groups):
+def test_own_body_is_excluded(room_physics, groups):
     """A steep ring looks down past the torso and legs: with exclusion every ray reaches the floor
     at h / sin(60 deg); without it, some rays stop on the robot."""
-    m, d, pos, _ = _site(room_world)
+    m, d, pos, _ = _site(room_physics)
     cfg = LidarConfig(vertical_angles_deg=(-60.0,), noise_std_m=0.0, horizontal_resolution_deg=2.0,
                       geom_groups=groups)
     expected = pos[2] / math.sin(math.radians(60.0))
-    ranges, hit = Lidar(cfg, m, np.random.default_rng(0)).scan(d)
+    ranges, hit = Lidar(cfg, m).scan(d, np.random.default_rng(0))
     assert hit.all()
     np.testing.assert_allclose(ranges, expected, atol=1e-6)
-    ranges_self, _ = Lidar(cfg, m, np.random.default_rng(0), exclude_root_body=None).scan(d)
+    ranges_self, _ = Lidar(cfg, m, exclude_root_body=None).scan(d, np.random.default_rng(0))
     assert np.sum(ranges_self < expected - 0.05) > 10
 
 
-def test_dropout_rate(room_world):
-    m, d, _, _ = _site(room_world)
+def test_dropout_rate(room_physics):
+    m, d, _, _ = _site(room_physics)
     p = 0.3
-    lidar = Lidar(LidarConfig(noise_std_m=0.0, dropout_probability=p), m, np.random.default_rng(5))
-    misses = [~lidar.scan(d).hit for _ in range(20)]
+    lidar = Lidar(LidarConfig(noise_std_m=0.0, dropout_probability=p), m)
+    rng = np.random.RandomState(5)  # composer's kind of random state
+    misses = [~lidar.scan(d, rng).hit for _ in range(20)]
     frac = np.mean(misses)
     assert abs(frac - p) < 4 * math.sqrt(p * (1 - p) / (20 * 360))
-    ranges, hit = lidar.scan(d)
+    ranges, hit = lidar.scan(d, rng)
     assert ranges.shape == hit.shape == (360,) and hit.dtype == bool
     assert np.all(ranges[~hit] == lidar.config.max_range_m)
 
 
-def test_dropout_zero_and_one(room_world):
-    m, d, _, _ = _site(room_world)
-    none = Lidar(LidarConfig(dropout_probability=1.0), m, np.random.default_rng(0)).scan(d)
+def test_dropout_zero_and_one(room_physics):
+    m, d, _, _ = _site(room_physics)
+    none = Lidar(LidarConfig(dropout_probability=1.0), m).scan(d, np.random.default_rng(0))
     assert not none.hit.any() and np.all(none.ranges_m == 30.0)
-    assert Lidar(LidarConfig(dropout_probability=0.0), m, np.random.default_rng(0)).scan(d).hit.all()
+    assert Lidar(LidarConfig(dropout_probability=0.0), m).scan(d, np.random.default_rng(0)).hit.all()
 
 
 @pytest.mark.parametrize("kwargs, needle", [
@@ -139,12 +138,9 @@ def test_lidar_config_validation(kwargs, needle):
     assert needle in str(err.value)
 
 
-def test_lidar_rejects_bad_site_and_rng(room_world):
-    m = room_world.physics.model.ptr
+def test_lidar_rejects_bad_site(room_physics):
     with pytest.raises(ValueError, match="nosuchsite"):
-        Lidar(LidarConfig(), m, np.random.default_rng(0), site="nosuchsite")
-    with pytest.raises(TypeError, match="Generator"):
-        Lidar(LidarConfig(), m, 42)
+        Lidar(LidarConfig(), room_physics.model.ptr, site="nosuchsite")
 
 
 # ---- pose sensor ----------------------------------------------------------------------------------
@@ -198,9 +194,9 @@ def test_pose_sensor_rejects_bad_input():
     np.testing.assert_array_equal(sensor.drift, drift)  # state unchanged
 
 
-def test_snr_slot_protocol():
+def test_constant_snr_stand_in():
     src = ConstantSnr(30.0, source_m=np.array([0.0, 0.0, 1.0]))
-    assert isinstance(src, SnrSensor)
+    src.reset(np.random.default_rng(0))  # the interface of sim.radio.SnrSensor
     # Free-space decay: 20 log10(10) = 20 dB lower at 10 m than at 1 m.
     assert src.sample(np.array([10.0, 0.0, 1.0]), 0.0) == pytest.approx(10.0)
     assert src.sample(np.array([1.0, 0.0, 1.0]), 0.0) == pytest.approx(30.0)

@@ -1,8 +1,9 @@
-"""``SpotPhysics``: dm_control Physics with named getters for the walker, in both base modes.
+"""``SpotPhysics``: dm_control's ``mjcf.Physics`` with named getters for the walker, in both base modes.
 
 Controllers, sensors and tasks read the robot through these getters and never index ``qpos``.
-Build it from a compiled model (``SpotPhysics.from_model(spec.compile())``, a raw
-``mujoco.MjModel`` is accepted) or from XML (``SpotPhysics.from_xml_string(spec.to_xml())``).
+Build it from an arena with the walker attached (``SpotPhysics.from_mjcf_model(arena.mjcf_model)``,
+as ``sim.env.SeekingEnv`` and ``sim.world.build_physics`` do); names are the walker's scoped
+ones (``constants.walker_name``).
 
 Frames: world (x east, y north, z up); torso (x forward, y left, z up); heading (the torso's yaw
 only, used for base velocities and commands).
@@ -11,36 +12,27 @@ only, used for base velocities and commands).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
-from dm_control.mujoco import Physics, wrapper
+from dm_control import mjcf
 
 from sim import constants as C
-
-if TYPE_CHECKING:
-    from sim.robot import RobotConfig
 
 FOOT_CONTACT_THRESHOLD_N = 1.0  # touch-sensor normal force above which a foot counts as in contact
 
 
 def _need(model, kind: mujoco.mjtObj, name: str) -> int:
+    """Id of the walker's element ``name`` (scoped: ``constants.walker_name``); ValueError if missing."""
+    name = C.walker_name(name)
     i = mujoco.mj_name2id(model, kind, name)
     if i < 0:
         raise ValueError(f"model has no {kind.name.removeprefix('mjOBJ_').lower()} named {name!r}")
     return i
 
 
-class SpotPhysics(Physics):
+class SpotPhysics(mjcf.Physics):
     """Physics of a world holding one Spot-like walker (legged: free joint; planar: x/y/yaw joints)."""
-
-    @classmethod
-    def from_model(cls, model) -> SpotPhysics:
-        """Build from a ``mujoco.MjModel`` or a dm_control ``wrapper.MjModel``."""
-        if not isinstance(model, wrapper.MjModel):
-            model = wrapper.MjModel(model)
-        return cls(wrapper.MjData(model))
 
     def _reload_from_data(self, data):
         super()._reload_from_data(data)
@@ -53,8 +45,10 @@ class SpotPhysics(Physics):
         J, B, S, A, G = (mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_SITE,
                          mujoco.mjtObj.mjOBJ_ACTUATOR, mujoco.mjtObj.mjOBJ_GEOM)
         self._root = _need(m, B, C.ROOT_BODY)
-        free = mujoco.mj_name2id(m, J, C.FREE_JOINT)
-        if free >= 0:
+        # The legged walker's free joint sits on its attachment frame, the torso's parent.
+        frame = int(m.body_parentid[self._root])
+        free = int(m.body_jntadr[frame]) if m.body_jntnum[frame] == 1 else -1
+        if free >= 0 and m.jnt_type[free] == mujoco.mjtJoint.mjJNT_FREE:
             self._mode = "legged"
             self._free_qadr = int(m.jnt_qposadr[free])
             self._free_vadr = int(m.jnt_dofadr[free])
@@ -69,13 +63,10 @@ class SpotPhysics(Physics):
             self._joint_qadr = np.array([m.jnt_qposadr[j] for j in joints])  # [12]
             self._joint_vadr = np.array([m.jnt_dofadr[j] for j in joints])  # [12]
             self._leg_act = np.array([_need(m, A, n) for n in C.ACTUATORS])  # [12]
-        else:  # planar: the legs are welded at home (sim.robot.robot_spec)
-            k = _need(m, mujoco.mjtObj.mjOBJ_NUMERIC, C.PLANAR_LEG_ANGLES_NUMERIC)
-            a, n = int(m.numeric_adr[k]), int(m.numeric_size[k])
-            if n != len(C.JOINTS):
-                raise ValueError(f"numeric {C.PLANAR_LEG_ANGLES_NUMERIC!r} has {n} values, need {len(C.JOINTS)}")
-            self._welded_angles = np.array(m.numeric_data[a:a + n], dtype=float)  # [12]
+        else:  # planar: the legs are welded at home (sim.walker.spot.PlanarSpot)
             self._leg_act = np.zeros(0, dtype=int)
+        self._home_legs = self._numeric(C.HOME_LEG_ANGLES_NUMERIC, len(C.JOINTS))  # [12]
+        self._home_height_m = float(self._numeric(C.HOME_HEIGHT_NUMERIC, 1)[0])
         self._foot_site = np.array([_need(m, S, n) for n in C.FOOT_SITES])  # [4]
         self._foot_geom = np.array([_need(m, G, n) for n in C.FOOT_GEOMS])  # [4]
         self._imu = _need(m, S, C.IMU_SITE)
@@ -91,7 +82,14 @@ class SpotPhysics(Physics):
         self._accel = sensor_slice(C.ACCEL_SENSOR)
         self._quat_sensor = sensor_slice(C.ORIENTATION_SENSOR)
         self._touch = np.array([sensor_slice(n).start for n in C.FOOT_TOUCH_SENSORS])  # [4]
-        self._home_key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, C.HOME_KEYFRAME)
+
+    def _numeric(self, name: str, size: int) -> np.ndarray:
+        m = self.model.ptr
+        k = _need(m, mujoco.mjtObj.mjOBJ_NUMERIC, name)
+        a, n = int(m.numeric_adr[k]), int(m.numeric_size[k])
+        if n != size:
+            raise ValueError(f"numeric {name!r} has {n} values, need {size}")
+        return np.array(m.numeric_data[a:a + n], dtype=float)
 
     # --- identification -----------------------------------------------------------------------
     @property
@@ -202,7 +200,7 @@ class SpotPhysics(Physics):
     def joint_angles(self) -> np.ndarray:
         """Leg joint angles [12] rad, order ``constants.JOINTS`` (planar: the welded home angles)."""
         if self._mode == "planar":
-            return self._welded_angles.copy()
+            return self._home_legs.copy()
         return self._d.qpos[self._joint_qadr].copy()
 
     def joint_velocities(self) -> np.ndarray:
@@ -254,33 +252,35 @@ class SpotPhysics(Physics):
         return int(self._root)
 
     # --- state helpers ---------------------------------------------------------------------------
-    def fallen(self, config: RobotConfig) -> bool:
-        """True when the torso is below ``config.fall_min_height_m`` or tilted beyond ``config.fall_max_tilt_rad``."""
-        return self.torso_height() < config.fall_min_height_m or self.torso_tilt_rad() > config.fall_max_tilt_rad
+    def fallen(self, min_height_m: float, max_tilt_rad: float) -> bool:
+        """True when the torso is below ``min_height_m`` [m] or tilted beyond ``max_tilt_rad`` [rad]."""
+        return self.torso_height() < min_height_m or self.torso_tilt_rad() > max_tilt_rad
 
-    def reset_home(self, x_m: float | None = None, y_m: float | None = None, yaw_rad: float | None = None) -> None:
-        """Reset to the ``home`` keyframe, optionally moving the base to (x, y, yaw); runs mj_forward.
+    def reset_home(self, x_m: float = 0.0, y_m: float = 0.0, yaw_rad: float = 0.0) -> None:
+        """Reset the state and stand at home at (x [m], y [m], yaw [rad]), still; runs mj_forward.
 
         Raises ValueError for a non-finite pose value (state unchanged).
         """
         for name, v in (("x_m", x_m), ("y_m", y_m), ("yaw_rad", yaw_rad)):
-            if v is not None and not math.isfinite(v):
+            if not math.isfinite(v):
                 raise ValueError(f"reset_home: {name} must be finite, got {v!r}")
         m, d = self.model.ptr, self.data.ptr
-        if self._home_key >= 0:
-            mujoco.mj_resetDataKeyframe(m, d, self._home_key)
-        else:
-            mujoco.mj_resetData(m, d)
+        mujoco.mj_resetData(m, d)
         if self._mode == "legged":
-            a = self._free_qadr
-            if x_m is not None:
-                d.qpos[a] = x_m
-            if y_m is not None:
-                d.qpos[a + 1] = y_m
-            if yaw_rad is not None:
-                d.qpos[a + 3:a + 7] = [math.cos(yaw_rad / 2), 0.0, 0.0, math.sin(yaw_rad / 2)]
+            self.place_base([x_m, y_m, self._home_height_m], [math.cos(yaw_rad / 2), 0.0, 0.0, math.sin(yaw_rad / 2)])
+            d.qpos[self._joint_qadr] = self._home_legs
+            d.ctrl[self._leg_act] = self._home_legs
         else:
-            for i, v in enumerate((x_m, y_m, yaw_rad)):
-                if v is not None:
-                    d.qpos[self._planar_qadr[i]] = v
+            d.qpos[self._planar_qadr] = (x_m, y_m, yaw_rad)
         mujoco.mj_forward(m, d)
+
+    def place_base(self, position_m, quat_wxyz) -> None:
+        """Set the legged torso's position [3] m and orientation (wxyz [4]); no kinematics pass.
+
+        Raises ValueError in planar mode.
+        """
+        if self._mode != "legged":
+            raise ValueError("place_base: the model is in planar mode")
+        a = self._free_qadr
+        self._d.qpos[a:a + 3] = position_m
+        self._d.qpos[a + 3:a + 7] = quat_wxyz

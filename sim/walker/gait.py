@@ -194,17 +194,6 @@ def _jacobian_leg(l1: float, l2: float, d: float, q1: float, q2: float, q3: floa
     return [[0.0, zp, a3], [-pz, xp * s1, -b3 * s1], [py, -xp * c1, b3 * c1]]
 
 
-def _ik_and_jacobian(geom: LegGeometry, foot_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``leg_ik`` and ``leg_jacobian`` at its solution in one pass (the controller's hot path)."""
-    l1, l2 = geom.thigh_m, geom.shank_m
-    qs, js = [], []
-    for h, d, f in zip(geom.hip_offset_m.tolist(), geom.lateral_m.tolist(), foot_m.tolist(), strict=True):
-        q1, q2, q3, _ = _ik_leg(l1, l2, h, d, f)
-        qs.append((q1, q2, q3))
-        js.append(_jacobian_leg(l1, l2, d, q1, q2, q3))
-    return np.array(qs), np.array(js)
-
-
 # Diagonal pairs (fl, hr) and (fr, hl) half a cycle apart.
 _LEG_PHASE_OFFSET = np.array([0.0, 0.5, 0.5, 0.0])  # [4], order constants.LEGS
 

@@ -146,11 +146,10 @@ def drop(physics, roll_rad: float, pitch_rad: float = 0.0, height_m: float = 0.4
     if physics.base_mode != "legged":
         raise ValueError("drop needs the legged base")
     m, d = physics.model.ptr, physics.data.ptr
-    physics.reset_home()
+    x, y, _ = physics.base_position()
+    physics.reset_home(x, y)
     q = np.empty(4)
     mujoco.mju_euler2Quat(q, np.array([roll_rad, pitch_rad, 0.0]), "xyz")
-    free = physics.named.data.qpos[C.FREE_JOINT]
-    free[2] = height_m
-    free[3:7] = q
+    physics.place_base([x, y, height_m], q)
     mujoco.mj_forward(m, d)
     mujoco.mj_step(m, d, int(round(settle_s / m.opt.timestep)))

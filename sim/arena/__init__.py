@@ -1,0 +1,1 @@
+"""The arenas a walker performs in: the garage built from a layout, and a flat floor."""

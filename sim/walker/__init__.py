@@ -1,0 +1,2 @@
+"""The Spot-like walker: configuration, MJCF (composer entities), named getters, controllers,
+trot gait and self-righting."""
