@@ -234,8 +234,9 @@ def test_reciprocity_in_a_garage():
     solver = PathSolver()
     rx = ReceiverConfig()
     a, b = pts[:12], pts[12:]
-    fwd = np.array([solver(scene, _tx(tuple(a[i])), rx, b[i : i + 1], diffraction=True).path_gain_db[0] for i in range(12)])
-    rev = np.array([solver(scene, _tx(tuple(b[i])), rx, a[i : i + 1], diffraction=True).path_gain_db[0] for i in range(12)])
+    kw = {"diffraction": True, "reflected_diffraction": True}
+    fwd = np.array([solver(scene, _tx(tuple(a[i])), rx, b[i : i + 1], **kw).path_gain_db[0] for i in range(12)])
+    rev = np.array([solver(scene, _tx(tuple(b[i])), rx, a[i : i + 1], **kw).path_gain_db[0] for i in range(12)])
     np.testing.assert_allclose(fwd, rev, atol=0.01)
 
 

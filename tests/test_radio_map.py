@@ -83,7 +83,7 @@ def test_ground_truth_map_matches_point_solver_and_flags_solids(tmp_path):
     # Independent evaluation of a few nodes with the point solver at the antenna height.
     scene = RadioScene.from_layout(layout, cfg.transmitter.frequency_hz)
     pts = np.array([[xs[3], ys[5], 0.8], [xs[25], ys[10], 0.8], [xs[17], ys[12], 0.8]])
-    p = PathSolver()(scene, cfg.transmitter, cfg.receiver, pts, diffraction=cfg.diffraction,
+    p = PathSolver()(scene, cfg.transmitter, cfg.receiver, pts, diffraction=cfg.diffraction, reflected_diffraction=cfg.reflected_diffraction,
                      max_order=cfg.max_reflection_order, n_rays=cfg.bounce_rays, grid_resolution_m=cfg.map_resolution_m)
     np.testing.assert_allclose([m.snr_db[5, 3], m.snr_db[10, 25], m.snr_db[12, 17]], p.snr_db, atol=1e-6)
 

@@ -17,6 +17,10 @@ Model (all paths add incoherently, in power):
   vertical edges of each box blocking the direct ray (rays blocked by at most 3 boxes; an edge that
   touches another solid is no edge of the merged outline and does not diffract), and over the
   tops of boxes lower than the ceiling (cars, low walls) after Deygout (main edge + one per side);
+- diffraction of reflected paths (``reflected_diffraction=True``): the same knife edges from the
+  Tx's image in the floor and in the ceiling (reflection-diffraction) and towards the Rx's image
+  (diffraction-reflection), the leg through the plane folded back at it to pay its real
+  penetration and the slab's Fresnel loss;
 - shadowing: a Gudmundson-correlated Gaussian field in dB (circulant embedding), fixed per scenario
   by ``shadowing.seed``; fading per sample: Gaussian in dB or Rician power with unit mean;
 - the receiver reports ``max(SNR, snr_floor_db)``, NaN on a dropout.

@@ -23,6 +23,7 @@ import numpy as np
 
 from sim.radio.em import C_M_PER_S, fresnel_reflection_loss_db, slab_transmission_loss_db
 from sim.radio.scene import RadioScene
+from sim.radio.splat_kernel import splat_legs
 
 _N_COS = 1025  # nodes of the reflection / transmission tables over the incidence cosine
 _MAX_SPREAD = 64  # most samples one grazing ray tube's footprint is spread over
@@ -203,41 +204,7 @@ def _splat(acc, o, u, w, t_hit, radius0_m, tube_m, height_m, origin_m, shape, re
     A tube of radius r meets the plane in an ellipse 2 r / |cos theta_z| long along the ray: its
     power is spread over that length in up to ``_MAX_SPREAD`` bilinear samples (the part of the
     footprint beyond the leg's end is shadowed and dropped), so grazing rays do not pile into one
-    node."""
+    node (``sim.radio.splat_kernel``)."""
     ny, nx = shape
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = (height_m - o[:, 2]) / u[:, 2]
-    ok = np.isfinite(t) & (t > 0) & (t < t_hit)
-    if not ok.any():
-        return
-    t, o, u, w, t_hit = t[ok], o[ok], u[ok], w[ok], t_hit[ok]
-    cos_z = np.maximum(np.abs(u[:, 2]), _MIN_COS_Z)
-    val = w / cos_z
-    length = 2.0 * (radius0_m[ok] + tube_m * t) / cos_z  # footprint length along the ray [m]
-    n_sub = np.clip(np.ceil(length / resolution_m), 1, _MAX_SPREAD)
-    n_sub = 2 ** np.ceil(np.log2(n_sub)).astype(np.int64)  # buckets 1, 2, 4, ...
-    u_h = np.hypot(u[:, 0], u[:, 1])
-    for n in np.unique(n_sub):
-        k = np.nonzero(n_sub == n)[0]
-        frac = (np.arange(n) + 0.5) / n - 0.5  # [n] positions along the footprint
-        # Ray parameter of each sample: the footprint is along the ray's horizontal direction.
-        dt = frac[None, :] * (length[k] / np.maximum(u_h[k], 1e-9))[:, None] if n > 1 else np.zeros((len(k), 1))
-        tt = t[k, None] + dt  # [k, n]
-        keep = (tt > 0) & (tt < t_hit[k, None])
-        x = o[k, 0, None] + tt * u[k, 0, None]
-        y = o[k, 1, None] + tt * u[k, 1, None]
-        _bilinear_add(acc, x[keep], y[keep], np.broadcast_to((val[k] / n)[:, None], tt.shape)[keep], origin_m, shape, resolution_m)
-
-
-def _bilinear_add(acc, x, y, v, origin_m, shape, resolution_m) -> None:
-    """Splat values ``v`` at points (x, y) [K] onto the 4 surrounding nodes of the grid, in place."""
-    ny, nx = shape
-    fx = (x - origin_m[0]) / resolution_m
-    fy = (y - origin_m[1]) / resolution_m
-    ix, iy = np.floor(fx).astype(np.int64), np.floor(fy).astype(np.int64)
-    ax, ay = fx - ix, fy - iy
-    jx = np.concatenate([ix, ix + 1, ix, ix + 1])
-    jy = np.concatenate([iy, iy, iy + 1, iy + 1])
-    share = np.concatenate([(1 - ax) * (1 - ay), ax * (1 - ay), (1 - ax) * ay, ax * ay]) * np.tile(v, 4)
-    inside = (jx >= 0) & (jx < nx) & (jy >= 0) & (jy < ny)
-    acc += np.bincount(jy[inside] * nx + jx[inside], weights=share[inside], minlength=ny * nx)
+    splat_legs(acc, o, u, w, t_hit, radius0_m, float(tube_m), float(height_m), float(origin_m[0]), float(origin_m[1]),
+               nx, ny, float(resolution_m), _MIN_COS_Z, float(_MAX_SPREAD))

@@ -129,6 +129,9 @@ class RadioConfig(_Model):
     diffraction: bool = Field(
         True, description="knife-edge diffraction (ITU-R P.526) around vertical edges of walls, pillars and cars that block the direct path"
     )
+    reflected_diffraction: bool = Field(
+        True, description="diffraction of paths reflected once off the floor or the ceiling (reflection-diffraction and diffraction-reflection, by image sources)"
+    )
     max_reflection_order: int = Field(
         DEFAULT_REFLECTION_ORDER, ge=0, le=MAX_REFLECTION_ORDER,
         description="highest specular reflection order (0 disables reflections; 1: image method only; 2 and up add shot rays)",

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 C_M_PER_S = 299_792_458.0  # speed of light [m/s]
+NO_PATH_DB = -250.0  # path gain reported where no path reaches the point (all blocked) [dB]
 _FSPL_CONST_DB = 20.0 * np.log10(4.0 * np.pi / C_M_PER_S)  # -147.55 dB
 
 
@@ -16,6 +17,13 @@ def free_space_path_loss_db(distance_m, frequency_hz: float) -> np.ndarray:
     """Friis free-space loss 20 log10(4 pi d f / c) [dB] for distances [m] (any shape)."""
     d = np.asarray(distance_m, dtype=float)
     return 20.0 * np.log10(d) + 20.0 * np.log10(frequency_hz) + _FSPL_CONST_DB
+
+
+def db_sum(*gains_db: np.ndarray) -> np.ndarray:
+    """Incoherent sum of path gains [dB]; NO_PATH_DB entries are absent paths, not powers."""
+    lin = sum(np.where(g > NO_PATH_DB, 10.0 ** (g / 10.0), 0.0) for g in gains_db)
+    with np.errstate(divide="ignore"):
+        return np.maximum(10.0 * np.log10(lin), NO_PATH_DB)
 
 
 def noise_floor_dbm(bandwidth_hz: float, noise_figure_db: float) -> float:

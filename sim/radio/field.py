@@ -23,7 +23,7 @@ from sim.radio.config import RadioConfig, RadioConfigError
 from sim.radio.scene import RadioScene
 from sim.radio.solver import NO_PATH_DB, PathSolver, check_points, check_transmitter
 
-_CACHE_VERSION = "radio-map-v3"  # bump when the propagation model changes, to invalidate caches
+_CACHE_VERSION = "radio-map-v4"  # bump when the propagation model changes, to invalidate caches
 
 
 @dataclass(frozen=True, eq=False)
@@ -193,7 +193,7 @@ def map_cache_key(layout: Layout, config: RadioConfig, height_m: float | None = 
         "bounds": layout.bounds_m,
         "transmitter": config.transmitter.model_dump(mode="json"),
         "receiver": config.receiver.model_dump(mode="json", include={"antenna_gain_dbi", "bandwidth_hz", "noise_figure_db"}),
-        "model": config.model_dump(mode="json", include={"los", "reflection", "penetration", "diffraction", "max_reflection_order", "bounce_rays", "polarization", "penetration_cap_db", "map_resolution_m"}),
+        "model": config.model_dump(mode="json", include={"los", "reflection", "penetration", "diffraction", "reflected_diffraction", "max_reflection_order", "bounce_rays", "polarization", "penetration_cap_db", "map_resolution_m"}),
         "height_m": h,
         "backend": config.model_dump(mode="json", include={"kind", "sionna"} if config.kind == "sionna" else {"kind"}),
     }
@@ -219,7 +219,7 @@ def compute_snr_map(layout: Layout, config: RadioConfig, height_m: float | None 
     paths = solver(
         scene, config.transmitter, config.receiver, pts, los=config.los,
         reflection=config.reflection and config.max_reflection_order >= 1, penetration=config.penetration,
-        diffraction=config.diffraction, max_order=config.max_reflection_order, n_rays=config.bounce_rays,
+        diffraction=config.diffraction, reflected_diffraction=config.reflected_diffraction, max_order=config.max_reflection_order, n_rays=config.bounce_rays,
         grid_resolution_m=config.map_resolution_m,
     )
     timings = dict(paths.timings_s)
@@ -343,7 +343,7 @@ class SnrField:
         paths = PathSolver(c.polarization, c.penetration_cap_db)(
             self._scene, c.transmitter, c.receiver, check_points(points_m), los=c.los,
             reflection=c.reflection and c.max_reflection_order >= 1, penetration=c.penetration,
-            diffraction=c.diffraction, max_order=c.max_reflection_order, n_rays=c.bounce_rays,
+            diffraction=c.diffraction, reflected_diffraction=c.reflected_diffraction, max_order=c.max_reflection_order, n_rays=c.bounce_rays,
             grid_resolution_m=c.map_resolution_m,
         )
         return paths.snr_db, paths.inside_solid

@@ -1,15 +1,17 @@
 """Path solver in sionna-rt style: ``PathSolver()(scene, tx, rx, points, los=, reflection=, penetration=)``.
 
-Paths: the direct path (Friis + slab penetration per crossed solid) and first-order specular
+Paths: the direct path (Friis + slab penetration per crossed solid), first-order specular
 reflections by the image method off every box face (Fresnel half-space loss, each leg paying its own
-penetration), optionally knife-edge diffraction around the vertical edges of boxes that block the
-direct ray (ITU-R P.526 single-edge J(nu), relative to free space over the direct distance; each leg
-pays its own penetration). Path powers add incoherently. The result's properties derive from each other:
-path gain per type [dB] -> total path gain -> received power [dBm] -> SNR [dB].
+penetration), reflections of order 2 and up by ray shooting (``sim.radio.bounce``), knife-edge
+diffraction around the free vertical edges and over the tops of boxes that block the direct ray
+(ITU-R P.526, ``sim.radio.diffraction``), and the same diffraction of paths reflected once off the
+floor or the ceiling (image sources). Path powers add incoherently. The result's properties derive
+from each other: path gain per type [dB] -> total path gain -> received power [dBm] -> SNR [dB].
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -17,14 +19,13 @@ import numpy as np
 
 from sim.radio.bounce import bounce_gain_grid
 from sim.radio.config import RadioConfigError, ReceiverConfig, TransmitterConfig
-from sim.radio.em import free_space_path_loss_db, fresnel_reflection_loss_db
-from sim.radio.scene import CORNER_SIGNS_XY, RadioScene
+from sim.radio.diffraction import Fold, edge_paths, roof_paths
+from sim.radio.em import NO_PATH_DB, db_sum, free_space_path_loss_db, fresnel_reflection_loss_db
+from sim.radio.scene import RadioScene, _Crossings
 
-NO_PATH_DB = -250.0  # path gain reported where no path reaches the point (all blocked) [dB]
 _SIDE_EPS_M = 1e-6  # a point this close to a face plane is not in front of it
-_MAX_DIFFRACTION_BLOCKERS = 3  # diffraction is traced for direct rays blocked by at most this many boxes
 _CHUNK = 16384  # receivers per reflection batch (bounds memory)
-_EDGE_OFFSET_M = 1e-3  # a diffraction point's distance from its box corner [m]
+MIRROR_KINDS = ("floor", "ceiling")  # solids whose faces act as image planes for reflected diffraction
 
 
 @dataclass(frozen=True)
@@ -32,8 +33,9 @@ class Paths:
     """Solver output for N receivers. NaN exactly where ``inside_solid`` is True.
 
     ``gain_db_by_type``: 'los' [N] (direct path), 'reflection' [N] (incoherent sum of first-order
-    reflections), 'bounce' [N] (reflections of order 2 and up, by ray shooting) and 'diffraction'
-    [N] (knife-edge around vertical edges of blocking boxes), each >= NO_PATH_DB outside solids;
+    reflections), 'bounce' [N] (reflections of order 2 and up, by ray shooting), 'diffraction'
+    [N] (knife edges around and over blocking boxes) and 'reflected_diffraction' [N] (the same
+    after or before one floor / ceiling reflection), each >= NO_PATH_DB outside solids;
     ``timings_s`` splits the solve time by path type."""
 
     gain_db_by_type: dict[str, np.ndarray]
@@ -48,7 +50,7 @@ class Paths:
     def path_gain_db(self) -> np.ndarray:
         """Incoherent total of all path types [dB] # [N]."""
         with np.errstate(invalid="ignore"):
-            total = _db_sum(*self.gain_db_by_type.values())
+            total = db_sum(*self.gain_db_by_type.values())
         return np.where(self.inside_solid, np.nan, total)
 
     @property
@@ -130,6 +132,7 @@ class PathSolver:
         reflection: bool = True,
         penetration: bool = True,
         diffraction: bool = False,
+        reflected_diffraction: bool = False,
         max_order: int = 1,
         n_rays: int = 1_000_000,
         grid_resolution_m: float = 0.25,
@@ -138,7 +141,9 @@ class PathSolver:
 
         ``reflection`` with ``max_order`` >= 2 adds reflections of orders 2..``max_order`` by
         shooting ``n_rays`` rays (``sim.radio.bounce``), estimated on a grid of
-        ``grid_resolution_m`` at each receiver height and interpolated bilinearly."""
+        ``grid_resolution_m`` at each receiver height and interpolated bilinearly.
+        ``reflected_diffraction`` adds the diffraction of paths reflected once off the floor or
+        the ceiling (reflection-diffraction and diffraction-reflection, by image sources)."""
         tx = check_transmitter(scene, transmitter)
         p = check_points(points_m)
         n = len(p)
@@ -160,12 +165,16 @@ class PathSolver:
         n_diff = 0
         if diffraction:
             g = np.full(n, np.nan)
-            g_edge, n_diff = self._diffraction(scene, tx, p[valid], cr, penetration)
-            g_roof, n_roof = self._roof_diffraction(scene, tx, p[valid], cr, penetration)
-            g[valid] = _db_sum(g_edge, g_roof)
-            n_diff += n_roof
+            g[valid], n_diff = self._diffraction(scene, tx, p[valid], cr, penetration)
             gains["diffraction"] = g
         timings["diffraction_s"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        if reflected_diffraction:
+            g = np.full(n, np.nan)
+            g[valid], k = self._reflected_diffraction(scene, tx, p[valid], penetration)
+            n_diff += k
+            gains["reflected_diffraction"] = g
+        timings["reflected_diffraction_s"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         n_refl = 0
         if reflection:
@@ -222,122 +231,83 @@ class PathSolver:
         g = g - loss if penetration else np.where(crossed, NO_PATH_DB, g)
         return np.maximum(g, NO_PATH_DB), cr
 
-    def _diffraction(self, scene: RadioScene, tx: np.ndarray, rx: np.ndarray, cr, penetration: bool) -> tuple[np.ndarray, int]:
-        """Knife-edge diffraction (ITU-R P.526 J(nu)) around the two outermost vertical edges (one on
-        each side of the direct ray, so the choice is reciprocal) of every box blocking a direct ray
-        (rays blocked by at most ``_MAX_DIFFRACTION_BLOCKERS`` boxes);
-        legs pay the penetration of the other solids. Incoherent sum [n] dB, number of paths."""
+    def _diffraction(self, scene: RadioScene, tx: np.ndarray, rx: np.ndarray, cr: _Crossings, penetration: bool,
+                     fold: tuple[Fold, str, np.ndarray] | None = None) -> tuple[np.ndarray, int]:
+        """Edge and roof diffraction (``sim.radio.diffraction``) from ``tx`` [3] to ``rx`` [n, 3]
+        along rays with crossings ``cr``; legs pay the penetration of the solids they cross.
+        ``fold`` (face, end, real end points): ``tx`` ('tx') or ``rx`` ('rx') is an image in the
+        face, whose leg folds back at the face (its Fresnel loss) to the real points [3] or [n, 3].
+        Incoherent sum [n] dB, number of paths."""
         n = len(rx)
-        vertical = scene.vertical()
-        if cr.ray.size == 0 or not vertical.any():
-            return np.full(n, NO_PATH_DB), 0
-        keep = vertical[cr.box]
-        # Single-edge diffraction only helps where a few boxes block the ray: around one of many,
-        # the legs still cross the others (and it would cost the most rays).
-        n_block = np.bincount(cr.ray[keep], minlength=n)
-        keep &= n_block[cr.ray] <= _MAX_DIFFRACTION_BLOCKERS
-        ray0, box0 = cr.ray[keep], cr.box[keep]
-        if ray0.size == 0:
-            return np.full(n, NO_PATH_DB), 0
-        cx, cy = scene.edge_corners_xy(box0)  # [C, 4]
-        r0 = rx[ray0]
-        dx, dy = r0[:, 0] - tx[0], r0[:, 1] - tx[1]
-        side = dx[:, None] * (cy - tx[1]) - dy[:, None] * (cx - tx[0])  # signed offset of each corner
-        rank = np.argsort(side, axis=1)
-        # Per side of the direct ray, the outermost corner (the edge) and the next one out: a box's
-        # end face is a pair of edges, the Tx leg leaves from the pair's corner nearer the Tx and
-        # the Rx leg from the other, so a thin screen acts as one knife edge and no leg cuts back
-        # through the box.
-        pick = rank[:, [3, 0]]  # [C, 2]
-        pair = rank[:, [2, 1]]  # [C, 2]
-        # An outermost corner that touches another solid is no edge of the merged outline: the
-        # wave has to go around that solid, whose own corners are traced when it blocks the ray.
-        pick_ok = scene.free_edges()[box0[:, None], pick].ravel()
-        ray, box = np.repeat(ray0, 2)[pick_ok], np.repeat(box0, 2)[pick_ok]
-        cidx = np.repeat(np.arange(ray0.size), 2)[pick_ok]
-        k_corner, k_pair = pick.ravel()[pick_ok], pair.ravel()[pick_ok]
-        ex, ey = cx[cidx, k_corner], cy[cidx, k_corner]
-        e_main, e_pair = self._edge_points(scene, box, k_corner, ex, ey), self._edge_points(scene, box, k_pair, cx[cidx, k_pair], cy[cidx, k_pair])
-        near_tx = np.hypot(*(e_main[:, :2] - tx[:2]).T) <= np.hypot(*(e_pair[:, :2] - tx[:2]).T)
-        via_tx = np.where(near_tx[:, None], e_main, e_pair)
-        via_rx = np.where(near_tx[:, None], e_pair, e_main)
-        half, cen = scene.half_sizes_m[box], scene.centers_m[box]
-        r = rx[ray]
-        # Edge point on the shortest Tx-edge-Rx path: z interpolated by horizontal distances.
-        h1 = np.hypot(ex - tx[0], ey - tx[1])
-        h2 = np.hypot(r[:, 0] - ex, r[:, 1] - ey)
-        z = tx[2] + (r[:, 2] - tx[2]) * h1 / np.maximum(h1 + h2, 1e-12)
-        z = np.clip(z, cen[:, 2] - half[:, 2], cen[:, 2] + half[:, 2])
-        e = np.column_stack([ex, ey, z])
-        via_tx[:, 2] = via_rx[:, 2] = z
-        d1 = np.linalg.norm(e - tx, axis=1)
-        d2 = np.linalg.norm(r - e, axis=1)
-        direct = r - tx
-        dlen = np.linalg.norm(direct, axis=1)
-        clearance = np.linalg.norm(np.cross(e - tx, direct), axis=1) / np.maximum(dlen, 1e-12)
-        lam = 299_792_458.0 / scene.frequency_hz
-        nu = clearance * np.sqrt(2.0 / lam * (1.0 / np.maximum(d1, 1e-6) + 1.0 / np.maximum(d2, 1e-6)))
-        g = -free_space_path_loss_db(np.maximum(dlen, 1e-3), scene.frequency_hz) - _knife_edge_db(nu)
-        return self._two_leg_sum_db(scene, g, via_tx, tx, r, ray, n, penetration, via_rx=via_rx)
+        out, count = [], 0
+        e = edge_paths(scene, tx, rx, cr)
+        if e is not None:
+            g, ray, via_tx, via_rx = e
+            legs = [(via_tx, np.broadcast_to(tx, via_tx.shape)), (via_rx, rx[ray])]
+            if fold is not None:
+                g = g - self._fold_legs(scene, legs, fold, ray)
+            g_edge, k = self._legs_sum_db(scene, g, legs, ray, n, penetration, ignore=None if fold is None else fold[0].box)
+            out.append(g_edge)
+            count += k
+        r = roof_paths(scene, tx, rx, cr)
+        if r is not None:
+            g, has, other, main_m = r
+            pen, crossed = scene.loss_from_crossings(other, n, self.polarization, self.penetration_cap_db)
+            if fold is not None:
+                face, end, real = fold
+                far = np.broadcast_to(tx if end == "tx" else rx, main_m.shape)
+                q, on, cos = face.fold(main_m, far)
+                g = g - np.where(on, self._face_loss_db(scene, face.box, cos), np.inf)
+                leg_loss, leg_crossed = scene.penetration_loss_db(
+                    q, np.broadcast_to(real, q.shape), self.polarization, self.penetration_cap_db, self.method,
+                    ignore_box=np.full(n, face.box))
+                pen, crossed = np.minimum(pen + leg_loss, self.penetration_cap_db), crossed | leg_crossed
+            g = g - pen if penetration else np.where(crossed, NO_PATH_DB, g)
+            out.append(np.maximum(np.where(has, g, NO_PATH_DB), NO_PATH_DB))
+            count += int(has.sum())
+        return (db_sum(*out) if out else np.full(n, NO_PATH_DB)), count
 
-    def _roof_diffraction(self, scene: RadioScene, tx: np.ndarray, rx: np.ndarray, cr, penetration: bool) -> tuple[np.ndarray, int]:
-        """Diffraction over the tops of boxes lower than the ceiling (cars, low walls) crossed by the
-        direct ray, each modelled as a knife edge at its top above the chord's midpoint, after
-        Deygout: the main edge (largest nu) plus the worst edge on each side of it, each J(nu) of
-        ITU-R P.526; the path keeps the direct ray's plan, so it pays the penetration of the other
-        (full-height) solids the direct ray crosses. Returns ([n] dB, number of rays with such a path)."""
+    def _reflected_diffraction(self, scene: RadioScene, tx: np.ndarray, rx: np.ndarray, penetration: bool) -> tuple[np.ndarray, int]:
+        """Reflection-diffraction (from the Tx's image) and diffraction-reflection (towards the
+        Rx's image) for each floor / ceiling face in front of the Tx: [n] dB, number of paths.
+        The unfolded rays behind the face run through the mirror world: only their real side is traced."""
         n = len(rx)
-        m = scene.n_boxes
-        if cr.ray.size == 0 or m == 0:
-            return np.full(n, NO_PATH_DB), 0
-        vertical = scene.vertical()
-        top = scene.centers_m[:, 2] + scene.half_sizes_m[:, 2]
-        if not vertical.any():
-            return np.full(n, NO_PATH_DB), 0
-        # Over the top needs room below the ceiling slab (no ceiling: open above every box).
-        ceilings = [i for i, s in enumerate(scene.solids) if s.kind == "ceiling"]
-        ceiling_z = min((scene.centers_m[i, 2] - scene.half_sizes_m[i, 2] for i in ceilings), default=np.inf)
-        low = vertical & (top < ceiling_z - 0.05)
-        rows = low[cr.box]
-        if not rows.any():
-            return np.full(n, NO_PATH_DB), 0
-        ray, box = cr.ray[rows], cr.box[rows]
-        dist = np.linalg.norm(rx - tx, axis=1)  # [n]
-        d = dist[ray]
-        s_ = np.clip(cr.t_mid_m[rows] / np.maximum(d, 1e-9), 1e-6, 1 - 1e-6)
-        z_tx, z_rx = tx[2], rx[ray, 2]
-        lam = 299_792_458.0 / scene.frequency_hz
-        h = top[box] - (z_tx + s_ * (z_rx - z_tx))
-        nu = h * np.sqrt(2.0 / lam * (1.0 / (s_ * d) + 1.0 / ((1.0 - s_) * d)))
-        # Main edge per ray: the largest nu.
-        order = np.lexsort((nu, ray))
-        last = np.r_[ray[order][1:] != ray[order][:-1], True]
-        main = order[last]
-        nu_m = np.full(n, -np.inf)
-        s_m = np.zeros(n)
-        top_m = np.zeros(n)
-        nu_m[ray[main]], s_m[ray[main]], top_m[ray[main]] = nu[main], s_[main], top[box[main]]
-        has = np.isfinite(nu_m)
-        sm, tm = s_m[ray], top_m[ray]
-        # Sub-paths: Tx -> main edge and main edge -> Rx, each with its worst obstruction.
-        before, after = s_ < sm - 1e-9, s_ > sm + 1e-9
-        with np.errstate(divide="ignore", invalid="ignore"):
-            zb = z_tx + (s_ / sm) * (tm - z_tx)
-            nb = (top[box] - zb) * np.sqrt(2.0 / lam * (1.0 / (s_ * d) + 1.0 / ((sm - s_) * d)))
-            za = tm + ((s_ - sm) / (1.0 - sm)) * (z_rx - tm)
-            na = (top[box] - za) * np.sqrt(2.0 / lam * (1.0 / ((s_ - sm) * d) + 1.0 / ((1.0 - s_) * d)))
-        nu_b = np.full(n, -np.inf)
-        nu_a = np.full(n, -np.inf)
-        np.maximum.at(nu_b, ray[before], nb[before])
-        np.maximum.at(nu_a, ray[after], na[after])
-        loss = _knife_edge_db(nu_m) + _knife_edge_db(nu_b) + _knife_edge_db(nu_a)
-        other = cr.subset(~low[cr.box])
-        pen, crossed = scene.loss_from_crossings(other, n, self.polarization, self.penetration_cap_db)
-        g = -free_space_path_loss_db(np.maximum(dist, 1e-3), scene.frequency_hz) - loss
-        g = g - pen if penetration else np.where(crossed, NO_PATH_DB, g)
-        g = np.where(has, g, NO_PATH_DB)
-        return np.maximum(g, NO_PATH_DB), int(has.sum())
+        out, count = [], 0
+        fc = _reflector_faces(scene, tx)
+        for f in np.nonzero(np.isin([scene.solids[b].kind for b in fc["box"]], MIRROR_KINDS))[0]:
+            face = Fold(fc["center"][f], fc["normal"][f], fc["u"][f], fc["v"][f], float(fc["hu"][f]), float(fc["hv"][f]), int(fc["box"][f]))
+            h_tx, h_rx = face.height_m(tx), face.height_m(rx)
+            ok = np.nonzero(h_rx > _SIDE_EPS_M)[0]
+            if ok.size == 0:
+                continue
+            r = rx[ok]
+            share = h_tx / (h_tx + h_rx[ok])  # the plane's crossing as a fraction of the unfolded ray from the Tx side
+            for end in ("tx", "rx"):
+                src = face.image(tx) if end == "tx" else tx
+                dst = r if end == "tx" else face.image(r)
+                # Only the unfolded rays' real side (from the plane on, or up to it) can block.
+                d = np.linalg.norm(dst - src, axis=1)
+                on_plane = src + share[:, None] * (dst - src)  # [m, 3]
+                a, b = (on_plane, dst) if end == "tx" else (np.broadcast_to(src, dst.shape), on_plane)
+                cr = scene.crossings(a, b, self.method, ignore_box=np.full(len(dst), face.box), stop_at_metal=False)
+                if end == "tx":  # distances along the whole unfolded ray
+                    cr = dataclasses.replace(cr, t_mid_m=cr.t_mid_m + (share * d)[cr.ray])
+                g = np.full(n, NO_PATH_DB)
+                g[ok], k = self._diffraction(scene, src, dst, cr, penetration, fold=(face, end, tx if end == "tx" else r))
+                out.append(g)
+                count += k
+        return (db_sum(*out) if out else np.full(n, NO_PATH_DB)), count
 
+    def _fold_legs(self, scene: RadioScene, legs: list, fold: tuple[Fold, str, np.ndarray], ray: np.ndarray) -> np.ndarray:
+        """Replace, in place, the leg of ``legs`` that runs to the image end of ``fold`` by its two
+        real halves (via the face); returns the face's Fresnel loss per path [k] dB (inf off the face)."""
+        face, end, real = fold
+        i = 0 if end == "tx" else 1
+        start, image = legs[i]
+        q, on, cos = face.fold(start, image)
+        legs[i] = (start, q)
+        legs.append((q, np.broadcast_to(real, q.shape) if end == "tx" else real[ray]))
+        return np.where(on, self._face_loss_db(scene, face.box, cos), np.inf)
     def _reflections(self, scene: RadioScene, tx: np.ndarray, rx: np.ndarray, penetration: bool) -> tuple[np.ndarray, int]:
         """Incoherent sum of first-order reflections at ``rx`` # [n, 3] -> ([n] dB, number of paths)."""
         n = len(rx)
@@ -383,52 +353,30 @@ class PathSolver:
         refl_loss[diel] = fresnel_reflection_loss_db(scene.eta[box[diel]], cos_i[diel], self.polarization)
         g -= refl_loss
         # Both legs start on the reflecting face and run into its front half-space.
-        return self._two_leg_sum_db(scene, g, q, tx, r, idx, n, penetration)
+        return self._legs_sum_db(scene, g, [(q, np.broadcast_to(tx, q.shape)), (q, r)], idx, n, penetration)
 
-    @staticmethod
-    def _edge_points(scene: RadioScene, box: np.ndarray, corner: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Points just outside vertical edges ``corner`` [K] of ``box`` [K] at (x, y) [K], along the
-        corner's outward diagonal, so legs from them pay for every solid they cross, their own box
-        included # [K, 3] (z left 0 for the caller)."""
-        rot = scene.rotations[box]
-        sgn = CORNER_SIGNS_XY[corner]  # [K, 2]
-        out_x = rot[:, 0, 0] * sgn[:, 0] + rot[:, 0, 1] * sgn[:, 1]
-        out_y = rot[:, 1, 0] * sgn[:, 0] + rot[:, 1, 1] * sgn[:, 1]
-        step = _EDGE_OFFSET_M / np.sqrt(2.0)
-        return np.column_stack([x + step * out_x, y + step * out_y, np.zeros_like(x)])
+    def _face_loss_db(self, scene: RadioScene, box: int, cos: np.ndarray) -> np.ndarray:
+        """Fresnel reflection loss off ``box`` at incidence cosines ``cos`` [k] dB (0 for a conductor)."""
+        if scene.conductor[box]:
+            return np.zeros_like(cos)
+        return fresnel_reflection_loss_db(scene.eta[box], cos, self.polarization)
 
-    def _two_leg_sum_db(self, scene: RadioScene, g, via, tx, rx, owner, n: int, penetration: bool,
-                        via_rx: np.ndarray | None = None) -> tuple[np.ndarray, int]:
-        """Charge each path its penetration on both legs (``via`` [k, 3] to ``tx``, and ``via_rx``
-        [k, 3], default ``via``, to its receiver ``rx`` [k, 3]), then sum path powers per receiver
+    def _legs_sum_db(self, scene: RadioScene, g: np.ndarray, legs: list, owner: np.ndarray, n: int, penetration: bool,
+                     ignore: int | None = None) -> tuple[np.ndarray, int]:
+        """Charge each path [k] the penetration of all its ``legs`` (segments (start [k, 3], end
+        [k, 3]); ``ignore``: a box no leg sees), capped per path, then sum path powers per receiver
         ``owner`` [k] incoherently: ([n] dB, k)."""
         k = len(owner)
-        starts = np.concatenate([via, via if via_rx is None else via_rx])
-        ends = np.concatenate([np.broadcast_to(tx, via.shape), rx])
-        loss, crossed = scene.penetration_loss_db(starts, ends, self.polarization, self.penetration_cap_db, self.method)
-        if penetration:
-            g = g - np.minimum(loss[:k] + loss[k:], self.penetration_cap_db)
-        else:
-            g = np.where(crossed[:k] | crossed[k:], -np.inf, g)
+        starts = np.concatenate([a for a, _ in legs])
+        ends = np.concatenate([b for _, b in legs])
+        ign = None if ignore is None else np.full(len(starts), ignore)
+        loss, crossed = scene.penetration_loss_db(starts, ends, self.polarization, self.penetration_cap_db, self.method, ign)
+        loss, crossed = loss.reshape(len(legs), k).sum(axis=0), crossed.reshape(len(legs), k).any(axis=0)
+        g = g - np.minimum(loss, self.penetration_cap_db) if penetration else np.where(crossed, -np.inf, g)
         power = np.bincount(owner, weights=10.0 ** (g / 10.0), minlength=n)
         with np.errstate(divide="ignore"):
             total = 10.0 * np.log10(power)
         return np.maximum(total, NO_PATH_DB), k
-
-
-def _db_sum(*gains_db: np.ndarray) -> np.ndarray:
-    """Incoherent sum of path gains [dB]; NO_PATH_DB entries are absent paths, not powers."""
-    lin = sum(np.where(g > NO_PATH_DB, 10.0 ** (g / 10.0), 0.0) for g in gains_db)
-    with np.errstate(divide="ignore"):
-        return np.maximum(10.0 * np.log10(lin), NO_PATH_DB)
-
-
-def _knife_edge_db(nu: np.ndarray) -> np.ndarray:
-    """ITU-R P.526 single knife-edge loss J(nu) [dB]; 0 for nu <= -0.78 (no obstruction) and -inf nu."""
-    nu = np.asarray(nu, dtype=float)
-    safe = np.where(np.isfinite(nu) & (nu > -0.78), nu, 0.0)
-    j = 6.9 + 20.0 * np.log10(np.sqrt((safe - 0.1) ** 2 + 1.0) + safe - 0.1)
-    return np.where(np.isfinite(nu) & (nu > -0.78), j, 0.0)
 
 
 def _reflector_faces(scene: RadioScene, tx: np.ndarray) -> dict[str, np.ndarray]:

@@ -1,0 +1,53 @@
+"""The ray-tube splat of ``sim.radio.bounce`` as one compiled loop (numba).
+
+Why compiled: at order 6 a million shot rays make some 10 million legs, each spread over up to
+``max_spread`` footprint samples and 4 bilinear nodes; numpy needs a dozen passes and temporary
+arrays over all of them (most of a 60 x 40 m map's time), the loop one pass with no temporaries.
+The arithmetic is the numpy formulation's (in float64). Compiled once per machine (``cache=True``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")  # IEEE division: a ray in the plane gives inf, skipped
+def splat_legs(acc, o, u, w, t_hit, radius0_m, tube_m, height_m, origin_x, origin_y, nx, ny, resolution_m,
+               min_cos_z, max_spread):  # pragma: no cover - compiled
+    """Add w / |cos theta_z| of each leg ``o + t u`` (0 < t < t_hit) crossing z = ``height_m`` to
+    the nodes under its ray tube's footprint, in place: ``acc`` [ny * nx]; per leg [K]: ``o``,
+    ``u`` [K, 3], power ``w``, ``t_hit``, tube radius ``radius0_m`` at ``o`` (growing by
+    ``tube_m`` per metre). The footprint, 2 r / |cos theta_z| long along the ray's horizontal
+    direction, is sampled at n = 2^ceil(log2(ceil(length / resolution))) (1 .. ``max_spread``)
+    points, each carrying 1 / n of the power bilinearly; samples beyond the leg are dropped."""
+    for k in range(o.shape[0]):
+        uz = u[k, 2]
+        t = (height_m - o[k, 2]) / uz
+        if not (math.isfinite(t) and t > 0.0 and t < t_hit[k]):
+            continue
+        cos_z = max(abs(uz), min_cos_z)
+        length = 2.0 * (radius0_m[k] + tube_m * t) / cos_z
+        n_sub = min(max(math.ceil(length / resolution_m), 1.0), max_spread)
+        n = 1 << int(math.ceil(math.log2(n_sub)))
+        val = w[k] / cos_z / n
+        step = length / max(math.hypot(u[k, 0], u[k, 1]), 1e-9) if n > 1 else 0.0
+        for j in range(n):
+            tt = t + ((j + 0.5) / n - 0.5) * step
+            if not (tt > 0.0 and tt < t_hit[k]):
+                continue
+            fx = (o[k, 0] + tt * u[k, 0] - origin_x) / resolution_m
+            fy = (o[k, 1] + tt * u[k, 1] - origin_y) / resolution_m
+            ix, iy = math.floor(fx), math.floor(fy)
+            ax, ay = fx - ix, fy - iy
+            ix, iy = int(ix), int(iy)
+            for dy in range(2):
+                jy = iy + dy
+                if jy < 0 or jy >= ny:
+                    continue
+                wy = ay if dy else 1.0 - ay
+                for dx in range(2):
+                    jx = ix + dx
+                    if 0 <= jx < nx:
+                        acc[jy * nx + jx] += val * wy * (ax if dx else 1.0 - ax)
