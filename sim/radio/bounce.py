@@ -172,11 +172,14 @@ class _SurfaceTables:
     def _lookup(self, table: np.ndarray, box: np.ndarray, cos: np.ndarray) -> np.ndarray:
         f = np.clip(cos, 0.0, 1.0) * (_N_COS - 1)
         i = np.minimum(f.astype(np.int64), _N_COS - 2)
-        a = (f - i)[:, None]
-        flat = table.reshape(-1, _N_COS)
-        r = (2 * self.row[box])[:, None] + np.arange(2)  # [K, 2] rows of TE and TM
-        lo = flat[r, i[:, None]]
-        return lo + a * (flat[r, i[:, None] + 1] - lo)  # [K, 2]
+        a = f - i
+        flat = table.ravel()
+        te = 2 * _N_COS * self.row[box] + i  # [K] flat index of the TE node below; TM is one row on
+        out = np.empty((len(box), 2))
+        for k, at in enumerate((te, te + _N_COS)):
+            lo = flat.take(at)
+            out[:, k] = lo + a * (flat.take(at + 1) - lo)
+        return out  # [K, 2]
 
     def reflection(self, box: np.ndarray, cos: np.ndarray) -> np.ndarray:
         """|R|^2 (TE, TM) at incidence cosines ``cos`` [K] on ``box`` [K] # [K, 2]."""
