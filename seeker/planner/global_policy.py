@@ -224,7 +224,9 @@ def plan_global(ctx: PlanContext, cfg: PlannerConfig, name: str = "global", comm
     nodes = extract_path(pred, s, first)
     if not nodes:
         return None
-    wps = ctx.world.roadmap.refine_path(pos[nodes])
+    # every segment re-routed through its window: a node-to-node chord kept straight far ahead can
+    # clip a door jamb, zero P(success) and leave the robot dithering on local plans for minutes
+    wps = ctx.world.roadmap.refine_path(pos[nodes], max_segments=len(nodes))
     p_succ = ctx.world.path_success_probability(wps)
     return Plan(name, wps, utility=val, p_success=p_succ, targets_m=pos[cand[seq]],
                 info={"ei": ei[seq].tolist(), "arrival_s": float(d[first]), "n_frontiers": int(fr.sum())})
