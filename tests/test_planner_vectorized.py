@@ -1,6 +1,6 @@
-"""The vectorized orienteering against the scalar search it replaced (kept here as the reference):
-the same sequences and values on random instances, with and without a forced first visit,
-including unreachable pairs and tight budgets."""
+"""The compiled orienteering search against the scalar search it replaced (kept here as the
+reference): the same sequences and values on random instances, with and without a forced first
+visit, including unreachable pairs and tight budgets."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from seeker.planner.global_policy import orienteer, sequence_value, sequence_values
+from seeker.planner.orienteering import orienteer, sequence_value
 
 
 # ---- reference: the visit-by-visit search ------------------------------------------------------
@@ -115,17 +115,13 @@ def test_orienteer_matches_the_scalar_search(seed):
     assert val == pytest.approx(rval, rel=1e-12, abs=1e-15)
 
 
-def test_sequence_values_match_the_scalar_value():
+def test_sequence_value_matches_the_scalar_value():
     t0, tt, reward = _instance(3, 8)
     rng = np.random.default_rng(1)
     seqs = [[]] + [list(rng.permutation(8)[: rng.integers(1, 9)]) for _ in range(200)]
-    rows = np.full((len(seqs), 8), -1)
-    for i, s in enumerate(seqs):
-        rows[i, : len(s)] = s
     for budget in (30.0, 80.0, math.inf):
-        got = sequence_values(rows, t0, tt, reward, budget, 50.0)
+        got = np.array([sequence_value(s, t0, tt, reward, budget, 50.0) for s in seqs])
         ref = np.array([_ref_value(s, list(t0), tt.tolist(), list(reward), budget, 50.0) for s in seqs])
         np.testing.assert_array_equal(np.isinf(got), np.isinf(ref))
         np.testing.assert_allclose(got[np.isfinite(ref)], ref[np.isfinite(ref)], rtol=1e-13, atol=0)
         assert np.any(np.isinf(ref)) == (budget < math.inf)  # the budget check is exercised
-    assert sequence_value([2, 5], t0, tt, reward, 80.0, 50.0) == pytest.approx(_ref_value([2, 5], t0, tt, reward, 80.0, 50.0))

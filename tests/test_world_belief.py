@@ -143,6 +143,81 @@ def test_incremental_roadmap_equals_batch_rebuild():
     np.testing.assert_allclose(batch.edge_time, w.roadmap.edge_time)
 
 
+def _fresh_refined(w, waypoints):
+    fresh = GlobalRoadmap(w.grid, w.config.roadmap)
+    fresh.update((0, w.grid.shape[0], 0, w.grid.shape[1]))
+    return fresh.refine_path(waypoints, max_segments=len(waypoints))
+
+
+def test_remembered_refined_segments_equal_a_fresh_refinement_as_the_map_grows():
+    """Segments refined once and remembered across scans (walking past the wall and the pillar
+    changes the cells around them) equal those of a roadmap refining everything afresh; so do
+    segments asked for while scans are not yet synced into the roadmap."""
+    poses = [(3.0, 3.0, 0.0), (4.0, 6.0, 0.5), (7.0, 9.5, 0.0), (11.0, 10.0, -0.5), (14.0, 6.0, -1.5), (15.0, 3.0, 3.0)]
+    w = _mapped(poses[:1])
+    rng = np.random.default_rng(0)
+    pairs = []
+    for p in poses:
+        r, h, d = cast_scan(TRUTH, np.array(p), n_rays=360)
+        w.integrate(np.array(p), r, h, d)
+        pos, _ = w.roadmap.nodes()
+        near = pos[np.argsort(np.linalg.norm(pos - np.array(p[:2]), axis=1))[:12]]
+        pairs += [np.array([a, b]) for a, b in zip(near[rng.permutation(12)], near[rng.permutation(12)], strict=True)
+                  if 0 < np.linalg.norm(a - b) < 3.0]
+        for seg in pairs:
+            np.testing.assert_array_equal(w.roadmap.refine_path(seg), _fresh_refined(w, seg))
+    assert len(pairs) > 20
+    # a scan the roadmap has not seen yet (a new pillar on the last segment): nothing
+    # remembered is used
+    seg = pairs[-1]
+    before = [w.roadmap.refine_path(s) for s in pairs]
+    moved = LAYOUT.model_copy(update={"pillars": [*LAYOUT.pillars, LAYOUT.pillars[0].model_copy(
+        update={"origin_m": tuple(seg.mean(axis=0)), "size_m": 0.4})]})
+    r, h, d = cast_scan(occupancy_grid(moved, 0.05), np.array(poses[-1]), n_rays=360)
+    for _ in range(8):  # enough returns to outweigh the free passes before
+        w.integrate(np.array(poses[-1]), r, h, d, update_roadmap=False)
+    after = [w.roadmap.refine_path(s) for s in pairs]
+    assert any(a.shape != b.shape or not np.array_equal(a, b) for a, b in zip(after, before, strict=True))
+    for s, a in zip(pairs, after, strict=True):
+        np.testing.assert_array_equal(a, _fresh_refined(w, s))
+
+
+def test_remembered_refined_segments_see_obstacles_in_their_clearance_margin():
+    """Occupied cells appearing near remembered segments (inside their window, or outside it
+    but within the clearance a refinement looks at; set directly, so nothing else changes)
+    make them refined afresh: the answers equal a fresh roadmap's."""
+    w = _mapped([(3.0, 3.0, 0.0), (4.0, 6.0, 0.5), (7.0, 9.5, 0.0)])
+    g, rng, k = w.grid, np.random.default_rng(1), w.roadmap.k
+    pos, _ = w.roadmap.nodes()
+    pairs = [np.array([pos[i], pos[j]]) for i in range(len(pos)) for j in range(i + 1, len(pos))
+             if np.linalg.norm(pos[i] - pos[j]) < 2.9]
+    fy, fx = np.nonzero(g.free)
+    changed = 0
+    for _ in range(5):
+        before = [w.roadmap.refine_path(seg) for seg in pairs]
+        # cells just outside a window next to where its refined path runs along the edge (the
+        # clearance sees them), and a few anywhere
+        ring = np.zeros(g.shape, dtype=bool)
+        for seg, way in zip(pairs, before, strict=True):
+            (ay, by), (ax, bx) = g.index(seg)
+            y0, y1 = min(ay, by) // k * k, (max(ay, by) // k + 1) * k
+            x0, x1 = min(ax, bx) // k * k, (max(ax, bx) // k + 1) * k
+            iy, ix = g.index(way)
+            ring[iy[ix - x0 < 2], x0 - 2] = ring[iy[x1 - 1 - ix < 2], x1 + 1] = True
+            ring[y0 - 2, ix[iy - y0 < 2]] = ring[y1 + 1, ix[y1 - 1 - iy < 2]] = True
+        cand = np.nonzero(ring[fy, fx])[0]
+        pick = np.concatenate([rng.choice(cand, min(len(cand), 30), replace=False), rng.choice(len(fy), 10, replace=False)])
+        g.occupied[fy[pick], fx[pick]] = True
+        w.roadmap.update((fy[pick].min(), fy[pick].max() + 1, fx[pick].min(), fx[pick].max() + 1))
+        fresh = GlobalRoadmap(g, w.config.roadmap)
+        fresh.update((0, g.shape[0], 0, g.shape[1]))
+        for seg, old in zip(pairs, before, strict=True):
+            got = w.roadmap.refine_path(seg)
+            np.testing.assert_array_equal(got, fresh.refine_path(seg))
+            changed += got.shape != old.shape or not np.array_equal(got, old)
+    assert changed > 10
+
+
 def test_inflation_matches_dense_distance_transform():
     w = _mapped([(3.0, 3.0, 0.0), (14.0, 10.0, 0.0)])
     g = w.grid

@@ -25,6 +25,7 @@ _NEIGH8_ARR = np.array(_NEIGH8)  # [8, 2]
 _DIR_INDEX = np.full((3, 3), -1, dtype=np.int64)  # [dy + 1, dx + 1] -> d
 _DIR_INDEX[tuple((_NEIGH8_ARR + 1).T)] = np.arange(8)
 _DETOUR = 1.4  # travel-time factor of an edge without a straight line between its nodes
+_SEGMENT_CACHE_SIZE = 4096  # refined segments remembered (emptied when full)
 
 
 class RoadmapConfig(BaseModel):
@@ -63,6 +64,12 @@ class GlobalRoadmap:
         self._offs = np.stack([oy.ravel()[order], ox.ravel()[order]], axis=1)  # [k*k, 2]
         self._offs_flat = self._offs[:, 0] * self.k + self._offs[:, 1]
         self._ok = np.zeros(grid.shape, dtype=bool)  # known-traversable cells as of the last update
+        self._occ = np.zeros(grid.shape, dtype=bool)  # occupied cells as of the last update
+        # per coarse cell: the version at which its known-traversable or occupied cells last
+        # changed (a refined segment depends on nothing else), and the refined segments so far
+        self._stamp = np.zeros(self.cshape, dtype=np.int64)
+        self._synced_scans = grid.n_scans
+        self._segments: dict[tuple[bytes, bytes], tuple[int, np.ndarray | None]] = {}
         # every edge samples its segment as densely as the longest possible one (two diagonal
         # coarse cells apart), so an edge's value does not depend on which edges share its batch
         self._edge_samples = int(math.ceil(math.hypot(2 * self.k - 1, 2 * self.k - 1) * 2)) + 1
@@ -83,12 +90,18 @@ class GlobalRoadmap:
         ok = g.known_traversable((fy0, fy1, fx0, fx1))
         diff = ok != self._ok[fy0:fy1, fx0:fx1]
         self._ok[fy0:fy1, fx0:fx1] = ok
+        occ = g.occupied[fy0:fy1, fx0:fx1]
+        diff_occ = occ != self._occ[fy0:fy1, fx0:fx1]
+        self._occ[fy0:fy1, fx0:fx1] = occ
         pad = ((0, (cy1 - cy0) * k - ok.shape[0]), (0, (cx1 - cx0) * k - ok.shape[1]))
-        ok, diff = np.pad(ok, pad), np.pad(diff, pad)
+        ok, diff, diff_occ = np.pad(ok, pad), np.pad(diff, pad), np.pad(diff_occ, pad)
         self._update_nodes(cy0, cy1, cx0, cx1, ok)
-        changed = np.argwhere(diff.reshape(cy1 - cy0, k, cx1 - cx0, k).any(axis=(1, 3))) + (cy0, cx0)  # [M, 2]
-        self._update_edges(changed)
+        changed = diff.reshape(cy1 - cy0, k, cx1 - cx0, k).any(axis=(1, 3))  # [cy, cx]
+        self._update_edges(np.argwhere(changed) + (cy0, cx0))
         self.version += 1
+        self._synced_scans = g.n_scans
+        changed |= diff_occ.reshape(cy1 - cy0, k, cx1 - cx0, k).any(axis=(1, 3))
+        self._stamp[cy0:cy1, cx0:cx1][changed] = self.version
 
     def _update_nodes(self, cy0, cy1, cx0, cx1, ok: np.ndarray) -> None:
         """Nodes and frontier flags of coarse cells [cy0, cy1) x [cx0, cx1); ``ok`` is their
@@ -182,6 +195,10 @@ class GlobalRoadmap:
         x1 = min((max(ax, bx) // k + 1) * k, g.shape[1])
         return y0, x0, g.known_traversable((y0, y1, x0, x1)), (ay - y0, ax - x0), (by - y0, bx - x0)
 
+    def _clearance_cells(self) -> int:
+        """Fine cells beyond a segment's window whose obstacles its clearance sees."""
+        return max(1, int(math.ceil(self.config.preferred_clearance_m / self.grid.resolution_m)) + 1)
+
     def _window_path(self, a_xy: np.ndarray, b_xy: np.ndarray) -> np.ndarray | None:
         """Shortest 8-connected fine-cell path a -> b inside their window # [m, 2], or None. It
         prefers cells with ``preferred_clearance_m`` to the nearest obstacle (door centres, not
@@ -191,7 +208,7 @@ class GlobalRoadmap:
         if not (ok[sa] and ok[sb]):
             return None
         g = self.grid
-        m = max(1, int(math.ceil(self.config.preferred_clearance_m / g.resolution_m)) + 1)
+        m = self._clearance_cells()
         Y0, X0 = max(y0 - m, 0), max(x0 - m, 0)
         Y1, X1 = min(y0 + ok.shape[0] + m, g.shape[0]), min(x0 + ok.shape[1] + m, g.shape[1])
         dist = ndimage.distance_transform_edt(~g.occupied[Y0:Y1, X0:X1]) * g.resolution_m
@@ -218,12 +235,34 @@ class GlobalRoadmap:
         for i in range(n):
             # every executed segment is re-routed through its window so it keeps the preferred
             # clearance (a straight node-to-node segment may graze a door jamb)
-            p = self._window_path(w[i], w[i + 1])
+            p = self._refined_segment(w[i], w[i + 1])
             if p is not None and len(p) > 2:
                 out.extend(p[1:-1])
             out.append(w[i + 1])
         out.extend(w[n + 1 :])
         return np.asarray(out)
+
+    def _refined_segment(self, a_xy: np.ndarray, b_xy: np.ndarray) -> np.ndarray | None:
+        """``_window_path(a, b)``, remembered until a cell it depends on changes (the segments
+        between roadmap nodes recur from replan to replan). Only while the roadmap is in step
+        with the grid: after scans not yet synced, a segment is computed afresh and not kept."""
+        if self.grid.n_scans != self._synced_scans:
+            return self._window_path(a_xy, b_xy)
+        key = (a_xy.tobytes(), b_xy.tobytes())
+        (ay, by), (ax, bx) = self.grid.index(np.stack([a_xy, b_xy]))
+        # the window is the two coarse cells' span, its clearance looks m fine cells further
+        grow = -(-self._clearance_cells() // self.k)
+        k = self.k
+        region = self._stamp[max(min(ay, by) // k - grow, 0) : max(ay, by) // k + grow + 1,
+                             max(min(ax, bx) // k - grow, 0) : max(ax, bx) // k + grow + 1]
+        hit = self._segments.get(key)
+        if hit is not None and region.max() <= hit[0]:
+            return hit[1]
+        path = self._window_path(a_xy, b_xy)
+        if len(self._segments) >= _SEGMENT_CACHE_SIZE:
+            self._segments.clear()
+        self._segments[key] = (self.version, path)
+        return path
 
     # ---- queries --------------------------------------------------------------------------------
     def nodes(self) -> tuple[np.ndarray, np.ndarray]:
@@ -355,12 +394,6 @@ def _simplify_cells(mask: np.ndarray, cells: np.ndarray) -> np.ndarray:
         out.append(cells[j])
         i = j
     return np.asarray(out)
-
-
-def shortest_paths_from(mat: csr_matrix, source: int) -> tuple[np.ndarray, np.ndarray]:
-    """(travel times [N], predecessors [N]) from one node (inf / -9999 where unreachable)."""
-    d, pred = dijkstra(mat, directed=False, indices=source, return_predecessors=True)
-    return d, pred
 
 
 def extract_path(pred: np.ndarray, source: int, target: int) -> list[int]:
