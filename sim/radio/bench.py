@@ -53,13 +53,17 @@ def bench_layout(size_m: tuple[float, float] = (60.0, 40.0)) -> Layout:
 
 
 def run_radio_bench(size_m: tuple[float, float] = (60.0, 40.0), resolution_m: float = 0.25, seed: int = 0,
-                    max_reflection_order: int = DEFAULT_REFLECTION_ORDER) -> dict:
+                    max_reflection_order: int = DEFAULT_REFLECTION_ORDER, quick: bool = False) -> dict:
     """Time the ground-truth map (no cache) with reflections up to ``max_reflection_order`` and a
-    sensor sample (median, us).
+    sensor sample (median, us); ``quick``: a 30 x 20 m garage at 0.5 m instead of ``size_m`` and
+    ``resolution_m``.
 
     Returns ``map_s`` (wall), ``map_cpu_s`` (this process's CPU time), ``sample_us`` and the
     per-path-type split (``los_s``, ``reflection_s``, ``bounce_s``, ``diffraction_s``,
-    ``inside_s``), with the grid size, number of solids and reflection paths."""
+    ``reflected_diffraction_s``, ``inside_s``), with the grid size, number of solids and
+    reflection paths."""
+    if quick:
+        size_m, resolution_m = (30.0, 20.0), 0.5
     layout = bench_layout(size_m)
     sx, sy = layout.footprint.size_x_m, layout.footprint.size_y_m
     config = RadioConfig(
@@ -94,6 +98,7 @@ def run_radio_bench(size_m: tuple[float, float] = (60.0, 40.0), resolution_m: fl
         "los_s": tim["los_s"],
         "reflection_s": tim["reflection_s"],
         "diffraction_s": tim["diffraction_s"],
+        "reflected_diffraction_s": tim["reflected_diffraction_s"],
         "n_diffraction_paths": int(snr_map.info["n_diffraction_paths"]),
         "inside_s": tim["inside_s"],
         "grid_nodes": int(snr_map.snr_db.size),
