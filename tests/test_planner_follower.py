@@ -46,11 +46,16 @@ def test_safety_check_stops_before_a_return_ahead():
     f = PathFollower(FollowerConfig(), LIMITS)
     f.set_path(np.array([[0.0, 0.0], [5.0, 0.0]]))
     wall = np.stack([np.full(21, 0.75), np.linspace(-1, 1, 21)], axis=1)  # returns 0.75 m ahead [21, 2]
-    cmd, _ = f.command(np.zeros(3), wall)
-    # footprint front at 0.55 m + margin 0.1: moving on would leave < 0.1 m, so forward speed is cut
-    assert cmd[0] * FollowerConfig().safety_horizon_s <= 0.75 - 0.55 - 0.1 + 1e-9 or cmd[0] == 0.0
     free, _ = f.command(np.zeros(3), wall + [3.0, 0.0])
     assert free[0] > 0.5
+    for k in range(30):  # the base gets up to full speed
+        f.track(free, 0.05 * k)
+    cmd, _ = f.command(np.zeros(3), wall)
+    # the box front is 0.75 + 0.05 (lidar offset) - 0.53 = 0.27 m from the wall; at 0.8 m/s,
+    # braking at 1 m/s^2 takes 0.32 m: every motion ends inside the 0.08 m margin, so the robot
+    # stops and flags the plan as blocked (test_follower_footprint.py checks the distances)
+    np.testing.assert_array_equal(cmd, np.zeros(3))
+    assert f.blocked
 
 
 def test_bad_path_raises_and_keeps_old_path():

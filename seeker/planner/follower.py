@@ -1,5 +1,7 @@
 """Path following: pure pursuit with yaw alignment to body-frame velocity commands within limits,
-with a lidar safety check that slows the robot before its footprint would touch a return."""
+with a lidar safety check: the footprint's motion over the next short horizon, rotation included,
+must keep a margin from every return; otherwise the robot slows down, slides, turns in place or
+stops turning, steps away, or stops and flags the plan as blocked."""
 
 from __future__ import annotations
 
@@ -7,6 +9,8 @@ import math
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
+
+from seeker.world.footprint import Footprint
 
 
 class VelocityLimits(BaseModel):
@@ -31,10 +35,12 @@ class FollowerConfig(BaseModel):
     slow_radius_m: float = Field(0.8, gt=0, description="slow down within this distance of the path end [m]")
     goal_tolerance_m: float = Field(0.35, gt=0, description="path end reached within this distance [m]")
     turn_in_place_rad: float = Field(2.2, gt=0, description="heading errors above this (target behind) mostly turn in place [rad]; below it the base also translates (holonomic)")
-    body_half_length_m: float = Field(0.53, gt=0, description="footprint half length (x) for the safety check [m] (the MJCF bumper box)")
-    body_half_width_m: float = Field(0.22, gt=0, description="footprint half width (y) for the safety check [m] (the MJCF bumper box)")
-    safety_margin_m: float = Field(0.08, ge=0, description="clearance kept between footprint and lidar returns [m]")
-    safety_horizon_s: float = Field(0.6, ge=0, description="the commanded motion over this time must stay clear [s]")
+    safety_margin_m: float = Field(0.08, ge=0, description="clearance kept between the footprint (seeker.world.footprint) and lidar returns [m]")
+    safety_hold_s: float = Field(0.25, gt=0, description="a command is checked as held this long, then braked to a stop; the whole motion must stay clear [s]")
+    safety_samples: int = Field(24, ge=2, le=200, description="poses sampled along the checked motion (the clearance is lowered by the most the box moves between two)")
+    base_accel_m_s2: float = Field(1.0, gt=0, description="the base's ramp for vx and vy commands [m/s^2] (the trot gait's, sim GaitConfig.linear_accel_m_s2; the planar base ramps faster)")
+    base_yaw_accel_rad_s2: float = Field(2.0, gt=0, description="the base's ramp for yaw-rate commands [rad/s^2] (the trot gait's, sim GaitConfig.yaw_accel_rad_s2)")
+    escape_speed_mps: float = Field(0.2, gt=0, description="speed of the step away from the nearest returns when nothing else is clear [m/s]")
 
 
 def _wrap(a):
@@ -42,11 +48,23 @@ def _wrap(a):
 
 
 class PathFollower:
-    """Follows a waypoint polyline; ``command(pose, obstacles_body)`` -> (cmd [3], reached)."""
+    """Follows a waypoint polyline; ``command(pose, obstacles_body)`` -> (cmd [3], reached).
+    ``track(cmd, time_s)`` after each command sent keeps the estimate of the base's velocity (its
+    command ramps) that the safety check starts from; ``blocked`` tells whether the last check
+    found no clear motion."""
 
-    def __init__(self, config: FollowerConfig, limits: VelocityLimits):
+    def __init__(self, config: FollowerConfig, limits: VelocityLimits, footprint: Footprint | None = None):
         self.config = config
         self.limits = limits
+        self.footprint = footprint or Footprint()
+        self.blocked = False
+        self.base_twist = np.zeros(3)  # estimated velocity of the base [vx, vy, yaw rate]
+        self._sent: tuple[np.ndarray, float] | None = None  # last command sent, since when [s]
+        self._accel = np.array([config.base_accel_m_s2, config.base_accel_m_s2, config.base_yaw_accel_rad_s2])  # [3]
+        lim = limits
+        # the checked motion: the hold, then the slowest stop from the limits
+        self._horizon_s = config.safety_hold_s + max(max(lim.forward_m_s, lim.backward_m_s, lim.lateral_m_s) / config.base_accel_m_s2,
+                                                     lim.yaw_rad_s / config.base_yaw_accel_rad_s2)
         self.path = np.zeros((0, 2))
         self._progress_s = 0.0
         self._cum = np.zeros(1)
@@ -101,9 +119,18 @@ class PathFollower:
         i = int(np.argmin(np.where(ok, d, np.inf)))
         return max(self._progress_s, float(s[i]))
 
+    def track(self, cmd_sent: np.ndarray, time_s: float) -> None:
+        """Record the command sent to the base at ``time_s`` [s]: the base's velocity estimate
+        ramps towards the previous one over the time since, at the base's accelerations."""
+        if self._sent is not None:
+            prev, t0 = self._sent
+            step = self._accel * max(time_s - t0, 0.0)
+            self.base_twist = self.base_twist + np.clip(prev - self.base_twist, -step, step)
+        self._sent = (np.array(cmd_sent, dtype=float), float(time_s))
+
     def command(self, pose: np.ndarray, obstacles_body_m: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
         """Velocity command [vx, vy, yaw_rate] (body frame) towards the look-ahead point and whether
-        the path end is reached. ``obstacles_body_m`` [M, 2]: recent lidar returns in the body frame."""
+        the path end is reached. ``obstacles_body_m`` [M, 2]: recent lidar returns (lidar frame)."""
         cfg, lim = self.config, self.limits
         if len(self.path) == 0:
             return np.zeros(3), True
@@ -132,30 +159,75 @@ class PathFollower:
         v[1] = np.clip(v[1], -lim.lateral_m_s, lim.lateral_m_s)
         wz = float(np.clip(cfg.yaw_gain * err, -lim.yaw_rad_s, lim.yaw_rad_s))
         self.desired_speed_mps = float(np.linalg.norm(v))  # before the safety check (stuck detection)
-        v = self._safe(v, obstacles_body_m)
-        return np.array([v[0], v[1], wz]), False
+        return self.safe_command(np.array([v[0], v[1], wz]), obstacles_body_m), False
 
-    def _safe(self, v: np.ndarray, pts: np.ndarray | None) -> np.ndarray:
-        """Scale ``v`` down so the footprint swept over the safety horizon keeps ``safety_margin_m``
-        from every return in ``pts``, or at least does not get closer than it already is."""
-        cfg = self.config
-        if pts is None or len(pts) == 0 or not np.any(v):
-            return v
-        hx, hy = cfg.body_half_length_m, cfg.body_half_width_m
+    def safe_command(self, cmd: np.ndarray, returns_m: np.ndarray | None) -> np.ndarray:
+        """``cmd`` [vx, vy, yaw_rate], or else the first of its variants (slower, sideways or forward
+        only, stepping away from the nearest returns, turning in place; the same without the turn;
+        stopping) whose footprint motion (the base ramping from ``base_twist`` to the command for
+        ``safety_hold_s``, then braking to a stop) keeps ``safety_margin_m`` from every return in
+        ``returns_m`` # [M, 2] (lidar frame), or, already closer, gets no closer. When none does:
+        the stop, or a motion that keeps more clearance than stopping, and ``blocked`` is set."""
+        cfg, fp = self.config, self.footprint
+        cmd = np.asarray(cmd, dtype=float)
+        current = self.base_twist
+        self.blocked = False
+        if returns_m is None or len(returns_m) == 0:
+            return cmd
+        pts = returns_m + fp.lidar_offset_m  # [M, 2] about the box centre
+        v_max = max(float(np.hypot(cmd[0], cmd[1])), float(np.hypot(current[0], current[1])), cfg.escape_speed_mps)
+        reach = fp.circumradius_m + cfg.safety_margin_m + v_max * self._horizon_s
+        pts = pts[np.einsum("ij,ij->i", pts, pts) < reach * reach]  # only returns the box can reach
+        if len(pts) == 0:
+            return cmd
+        c0 = float(fp.clearance(np.zeros((1, 3)), pts).min())
+        lower, ahead = fp.motion_clearance(*self._motions(cmd[None], current), pts)
+        if lower[0] >= cfg.safety_margin_m or ahead[0] >= c0 + 1e-3:
+            return cmd
+        cands = self._variants(cmd, pts)  # [C, 3]
+        lower, ahead = fp.motion_clearance(*self._motions(cands, current), pts)
+        ok = np.flatnonzero((lower >= cfg.safety_margin_m) | (ahead >= c0 + 1e-3))
+        if len(ok):
+            return cands[ok[0]]
+        self.blocked = True
+        # the stop (the last variant) unless another motion keeps more clearance
+        best = int(np.argmax(lower))
+        return cands[-1] if lower[-1] >= lower[best] - 1e-9 else cands[best]
 
-        def clearance(offset):  # Chebyshev-style distance from the shifted footprint to the points
-            p = pts - offset
-            return float(np.min(np.maximum(np.abs(p[:, 0]) - hx, np.abs(p[:, 1]) - hy)))
+    def _motions(self, twists: np.ndarray, current: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Poses # [C, T, 3] (body frame now, the first the start) of the robot commanded each
+        twist # [C, 3] for ``safety_hold_s``, then zero, each velocity component ramping at the
+        base's acceleration from ``current`` [3] until it stops; and the most a box point moves
+        between two samples # [C] [m]. Midpoint integration."""
+        cfg, accel = self.config, self._accel
+        dt = self._horizon_s / cfg.safety_samples
+        t = (np.arange(cfg.safety_samples) + 0.5) * dt  # [K] step midpoints
+        hold = cfg.safety_hold_s
+        ramp_up = np.clip(twists[:, None, :] - current, -accel * np.minimum(t, hold)[:, None], accel * np.minimum(t, hold)[:, None])
+        u = current + ramp_up  # [C, K, 3] velocity while the command is held
+        braked = np.maximum(np.abs(u) - accel * np.maximum(t - hold, 0.0)[:, None], 0.0)
+        u = np.sign(u) * braked  # ... then ramping down to zero
+        dphi = u[..., 2] * dt  # [C, K]
+        phi = np.concatenate([np.zeros((len(twists), 1)), np.cumsum(dphi, axis=1)], axis=1)  # [C, K+1]
+        mid = phi[:, :-1] + 0.5 * dphi
+        c, s = np.cos(mid), np.sin(mid)
+        dx = (c * u[..., 0] - s * u[..., 1]) * dt
+        dy = (s * u[..., 0] + c * u[..., 1]) * dt
+        zero = np.zeros((len(twists), 1))
+        poses = np.stack([np.concatenate([zero, np.cumsum(dx, axis=1)], axis=1),
+                          np.concatenate([zero, np.cumsum(dy, axis=1)], axis=1), phi], axis=-1)
+        step = dt * np.max(np.hypot(u[..., 0], u[..., 1]) + np.abs(u[..., 2]) * self.footprint.circumradius_m, axis=1)
+        return poses, step
 
-        c0 = clearance(np.zeros(2))
-        # the command scaled down, then its sideways and its forward part alone (slide to line up
-        # with a door instead of pushing a corner), at decreasing speeds
-        side, fwd = np.array([0.0, v[1]]), np.array([v[0], 0.0])
-        for cand in (v, 0.6 * v, 0.3 * v, side, 0.5 * side, fwd * 0.5):
-            if not np.any(cand):
-                continue
-            d = cand * cfg.safety_horizon_s
-            c = min(clearance(0.5 * d), clearance(d))
-            if c >= cfg.safety_margin_m or c >= c0 + 1e-3:
-                return cand
-        return np.zeros(2)
+    def _variants(self, cmd: np.ndarray, pts: np.ndarray) -> np.ndarray:
+        """Fallback twists for ``cmd`` # [C, 3] in order of preference: keep the turn with a slower,
+        sideways-only (slide to line up with a door instead of pushing a corner), forward-only,
+        away-stepping or no translation; then the same translations without the turn; stop."""
+        v, wz = cmd[:2], cmd[2]
+        w = pts / np.maximum(np.einsum("ij,ij->i", pts, pts), 1e-6)[:, None]  # [M, 2] nearer returns weigh more
+        away = -w.sum(axis=0)
+        away *= self.config.escape_speed_mps / max(float(np.linalg.norm(away)), 1e-9)
+        moves = np.array([0.6 * v, 0.3 * v, [0.0, v[1]], [0.0, 0.5 * v[1]], [0.5 * v[0], 0.0], away, [0.0, 0.0]])  # [7, 2]
+        with_turn = np.column_stack([moves, np.full(len(moves), wz)])
+        without = np.column_stack([np.vstack([v[None], moves]), np.zeros(len(moves) + 1)])
+        return np.vstack([with_turn, without]) if wz != 0.0 else without

@@ -8,6 +8,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from seeker.belief.base import LocalRoadmap
+from seeker.world.footprint import Footprint, FootprintConfig
 from seeker.world.grid import GridConfig, OccupancyMap
 from seeker.world.lattice import build_local_roadmap
 from seeker.world.roadmap import GlobalRoadmap, RoadmapConfig
@@ -20,6 +21,7 @@ class WorldConfig(BaseModel):
 
     grid: GridConfig = Field(default_factory=GridConfig, description="occupancy grid")
     roadmap: RoadmapConfig = Field(default_factory=RoadmapConfig, description="local lattice and global roadmap")
+    footprint: FootprintConfig = Field(default_factory=FootprintConfig, description="the robot's footprint: plans are swept with it, the follower checks its motion")
     unknown_cell_risk: float = Field(0.01, ge=0, le=1, description="failure probability per unobserved cell a path crosses")
     free_cell_risk: float = Field(0.0, ge=0, le=1, description="failure probability per known-free cell a path crosses")
     outside_weight: float = Field(0.2, ge=0, le=1, description="weight of frontiers beyond the bounding box of every obstacle seen so far (open field outside the structure); 1 disables")
@@ -33,6 +35,7 @@ class WorldBelief:
         self.config = config
         self.grid = OccupancyMap(config.grid, start_xy_m)
         self.roadmap = GlobalRoadmap(self.grid, config.roadmap)
+        self.footprint = Footprint(config.footprint)
         self.last_window: tuple[int, int, int, int] | None = None
         self._dirty: tuple[int, int, int, int] | None = None
 
@@ -83,8 +86,10 @@ class WorldBelief:
     def path_success_probability(self, waypoints_m: np.ndarray) -> float:
         """P(success) of following the polyline (# [k, 2]): the product over the distinct fine cells
         it crosses of (1 - r), r = 1 for cells within the robot radius of an obstacle,
-        ``unknown_cell_risk`` for unobserved cells, ``free_cell_risk`` for known-free ones. The
-        first robot radius is not counted (the robot stands there already)."""
+        ``unknown_cell_risk`` for unobserved cells, ``free_cell_risk`` for known-free ones, times
+        (1 - ``footprint.plan_collision_risk``) per piece of the footprint's sweep along it that
+        overlaps an occupied cell (``Footprint.path_collisions``). The first robot radius is not
+        counted (the robot stands there already)."""
         w = np.atleast_2d(np.asarray(waypoints_m, dtype=float))
         if len(w) < 2:
             return 1.0
@@ -113,4 +118,6 @@ class WorldBelief:
             return 0.0
         n_unknown = int(np.count_nonzero(~g.observed[fy, fx]))
         n_free = len(flat) - n_unknown
-        return float((1 - self.config.unknown_cell_risk) ** n_unknown * (1 - self.config.free_cell_risk) ** n_free)
+        n_swept = self.footprint.path_collisions(g, w)
+        return float((1 - self.config.unknown_cell_risk) ** n_unknown * (1 - self.config.free_cell_risk) ** n_free
+                     * (1 - self.config.footprint.plan_collision_risk) ** n_swept)

@@ -1,0 +1,218 @@
+"""The robot's footprint: an oriented box, checked along a candidate plan against the mapped
+obstacles with python-fcl, and over the next control horizon against the latest lidar returns.
+
+Plans: the box is swept along the polyline facing along each segment (one box per segment, exact)
+and turning in place at each waypoint (convex hulls of the box at successive headings, grown by
+the chord error so they cover the corners' arcs). The occupied cells of the occupancy grid near
+the sweep, merged into rectangles, are the obstacles; fcl answers box / convex against box.
+Motions: the box's signed distance to each return is evaluated at poses sampled along the motion
+and lowered by the most any box point can move between two samples, so the clearance reported
+never exceeds the true one.
+"""
+
+from __future__ import annotations
+
+import math
+
+import fcl
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from seeker.world.grid import OccupancyMap
+
+_BOX_HEIGHT_M = 1.0  # fcl is 3-D: every solid here is a prism over the same height, so overlap is 2-D overlap
+
+
+class FootprintConfig(BaseModel):
+    """The robot's footprint (defaults: the MJCF bumper box of the Spot-like walker,
+    ``models/spot.xml``, half sizes 0.53 x 0.22 m, which covers the legs) and the plan check."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    length_m: float = Field(1.06, gt=0, le=5.0, description="footprint length along the body x axis [m]")
+    width_m: float = Field(0.44, gt=0, le=5.0, description="footprint width along the body y axis [m]")
+    lidar_offset_m: tuple[float, float] = Field((0.05, 0.0), description="lidar position in the body frame, x, y [m] (the MJCF lidar site); returns are measured from there")
+    plan_margin_m: float = Field(0.0, ge=0, le=1.0, description="clearance the swept footprint keeps from occupied cells when a plan is checked [m] (the cells themselves already extend up to one cell in front of the surface they saw)")
+    plan_check_length_m: float = Field(8.0, gt=0, description="only the first this much of a plan is swept [m]: the rest is replanned before the robot gets there")
+    plan_turn_step_rad: float = Field(0.5, gt=0.05, le=1.6, description="turns are swept in pieces of at most this angle [rad]")
+    plan_collision_risk: float = Field(0.5, ge=0, le=1, description="failure probability a plan gets per sweep piece that overlaps an occupied cell (1: such plans are never preferred)")
+
+
+def box_corners(poses: np.ndarray, half_length_m: float, half_width_m: float) -> np.ndarray:
+    """Corners of the box at ``poses`` # [P, 3] (x, y, yaw) -> [P, 4, 2], counter-clockwise."""
+    p = np.atleast_2d(np.asarray(poses, dtype=float))
+    local = np.array([[half_length_m, half_width_m], [-half_length_m, half_width_m],
+                      [-half_length_m, -half_width_m], [half_length_m, -half_width_m]])  # [4, 2]
+    c, s = np.cos(p[:, 2])[:, None], np.sin(p[:, 2])[:, None]
+    x = p[:, None, 0] + c * local[:, 0] - s * local[:, 1]
+    y = p[:, None, 1] + s * local[:, 0] + c * local[:, 1]
+    return np.stack([x, y], axis=-1)
+
+
+def occupied_rectangles(cells: np.ndarray) -> np.ndarray:
+    """Cover a boolean cell mask # [h, w] exactly with axis-aligned rectangles: runs along each row,
+    merged with identical runs in the rows above. Returns [n, 4] (row0, row1, col0, col1),
+    half-open cell indices."""
+    h, w = cells.shape
+    pad = np.zeros((h, w + 2), dtype=np.int8)
+    pad[:, 1:-1] = cells
+    d = np.diff(pad, axis=1)  # [h, w + 1]: +1 where a run starts, -1 after it ends
+    r0, c0 = np.nonzero(d == 1)
+    _, c1 = np.nonzero(d == -1)  # same row-major order as the starts
+    if len(r0) == 0:
+        return np.zeros((0, 4), dtype=np.int64)
+    order = np.lexsort((r0, c1, c0))
+    r0, c0, c1 = r0[order], c0[order], c1[order]
+    new = np.ones(len(r0), dtype=bool)
+    new[1:] = (c0[1:] != c0[:-1]) | (c1[1:] != c1[:-1]) | (r0[1:] != r0[:-1] + 1)
+    first = np.flatnonzero(new)
+    last = np.append(first[1:], len(r0)) - 1
+    return np.stack([r0[first], r0[last] + 1, c0[first], c1[first]], axis=1).astype(np.int64)
+
+
+def _transform(x: float, y: float, yaw: float = 0.0) -> fcl.Transform:
+    return fcl.Transform(np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]), np.array([x, y, 0.0]))
+
+
+def _prism(polygon: np.ndarray) -> fcl.Convex:
+    """fcl convex prism over a convex counter-clockwise polygon # [k, 2]."""
+    k = len(polygon)
+    z = 0.5 * _BOX_HEIGHT_M
+    verts = np.vstack([np.column_stack([polygon, np.full(k, -z)]), np.column_stack([polygon, np.full(k, z)])])  # [2k, 3]
+    faces = [k, *range(k - 1, -1, -1), k, *range(k, 2 * k)]
+    for i in range(k):
+        j = (i + 1) % k
+        faces += [4, i, j, k + j, k + i]
+    return fcl.Convex(verts, k + 2, np.array(faces, dtype=np.int64))
+
+
+class Footprint:
+    """The robot's oriented box (``FootprintConfig``): ``clearance`` / ``motion_clearance`` for
+    the follower, ``sweep`` / ``path_collisions`` for candidate plans."""
+
+    def __init__(self, config: FootprintConfig | None = None):
+        self.config = config or FootprintConfig()
+        self.half_length_m = 0.5 * self.config.length_m
+        self.half_width_m = 0.5 * self.config.width_m
+        self.circumradius_m = math.hypot(self.half_length_m, self.half_width_m)  # corner distance from the centre
+        self.lidar_offset_m = np.asarray(self.config.lidar_offset_m, dtype=float)  # [2]
+
+    # ---- the follower: a short motion against lidar returns -----------------------------------
+    def clearance(self, poses: np.ndarray, points_m: np.ndarray, grow_m: float = 0.0) -> np.ndarray:
+        """Signed distance [m] from the box (grown by ``grow_m`` on each side) at each pose # [P, 3]
+        to each point # [M, 2], both in one frame -> [P, M]; negative inside."""
+        p = np.atleast_2d(np.asarray(poses, dtype=float))
+        c, s = np.cos(p[:, 2])[:, None], np.sin(p[:, 2])[:, None]
+        dx = points_m[None, :, 0] - p[:, 0:1]
+        dy = points_m[None, :, 1] - p[:, 1:2]
+        ex = np.abs(c * dx + s * dy) - (self.half_length_m + grow_m)  # [P, M] outside the box along its x
+        ey = np.abs(-s * dx + c * dy) - (self.half_width_m + grow_m)
+        return np.hypot(np.maximum(ex, 0.0), np.maximum(ey, 0.0)) + np.minimum(np.maximum(ex, ey), 0.0)
+
+    def motion_clearance(self, poses: np.ndarray, step_m: np.ndarray, points_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For motions sampled as poses # [C, T, 3] (the first the start), no box point moving more
+        than ``step_m`` # [C] between two samples, and points # [M, 2] in the same frame: (a lower
+        bound on the box's clearance over the whole motion [C], the smallest clearance at the
+        samples after the start [C]) [m]; +inf without points."""
+        poses = np.asarray(poses, dtype=float)
+        n_motions = poses.shape[0]
+        if len(points_m) == 0:
+            return np.full(n_motions, np.inf), np.full(n_motions, np.inf)
+        c = self.clearance(poses.reshape(-1, 3), points_m).min(axis=1).reshape(n_motions, -1)  # [C, T]
+        # a box point between two samples is within half a step of its place at the nearer one
+        return c.min(axis=1) - 0.5 * np.asarray(step_m, dtype=float), c[:, 1:].min(axis=1)
+
+    # ---- candidate plans: the sweep against the occupancy grid --------------------------------
+    def sweep(self, waypoints_m: np.ndarray, skip_m: float = 0.0) -> tuple[list[tuple[float, float, float, float, float]], list[np.ndarray]]:
+        """The box swept along the polyline # [k, 2], its centre from arc length ``skip_m`` to
+        ``plan_check_length_m``: (straight pieces as boxes (cx, cy, yaw, length, width), turns as
+        convex polygons # [n, 2]), all grown by ``plan_margin_m``."""
+        cfg = self.config
+        w = np.asarray(waypoints_m, dtype=float).reshape(-1, 2)
+        seg = np.diff(w, axis=0)
+        lens = np.linalg.norm(seg, axis=1)
+        keep = lens > 1e-9
+        w = np.vstack([w[:1], w[1:][keep]]) if len(w) else w
+        seg, lens = seg[keep], lens[keep]
+        heading = np.arctan2(seg[:, 1], seg[:, 0])  # [k-1]
+        arc = np.concatenate([[0.0], np.cumsum(lens)])
+        end = cfg.plan_check_length_m
+        m = cfg.plan_margin_m
+        boxes, turns = [], []
+        for i in range(len(seg)):
+            a, b = max(arc[i], skip_m), min(arc[i + 1], end)
+            if b > a:
+                mid = w[i] + seg[i] / lens[i] * (0.5 * (a + b) - arc[i])
+                boxes.append((float(mid[0]), float(mid[1]), float(heading[i]), (b - a) + 2 * (self.half_length_m + m), 2 * (self.half_width_m + m)))
+            if i > 0 and skip_m <= arc[i] <= end:
+                turns += self._turn_pieces(w[i], heading[i - 1], heading[i])
+        return boxes, turns
+
+    def _turn_pieces(self, xy: np.ndarray, yaw_from: float, yaw_to: float) -> list[np.ndarray]:
+        """Convex pieces covering the box turning in place at ``xy`` from one heading to the other
+        (the shorter way)."""
+        delta = math.remainder(yaw_to - yaw_from, 2 * math.pi)
+        if abs(delta) < 1e-6:
+            return []
+        n = max(1, math.ceil(abs(delta) / self.config.plan_turn_step_rad))
+        step = delta / n
+        # a corner's arc leaves the chord between its end positions by at most R (1 - cos(step / 2))
+        grow = self.config.plan_margin_m + (self.circumradius_m + self.config.plan_margin_m) * (1 - math.cos(0.5 * step))
+        yaws = yaw_from + step * np.arange(n + 1)
+        poses = np.column_stack([np.repeat(xy[None], n + 1, 0), yaws])
+        corners = box_corners(poses, self.half_length_m + grow, self.half_width_m + grow)  # [n+1, 4, 2]
+        # both boxes' corners lie on one circle around xy, so all eight are hull vertices: sorted by
+        # angle they are the hull, counter-clockwise
+        pairs = np.concatenate([corners[:-1], corners[1:]], axis=1)  # [n, 8, 2]
+        d = pairs - xy
+        order = np.argsort(np.arctan2(d[..., 1], d[..., 0]), axis=1)
+        return list(np.take_along_axis(pairs, order[..., None], axis=1))
+
+    def path_collisions(self, grid: OccupancyMap, waypoints_m: np.ndarray, skip_m: float | None = None) -> int:
+        """Number of sweep pieces (``sweep``) along the polyline # [k, 2] that overlap an occupied
+        cell of ``grid`` (fcl). ``skip_m`` defaults to the half length: the robot turns or slides
+        clear of where it stands under the follower's own check."""
+        boxes, turns = self.sweep(waypoints_m, self.half_length_m if skip_m is None else skip_m)
+        if not boxes and not turns:
+            return 0
+        b = np.array(boxes).reshape(-1, 5)  # [B, 5] cx, cy, yaw, length, width
+        ex = 0.5 * (np.abs(np.cos(b[:, 2])) * b[:, 3] + np.abs(np.sin(b[:, 2])) * b[:, 4])  # [B] half extents
+        ey = 0.5 * (np.abs(np.sin(b[:, 2])) * b[:, 3] + np.abs(np.cos(b[:, 2])) * b[:, 4])
+        t = np.array(turns).reshape(-1, 8, 2)  # [T, 8, 2]
+        aabbs = np.vstack([np.column_stack([b[:, 0] - ex, b[:, 1] - ey, b[:, 0] + ex, b[:, 1] + ey]),
+                           np.hstack([t.min(axis=1), t.max(axis=1)])])  # [P, 4] x0, y0, x1, y1
+        rects = self._rectangles(grid, aabbs)  # [Q, 4] world x0, y0, x1, y1
+        if len(rects) == 0:
+            return 0
+        overlap = ((aabbs[:, None, 0] < rects[None, :, 2]) & (rects[None, :, 0] < aabbs[:, None, 2])
+                   & (aabbs[:, None, 1] < rects[None, :, 3]) & (rects[None, :, 1] < aabbs[:, None, 3]))  # [P, Q]
+        request = fcl.CollisionRequest()
+        hits = 0
+        for p in np.flatnonzero(overlap.any(axis=1)):
+            if p < len(boxes):
+                cx, cy, yaw, length, width = boxes[p]
+                piece = fcl.CollisionObject(fcl.Box(length, width, _BOX_HEIGHT_M), _transform(cx, cy, yaw))
+            else:
+                piece = fcl.CollisionObject(_prism(turns[p - len(boxes)]), _transform(0.0, 0.0))
+            for q in np.flatnonzero(overlap[p]):
+                x0, y0, x1, y1 = rects[q]
+                cell = fcl.CollisionObject(fcl.Box(x1 - x0, y1 - y0, _BOX_HEIGHT_M), _transform(0.5 * (x0 + x1), 0.5 * (y0 + y1)))
+                if fcl.collide(piece, cell, request, fcl.CollisionResult()):
+                    hits += 1
+                    break
+        return hits
+
+    @staticmethod
+    def _rectangles(grid: OccupancyMap, aabbs: np.ndarray) -> np.ndarray:
+        """Occupied cells inside the union box of ``aabbs`` # [P, 4] as world rectangles # [Q, 4]."""
+        lo = np.floor((aabbs[:, :2].min(axis=0) - grid.origin_m) / grid.resolution_m).astype(int)
+        hi = np.floor((aabbs[:, 2:].max(axis=0) - grid.origin_m) / grid.resolution_m).astype(int) + 1
+        ny, nx = grid.shape
+        ix0, iy0 = max(lo[0], 0), max(lo[1], 0)
+        ix1, iy1 = min(hi[0], nx), min(hi[1], ny)
+        if ix1 <= ix0 or iy1 <= iy0:
+            return np.zeros((0, 4))
+        r = occupied_rectangles(grid.occupied[iy0:iy1, ix0:ix1])  # [Q, 4] row0, row1, col0, col1
+        res = grid.resolution_m
+        return np.column_stack([grid.origin_m[0] + (ix0 + r[:, 2]) * res, grid.origin_m[1] + (iy0 + r[:, 0]) * res,
+                                grid.origin_m[0] + (ix0 + r[:, 3]) * res, grid.origin_m[1] + (iy0 + r[:, 1]) * res])
