@@ -19,7 +19,9 @@ import numpy as np
 from scenarios.loader import load_scenario
 from scenarios.metrics import MetricsRecorder
 from scenarios.runner import build
+from scenarios.summary import EndReason
 from seeker.planner.base import STAGES
+from sim.env import EpisodeStatus
 
 SCENARIO = "garage_a"
 BASES = ("legged", "planar")
@@ -64,7 +66,7 @@ def _closed_loop(base: str, budget_s: float) -> tuple[dict, list[np.ndarray]]:
     sim_s = float(ts.observation["time_s"]) - t_start
     n = len(commands)
     stage_s = agent.timer.totals_s()
-    status = "fallen" if env.status == "fallen" else ("reached" if recorder.reached else "not reached")
+    status = (EndReason.fallen if env.status == EpisodeStatus.FALLEN else EndReason.budget).status(recorder.reached)
     out = {
         "sim_time_s": sim_s,
         "wall_s": wall_s,
@@ -75,7 +77,7 @@ def _closed_loop(base: str, budget_s: float) -> tuple[dict, list[np.ndarray]]:
         "occupancy_ms_per_scan": _percentiles_ms(agent.timer.samples_s["occupancy"]),
         "per_step_ms": {"env": env_s / n * 1e3, **{k: stage_s[k] / n * 1e3 for k in STAGES}},
         "status": status,
-        "time_to_source_s": recorder.summary()["time_to_source_s"],
+        "time_to_source_s": recorder.summary().time_to_source_s,
     }
     return out, commands
 

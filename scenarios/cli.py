@@ -8,9 +8,6 @@ the path; Ctrl-C, SIGTERM and SIGHUP exit 130 after writing the run folder marke
 
 from __future__ import annotations
 
-import errno
-import functools
-import json
 import math
 import os
 import sys
@@ -20,9 +17,13 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
+
+from scenarios.cli_bench import bench
+from scenarios.cli_common import EXIT_RUN_FAILED, err_console, fail, fmt, guarded, out_console
+from scenarios.cli_sweep import report, sweep
+from scenarios.summary import MISSION_STATUSES, RunSummary
 
 app = typer.Typer(
     add_completion=False,
@@ -30,91 +31,14 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     help="Active radio source seeking in a simulated parking garage: scenarios, sweeps, reports, benchmarks.",
 )
-out_console = Console()
-err_console = Console(stderr=True)
-
-EXIT_RUN_FAILED = 1
-EXIT_USAGE = 2
-EXIT_INTERRUPTED = 130
-# Output failures the user fixes outside the program (free space, permissions): one line, exit 1.
-OUTPUT_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOTDIR, errno.EEXIST, errno.EISDIR)
-
-
-class Model(StrEnum):
-    fg = "fg"
-    gp = "gp"
-    gp_limited = "gp_limited"
+app.command()(sweep)
+app.command()(report)
+app.command()(bench)
 
 
 class Base(StrEnum):
     legged = "legged"
     planar = "planar"
-
-
-class Executor(StrEnum):
-    local = "local"
-    ray = "ray"
-
-
-class BenchKind(StrEnum):
-    sim = "sim"
-    radio = "radio"
-    inference = "inference"
-    mission = "mission"
-
-
-def _user_errors() -> tuple[type[BaseException], ...]:
-    from scenarios.check import UnreachableError
-    from scenarios.loader import ScenarioError
-    from scenarios.report import ReportError
-    from scenarios.run_folder import RunFolderError
-    from scenarios.sweep import SweepError
-    from sim.layout import LayoutError
-
-    errs: list[type[BaseException]] = [ScenarioError, SweepError, ReportError, LayoutError, RunFolderError,
-                                       UnreachableError, FileNotFoundError]
-    try:
-        from sim.garage import StartPoseError
-
-        errs.append(StartPoseError)
-    except ImportError:  # pragma: no cover
-        pass
-    try:
-        from sim.render import RenderUnavailable
-
-        errs.append(RenderUnavailable)
-    except ImportError:  # pragma: no cover
-        pass
-    return tuple(errs)
-
-
-def _guarded(fn):
-    """Turn user mistakes into a one-line message and exit status 2 (no traceback)."""
-
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        try:
-            return fn(*args, **kwargs)
-        except typer.Exit:
-            raise
-        except KeyboardInterrupt:
-            err_console.print("interrupted", style="yellow")
-            raise typer.Exit(EXIT_INTERRUPTED) from None
-        except _user_errors() as e:
-            msg = str(e).strip() or type(e).__name__
-            lines = msg.splitlines()
-            err_console.print(f"error: {lines[0]}", style="red", highlight=False, soft_wrap=True)
-            for extra in lines[1:]:
-                err_console.print(f"       {extra}", style="red", highlight=False, soft_wrap=True)
-            raise typer.Exit(EXIT_USAGE) from None
-        except OSError as e:
-            if e.errno not in OUTPUT_ERRNOS:
-                raise
-            err_console.print(f"error: cannot write {e.filename or 'the output'}: {e.strerror}", style="red",
-                              highlight=False, soft_wrap=True)
-            raise typer.Exit(EXIT_RUN_FAILED) from None
-
-    return wrapper
 
 
 def _quiet_libraries() -> None:
@@ -127,22 +51,15 @@ def _quiet_libraries() -> None:
     quiet_libraries()
 
 
-def _fmt(v) -> str:
-    """A table cell: floats to 4 significant digits, text escaped (a "[s]" in it is not rich markup)."""
-    if isinstance(v, float):
-        return "n/a" if not math.isfinite(v) else f"{v:.4g}"
-    return "n/a" if v is None else escape(str(v))
-
-
 # ---- run -------------------------------------------------------------------------------------
 
 
 @app.command()
-@_guarded
+@guarded
 def run(
     scenario: Annotated[str, typer.Argument(help="scenario name (see `seeker scenarios`) or YAML path")],
-    model: Annotated[Model | None, typer.Option(help="belief model (default: the scenario's)")] = None,
-    planner: Annotated[str | None, typer.Option(help="planner name: hierarchical, greedy, frontier, lawnmower")] = None,
+    model: Annotated[str | None, typer.Option(help="belief model, seeker.model (default: the scenario's)")] = None,
+    planner: Annotated[str | None, typer.Option(help="planner, seeker.planner (default: the scenario's)")] = None,
     seed: Annotated[int | None, typer.Option(help="run seed (default: the scenario's)")] = None,
     set_: Annotated[list[str] | None, typer.Option("--set", help="dotted override KEY=VALUE, repeatable (e.g. radio.shadowing.sigma_db=6)")] = None,
     base: Annotated[Base | None, typer.Option(help="robot base (default: the scenario's)")] = None,
@@ -155,10 +72,9 @@ def run(
     """Run one scenario and write its run folder (config, metrics, summary, optional video/recording)."""
     from scenarios.check import check_scenario
     from scenarios.loader import load_scenario
-    from scenarios.runner import DONE_STATUSES, run_scenario
     from scenarios.sweep import run_overrides
 
-    overrides = run_overrides(model=model.value if model else None, planner=planner, seed=seed, base=base.value if base else None)
+    overrides = run_overrides(model=model, planner=planner, seed=seed, base=base.value if base else None)
     sc = load_scenario(scenario, overrides + list(set_ or []))
     check_scenario(sc)
     if video:
@@ -169,18 +85,20 @@ def run(
             err_console.print(f"GL backend: {backend}")
     if out is None:
         out = Path("runs") / f"{sc.name}-{sc.seeker.model}-s{sc.seed}-{time.strftime('%Y%m%d-%H%M%S')}"
-    summary = _run_with_progress(sc, out, video, rerun, quiet, functools.partial(run_scenario, overwrite=overwrite))
+    summary = _run_with_progress(sc, out, video, rerun, quiet, overwrite)
     if not quiet:
         _print_summary(summary, out)
     else:
         out_console.print(str(out))
-    if summary.get("status") not in DONE_STATUSES or summary.get("status") in ("fallen", "physics_error"):
+    if summary.status not in MISSION_STATUSES:  # fallen, diverged, failed
         raise typer.Exit(EXIT_RUN_FAILED)
 
 
-def _run_with_progress(sc, out: Path, video: bool, rerun: bool, quiet: bool, run_scenario) -> dict:
+def _run_with_progress(sc, out: Path, video: bool, rerun: bool, quiet: bool, overwrite: bool) -> RunSummary:
+    from scenarios.runner import run_scenario
+
     if quiet:
-        return run_scenario(sc, out, video=video, rerun=rerun, quiet=True)
+        return run_scenario(sc, out, video=video, rerun=rerun, overwrite=overwrite)
     from rich.progress import (
         BarColumn,
         Progress,
@@ -201,134 +119,28 @@ def _run_with_progress(sc, out: Path, video: bool, rerun: bool, quiet: bool, run
                 last[0] = t
                 bar.update(task, completed=min(t, budget))
 
-        return run_scenario(sc, out, video=video, rerun=rerun, quiet=False, progress=progress)
+        return run_scenario(sc, out, video=video, rerun=rerun, progress=progress, overwrite=overwrite)
 
 
-def _print_summary(summary: dict, out: Path) -> None:
+_SHOWN = ("status", "end_reason", "scenario", "model", "planner", "base", "seed", "sim_time_s", "wall_time_s",
+          "real_time_factor", "n_measurements", "max_snr_db", "cumulative_snr", "min_distance_m", "time_to_source_s",
+          "collisions", "error")
+
+
+def _print_summary(summary: RunSummary, out: Path) -> None:
     table = Table(title=f"run {out}", show_header=False)
-    for k in ("status", "end_reason", "scenario", "model", "planner", "base", "seed", "sim_time_s", "wall_time_s",
-              "real_time_factor", "n_measurements", "max_snr_db", "cumulative_snr", "min_distance_m",
-              "time_to_source_s", "collisions", "error"):
-        if k in summary:
-            table.add_row(k, _fmt(summary[k]))
+    values = summary.model_dump(include=set(_SHOWN))
+    for k in _SHOWN:
+        if k != "error" or summary.error is not None:
+            table.add_row(k, fmt(values[k]))
     out_console.print(table)
-
-
-# ---- sweep -----------------------------------------------------------------------------------
-
-
-@app.command()
-@_guarded
-def sweep(
-    sweep_file: Annotated[str, typer.Argument(help="sweep YAML (path, or a name under scenarios/sweeps)")],
-    executor: Annotated[Executor | None, typer.Option(help="local process pool or Ray tasks (default: the sweep's, else local)")] = None,
-    address: Annotated[str | None, typer.Option(help="Ray cluster address HOST:PORT (default: a local Ray instance)")] = None,
-    workers: Annotated[int | None, typer.Option(min=1, help="parallel runs (default: the sweep's, else the CPU count)")] = None,
-    resume: Annotated[bool, typer.Option("--resume", help="finish a sweep folder: skip completed runs")] = False,
-    out: Annotated[Path | None, typer.Option(help="sweep folder (default: runs/<sweep name>)")] = None,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="no progress bar")] = False,
-) -> None:
-    """Run a grid of runs (scenario x model x planner x seed x overrides); failed runs are recorded."""
-    from scenarios.sweep import SweepInterrupted, run_sweep
-
-    try:
-        res = _sweep_with_progress(sweep_file, executor, address, workers, resume, out, quiet, run_sweep)
-    except SweepInterrupted as stop:
-        res = stop.result
-        err_console.print(f"interrupted: {res['n_interrupted']} runs marked interrupted, {len(res['not_started'])} not "
-                          f"started; {res['out_dir']}/sweep_result.json; finish with --resume", style="yellow", highlight=False)
-        raise typer.Exit(EXIT_INTERRUPTED) from None
-    _print_sweep(res, quiet)
-
-
-def _sweep_with_progress(sweep_file, executor, address, workers, resume, out, quiet, run_sweep) -> dict:
-    if quiet:
-        res = run_sweep(sweep_file, out, executor.value if executor else None, workers, address, resume)
-    else:
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TextColumn,
-            TimeElapsedColumn,
-        )
-
-        with Progress(TextColumn("[bold]sweep"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.description}"),
-                      TimeElapsedColumn(), console=err_console) as bar:
-            task = bar.add_task("starting", total=None)
-
-            def progress(result: dict, done: int, total: int) -> None:
-                colour = "red" if result["status"] == "error" else "green"
-                bar.update(task, completed=done, total=total, description=f"[{colour}]{result['run_id']}: {result['status']}")
-
-            res = run_sweep(sweep_file, out, executor.value if executor else None, workers, address, resume, progress=progress)
-    return res
-
-
-def _print_sweep(res: dict, quiet: bool) -> None:
-    if not quiet:
-        out_console.print(f"sweep folder {res['out_dir']}: {res['n_runs']} runs, {res['skipped']} skipped (done before), "
-                          f"{res['n_done']} finished, {res['n_error']} failed")
-        for r in res["results"]:
-            if r["status"] == "error":
-                out_console.print(f"  [red]{r['run_id']}[/red]: {r.get('error', '')}", highlight=False)
-    else:
-        out_console.print(res["out_dir"])
-    if res["n_error"]:
-        raise typer.Exit(EXIT_RUN_FAILED)
-
-
-# ---- report ----------------------------------------------------------------------------------
-
-
-@app.command()
-@_guarded
-def report(
-    directory: Annotated[Path, typer.Argument(help="a sweep folder (or any folder of run folders)")],
-    out: Annotated[Path | None, typer.Option(help="report folder (default: DIR/report)")] = None,
-    maps: Annotated[bool, typer.Option(help="draw ground-truth SNR maps and the unreached runs' trajectories")] = True,
-    csv: Annotated[Path | None, typer.Option(help="also write the per-run table (one row per run) here")] = None,
-    seed: Annotated[int, typer.Option(help="seed of the bootstrap intervals")] = 0,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q")] = False,
-) -> None:
-    """The paper's figures, per-model statistics with 95 % bootstrap intervals, the claims' verdicts,
-    a per-run CSV and report.md. Unreadable runs are skipped with a warning; a file that cannot be
-    written exits 1 naming it."""
-    from scenarios.report import make_report, summary_rows
-
-    try:
-        res = make_report(directory, out, csv=csv, maps=maps, seed=seed)
-    except OSError as e:  # disk full, permission denied (reading problems are ReportErrors or skipped runs)
-        err_console.print(f"error: cannot write the report: {e.filename or out or directory}: {e.strerror or e}",
-                          style="red", highlight=False, soft_wrap=True)
-        raise typer.Exit(EXIT_RUN_FAILED) from None
-    for run_dir, why in res["skipped"]:
-        err_console.print(f"warning: skipped {run_dir}: {why}", style="yellow", highlight=False, soft_wrap=True)
-    if quiet:
-        out_console.print(res["report"])
-        return
-    header, rows = summary_rows(res["tables"]["models"])
-    table = Table(title="per model: mean [95 % bootstrap interval]")
-    for col in header:
-        table.add_column(escape(col))  # "[dB]" is not markup
-    for row in rows:
-        table.add_row(*(escape(c) for c in row))
-    out_console.print(table)
-    for r in res["tables"]["claims"].itertuples():
-        out_console.print(escape(f"claim {r.claim} ({r.scenario}, {r.comparison}): {r.verdict}"), highlight=False)
-    for k, p in res["figures"].items():
-        out_console.print(f"{k}: {p}")
-    for sc, e in res["map_errors"].items():
-        err_console.print(f"no map for {sc}: {e}", style="yellow")
-    out_console.print(f"csv: {', '.join(res['csv'])}")
-    out_console.print(f"report: {res['report']}")
 
 
 # ---- map -------------------------------------------------------------------------------------
 
 
 @app.command("map")
-@_guarded
+@guarded
 def map_(
     scenario: Annotated[str, typer.Argument(help="scenario name or YAML path")],
     out: Annotated[Path | None, typer.Option(help="PNG path (default: <scenario>_snr_map.png)")] = None,
@@ -337,7 +149,7 @@ def map_(
     """Compute (or read from the cache) a scenario's ground-truth SNR map and draw it."""
     from scenarios.check import check_scenario
     from scenarios.loader import load_scenario
-    from scenarios.runner import write_snr_map_png
+    from scenarios.maps import write_snr_map_png
 
     sc = load_scenario(scenario, list(set_ or []))
     check_scenario(sc)
@@ -351,7 +163,7 @@ def map_(
 
 
 @app.command()
-@_guarded
+@guarded
 def check(
     scenario: Annotated[str, typer.Argument(help="scenario name or YAML path")],
     set_: Annotated[list[str] | None, typer.Option("--set", help="dotted override KEY=VALUE, repeatable")] = None,
@@ -375,120 +187,6 @@ def check(
         out_console.print(line, highlight=False, soft_wrap=True)
 
 
-# ---- bench -----------------------------------------------------------------------------------
-
-
-def _call_bench(kind: str, quick: bool, png: Path | None = None) -> dict:
-    import importlib
-    import inspect
-
-    module, name = {"sim": ("sim.bench", "run_sim_bench"), "radio": ("sim.radio.bench", "run_radio_bench"),
-                    "inference": ("seeker.bench_inference", "run_inference_bench"),
-                    "mission": ("scenarios.bench_mission", "run_mission_bench")}[kind]
-    try:
-        fn = getattr(importlib.import_module(module), name)
-    except (ImportError, AttributeError) as e:
-        err_console.print(f"error: the {kind} benchmark is not available ({module}.{name}: {e})", style="red")
-        raise typer.Exit(EXIT_RUN_FAILED) from None
-    params = inspect.signature(fn).parameters
-    kwargs = {}
-    if "quick" in params:
-        kwargs["quick"] = quick
-    elif quick and kind == "radio":
-        kwargs = {"size_m": (30.0, 20.0), "resolution_m": 0.5}
-    if png is not None:
-        if "out_png" not in params:
-            err_console.print(f"error: --png is not supported by the {kind} benchmark", style="red")
-            raise typer.Exit(EXIT_USAGE)
-        png.parent.mkdir(parents=True, exist_ok=True)
-        kwargs["out_png"] = str(png)
-    return fn(**kwargs)
-
-
-def _compare_radio(kind: str, reference: str, quick: bool, png: Path | None) -> dict:
-    """``sim.radio.bench.compare_with_sionna`` on garage_a and garage_b (``--quick``: 1e6 Sionna rays)."""
-    from scenarios.loader import load_scenario
-    from sim.radio.bench import compare_with_sionna
-    from sim.radio.sionna_rt import sionna_available
-
-    if kind != "radio" or reference != "sionna":
-        err_console.print(f"error: --compare {reference!r} with bench {kind}: only 'seeker bench radio --compare sionna' exists", style="red")
-        raise typer.Exit(EXIT_USAGE)
-    if not sionna_available():
-        err_console.print("error: --compare sionna needs the [sionna] extra: pip install -e '.[sionna]'", style="red")
-        raise typer.Exit(EXIT_USAGE)
-    overrides = ["radio.sionna.samples_per_tx=1000000"] if quick else []
-    cases = {n: (sc.resolved_layout(), sc.radio) for n in ("garage_a", "garage_b") for sc in [load_scenario(n, overrides)]}
-    if png is not None:
-        png.parent.mkdir(parents=True, exist_ok=True)
-    return compare_with_sionna(cases, None if png is None else str(png))
-
-
-@app.command()
-@_guarded
-def bench(
-    kind: Annotated[BenchKind, typer.Argument(help="sim (physics + gait), radio (ray tracing), inference (belief models), mission (the whole closed loop)")],
-    json_file: Annotated[Path | None, typer.Option("--json", help="write the result as JSON here")] = None,
-    quick: Annotated[bool, typer.Option("--quick", help="a short version (smaller sizes, fewer repeats)")] = False,
-    png: Annotated[Path | None, typer.Option("--png", help="inference: write the paper's scaling figure here; radio --compare: the maps side by side")] = None,
-    compare: Annotated[str | None, typer.Option("--compare", help="radio: also compare the garage_a and garage_b maps with this reference tracer ('sionna', needs the [sionna] extra)")] = None,
-) -> None:
-    """Run a benchmark and print its figures (JSON with --json)."""
-    t0 = time.perf_counter()
-    if compare is not None:
-        res = _call_bench(kind.value, quick) | _compare_radio(kind.value, compare, quick, png)
-    else:
-        res = _call_bench(kind.value, quick, png)
-    res = {"bench": kind.value, "quick": quick, "bench_wall_s": time.perf_counter() - t0, **res}
-    table = Table(title=f"bench {kind.value}{' (quick)' if quick else ''}", show_header=False)
-    for k, v in _flatten({k: v for k, v in res.items() if not _is_records(v)}).items():
-        table.add_row(k, _fmt(v))
-    out_console.print(table)
-    for k, v in res.items():
-        if _is_records(v):  # e.g. one row per model and size
-            cols = list(dict.fromkeys(c for row in v for c in row if not isinstance(row[c], dict | list)))
-            sub = Table(title=k)
-            for c in cols:
-                sub.add_column(c)
-            for row in v:
-                sub.add_row(*(_fmt(row.get(c)) for c in cols))
-            out_console.print(sub)
-    if json_file is not None:
-        json_file.parent.mkdir(parents=True, exist_ok=True)
-        json_file.write_text(json.dumps(res, indent=2, default=_json_default))
-        out_console.print(f"wrote {json_file}")
-
-
-def _is_records(v) -> bool:
-    return isinstance(v, list) and bool(v) and all(isinstance(r, dict) for r in v)
-
-
-def _json_default(o):
-    try:
-        import numpy as np
-
-        if isinstance(o, np.generic):
-            return o.item()
-        if isinstance(o, np.ndarray):
-            return o.tolist()
-    except ImportError:  # pragma: no cover
-        pass
-    return repr(o)
-
-
-def _flatten(d: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in d.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(_flatten(v, key + "."))
-        elif isinstance(v, list) and len(v) > 8:
-            out[key] = f"[{len(v)} values]"
-        else:
-            out[key] = v
-    return out
-
-
 # ---- view ------------------------------------------------------------------------------------
 
 
@@ -497,7 +195,7 @@ def _has_display() -> bool:
 
 
 @app.command()
-@_guarded
+@guarded
 def view(
     run_dir: Annotated[Path, typer.Argument(help="a run folder (with recording.rrd) or a scenario name")],
 ) -> None:
@@ -520,8 +218,7 @@ def view(
     if run_dir.is_dir() and (run_dir / "config.yaml").is_file():
         target = str(run_dir / "config.yaml")
     elif run_dir.is_dir():
-        err_console.print(f"error: {run_dir} has neither recording.rrd nor config.yaml", style="red")
-        raise typer.Exit(EXIT_USAGE)
+        raise fail(f"{run_dir} has neither recording.rrd nor config.yaml")
     else:
         target = str(run_dir)
     from scenarios.loader import load_scenario
@@ -539,18 +236,17 @@ def view(
 
 
 @app.command("scenarios")
-@_guarded
+@guarded
 def scenarios_() -> None:
     """List the packaged scenarios."""
-    from scenarios.loader import list_scenarios, load_raw
+    from scenarios.loader import list_scenarios, load_scenario
 
     table = Table(title="scenarios")
     for col in ("name", "base", "model", "budget [s]", "description"):
         table.add_column(escape(col))
     for name in list_scenarios():
-        raw, _ = load_raw(name)
-        table.add_row(name, str(raw.get("robot", {}).get("base", "legged")), str(raw.get("seeker", {}).get("model", "fg")),
-                      _fmt(raw.get("mission", {}).get("time_budget_s")), _fmt(raw.get("description", "")))
+        sc = load_scenario(name)
+        table.add_row(name, fmt(sc.robot.base), fmt(sc.seeker.model), fmt(sc.mission.time_budget_s), fmt(sc.description))
     out_console.print(table)
 
 

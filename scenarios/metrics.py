@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-STATUSES = ("reached", "not reached", "fallen", "interrupted", "error")
+from scenarios.summary import MetricsSummary
 
 COLUMNS = [
     "time_s", "x_m", "y_m", "yaw_rad", "snr_db", "snr_fresh", "max_snr_db", "cumulative_snr",
@@ -25,7 +25,7 @@ COLUMNS = [
 
 
 class MetricsRecorder:
-    """Records one row per control step; ``frame()`` -> DataFrame, ``summary(...)`` -> dict."""
+    """Records one row per control step; ``frame()`` -> DataFrame, ``summary(...)`` -> ``MetricsSummary``."""
 
     def __init__(self, transmitter_m, goal_radius_m: float = 2.0):
         tx = np.asarray(transmitter_m, dtype=float).reshape(-1)
@@ -72,24 +72,19 @@ class MetricsRecorder:
     def reached(self) -> bool:
         return self._t_source is not None
 
-    def summary(self, status: str | None = None, falls: int = 0, collisions: int = 0) -> dict:
-        """JSON-able summary. ``status`` defaults to "reached"/"not reached" from the distance."""
-        if status is None:
-            status = "reached" if self.reached else "not reached"
-        if status not in STATUSES:
-            raise ValueError(f"status must be one of {STATUSES}, got {status!r}")
+    def summary(self, falls: int = 0, collisions: int = 0) -> MetricsSummary:
+        """The run's figures so far; ``falls`` and ``collisions`` are the env's counts."""
         last = self._rows[-1] if self._rows else None
-        return {
-            "status": status,
-            "max_snr_db": self._max_snr if math.isfinite(self._max_snr) else None,
-            "cumulative_snr": self._cum,
-            "time_to_source_s": self._t_source,
-            "min_distance_m": self._min_dist if math.isfinite(self._min_dist) else None,
-            "final_distance_m": last[8] if last else None,
-            "duration_s": (last[0] - self._rows[0][0]) if last else 0.0,
-            "n_steps": len(self._rows),
-            "n_measurements": last[11] if last else 0,
-            "falls": int(falls),
-            "collisions": int(collisions),
-            "goal_radius_m": self.goal_radius_m,
-        }
+        return MetricsSummary(
+            max_snr_db=self._max_snr if math.isfinite(self._max_snr) else None,
+            cumulative_snr=self._cum,
+            time_to_source_s=self._t_source,
+            min_distance_m=self._min_dist if math.isfinite(self._min_dist) else None,
+            final_distance_m=last[8] if last else None,
+            duration_s=(last[0] - self._rows[0][0]) if last else 0.0,
+            n_steps=len(self._rows),
+            n_measurements=last[11] if last else 0,
+            falls=int(falls),
+            collisions=int(collisions),
+            goal_radius_m=self.goal_radius_m,
+        )

@@ -15,7 +15,7 @@ import pandas as pd
 
 from scenarios.report_data import NO_ABLATION, ReportError, collect_runs, write_csv
 from scenarios.report_stats import EFFECT_METRICS, METRICS, REACHED_COL, TIME_COL, statistics
-from scenarios.run_folder import DONE_STATUSES
+from scenarios.summary import DONE_STATUSES, RunStatus
 
 __all__ = ["ReportError", "make_report", "summary_rows"]
 
@@ -100,7 +100,7 @@ def _figures(runs: pd.DataFrame, tables: dict, out: Path, maps: bool, seed: int)
     if not maps:
         return figs, errors
     from scenarios.loader import load_scenario
-    from scenarios.runner import write_snr_map_png
+    from scenarios.maps import write_snr_map_png
 
     finished = runs[runs["status"].isin(DONE_STATUSES)]
     for sc, g in finished.groupby("scenario"):
@@ -110,7 +110,7 @@ def _figures(runs: pd.DataFrame, tables: dict, out: Path, maps: bool, seed: int)
             errors[sc] = f"{type(e).__name__}: {e}"
             continue
         figs[f"snr_map_{sc}"] = write_snr_map_png(scenario, out / f"snr_map_{sc}.png")
-    for _, r in finished[finished["status"] != "reached"].iterrows():
+    for _, r in finished[finished["status"] != RunStatus.reached].iterrows():
         if r["scenario"] in errors:
             continue
         figs[f"unreached_{r['run_id']}"] = F.plot_run_on_map(r, out / f"unreached_{r['run_id']}.png")

@@ -8,14 +8,14 @@ the CSV alone (``scenarios.report_stats``). Unreadable runs are skipped with a r
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from scenarios.run_folder import DONE_STATUSES, LEFTOVER_SUFFIXES
+from scenarios.run_folder import LEFTOVER_SUFFIXES, METRICS_FILE
+from scenarios.summary import DONE_STATUSES, SUMMARY_FILE, RunSummary, SummaryError, read_summary
 
 HORIZONS_S = (60.0, 120.0, 300.0, 600.0)  # the paper's "until t" read-outs [s]
 NO_ABLATION = ""  # ablation parameter/value of a run outside an ablation sweep
@@ -150,12 +150,12 @@ def sweep_ablation(root: Path) -> dict[str, tuple[str, str, str]]:
     return out
 
 
-def _run_row(run_dir: Path, summary: dict, metrics: pd.DataFrame | None, ablation: tuple[str, str, str]) -> dict:
-    row = {k: summary.get(k) for k in _SUMMARY_KEYS}
+def _run_row(run_dir: Path, summary: RunSummary, metrics: pd.DataFrame | None, ablation: tuple[str, str, str]) -> dict:
+    row = summary.model_dump(mode="json", include=set(_SUMMARY_KEYS))
     row["run_id"] = run_dir.name
-    row["error"] = str(summary.get("error") or "")  # why an error run failed (report.md lists it; not a CSV column)
+    row["error"] = summary.error or ""  # why an error run failed (report.md lists it; not a CSV column)
     row["ablation_parameter"], row["ablation_value"], row["ablation_reference"] = ablation
-    budget = float(summary.get("time_budget_s") or math.nan)
+    budget = summary.time_budget_s if summary.time_budget_s is not None else math.nan
     if metrics is not None:
         mx, cs = series_at(snr_series(metrics), np.asarray(HORIZONS_S), budget)
         for t, a, b in zip(HORIZONS_S, mx, cs, strict=True):
@@ -180,20 +180,18 @@ def collect_runs(root: str | Path) -> tuple[pd.DataFrame, list[tuple[str, str]]]
     except SweepError as e:  # the runs are still there: report them without ablation labels
         ablation = {}
         skipped.append((str(root / "sweep.yaml"), f"unreadable, ablation columns left empty: {e}"))
-    for sp in sorted(root.rglob("summary.json")):
+    for sp in sorted(root.rglob(SUMMARY_FILE)):
         run_dir = sp.parent
         if run_dir == root or not is_complete_run_dir(run_dir, root):
             continue
         try:
-            summary = json.loads(sp.read_text())
-            if not isinstance(summary, dict):
-                raise ValueError(f"a {type(summary).__name__}, not a mapping")
-        except (OSError, ValueError) as e:
-            skipped.append((str(run_dir), f"summary.json unreadable: {e}"))
+            summary = read_summary(sp)
+        except SummaryError as e:
+            skipped.append((str(run_dir), str(e)))
             continue
         metrics = None
-        mp = run_dir / "metrics.parquet"
-        if summary.get("status") in DONE_STATUSES:  # a failed or interrupted run may have none
+        mp = run_dir / METRICS_FILE
+        if summary.status in DONE_STATUSES:  # a failed or interrupted run may have none
             try:
                 metrics = pd.read_parquet(mp)
                 snr_series(metrics)

@@ -18,7 +18,7 @@ from scipy import stats  # noqa: E402
 
 from scenarios.report_data import plan_events, series_at, snr_series, trajectory, update_events  # noqa: E402
 from scenarios.report_stats import CONFIDENCE, EFFECT_METRICS  # noqa: E402
-from scenarios.run_folder import DONE_STATUSES  # noqa: E402
+from scenarios.summary import DONE_STATUSES  # noqa: E402
 
 MODEL_COLORS = {"fg": "tab:blue", "gp": "tab:orange", "gp_limited": "tab:green"}
 MODEL_LABELS = {"fg": "Factor graph", "gp": "Gaussian process", "gp_limited": "GP (limited)"}
@@ -190,7 +190,7 @@ def plot_inference_scaling(runs: pd.DataFrame, path: Path) -> Path:
 
 def plot_run_on_map(run: pd.Series, path: Path) -> Path:
     """One run's trajectory (start dot, end cross) over its scenario's ground-truth SNR map."""
-    from scenarios.runner import scenario_snr_map_figure
+    from scenarios.maps import scenario_snr_map_figure
 
     fig, ax = scenario_snr_map_figure(Path(run["run_dir"]) / "config.yaml")
     xy = trajectory(pd.read_parquet(Path(run["run_dir"]) / "metrics.parquet"))  # [T, 2]

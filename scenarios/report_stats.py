@@ -16,7 +16,7 @@ import pandas as pd
 from scipy import stats
 
 from scenarios.report_data import HORIZONS_S, NO_ABLATION, cum_col, max_col, read_csv
-from scenarios.run_folder import DONE_STATUSES
+from scenarios.summary import DONE_STATUSES
 
 CONFIDENCE = 0.95
 N_RESAMPLES = 10_000
@@ -60,7 +60,7 @@ def bootstrap_ci(values: Sequence[float], rng: np.random.Generator, confidence: 
 
 
 def with_derived(runs: pd.DataFrame) -> pd.DataFrame:
-    """The finished runs (``scenarios.run_folder.DONE_STATUSES``: not "error" or "interrupted")
+    """The finished runs (``scenarios.summary.DONE_STATUSES``: not "error" or "interrupted")
     with ``TIME_COL`` and ``REACHED_COL`` added."""
     df = runs[runs["status"].isin(DONE_STATUSES)].copy()
     df[TIME_COL] = df["time_to_source_s"].where(df["time_to_source_s"].notna(), df["time_budget_s"])

@@ -23,15 +23,14 @@ from pathlib import Path
 
 import pandas as pd
 
-SUMMARY_FILE = "summary.json"
+from scenarios.summary import SUMMARY_FILE, RunStatus, RunSummary, write_summary
+
 METRICS_FILE = "metrics.parquet"
 # Metrics chunks of a run in progress: each a complete Parquet file, so a killed run still leaves
 # a readable partial series (``pandas.read_parquet(<out>.tmp/metrics_chunks)``).
 CHUNKS_DIR = "metrics_chunks"
 LEFTOVER_SUFFIXES = (".tmp", ".old", ".part", ".lock")  # never a run folder
-STATUS_INTERRUPTED = "interrupted"
-STATUS_ERROR = "error"
-DONE_STATUSES = ("reached", "not reached", "fallen", "physics_error")  # finished runs (a resumed sweep skips them)
+ERROR_FILE = "error.json"
 _RENAME_EXCHANGE = 2  # linux/fs.h
 _AT_FDCWD = -100
 
@@ -53,11 +52,43 @@ def is_run_folder(path: str | Path) -> bool:
     return isinstance(summary, dict) and "status" in summary
 
 
-def run_status(run_dir: Path) -> str | None:
-    """The status recorded in a run folder's summary.json, or None when it is not a run folder."""
+def run_status(run_dir: Path) -> RunStatus | None:
+    """The status recorded in a run folder's summary.json; None when it is not a run folder or
+    the status is not a ``RunStatus``."""
     if not is_run_folder(run_dir):
         return None
-    return json.loads((run_dir / SUMMARY_FILE).read_text()).get("status")
+    status = json.loads((run_dir / SUMMARY_FILE).read_text())["status"]
+    return RunStatus(status) if status in tuple(RunStatus) else None
+
+
+def atomic_write(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a ``.part`` file and a rename (never half a file)."""
+    part = path.with_name(path.name + ".part")
+    part.write_text(text)
+    os.replace(part, path)
+
+
+def write_error_json(folder: Path, error: BaseException, tb: str) -> None:
+    """``folder/error.json``: the exception's type, message and traceback."""
+    err = {"type": type(error).__name__, "message": str(error), "traceback": tb}
+    atomic_write(folder / ERROR_FILE, json.dumps(err, indent=2))
+
+
+def write_error_run(out_dir: str | Path, error: BaseException, tb: str = "", run_id: str | None = None,
+                    identity: dict | None = None) -> Path:
+    """A run folder for a run that failed before it ran: ``error.json`` and a summary with status
+    "error", ``run_id`` and ``identity`` (``RunSummary`` fields: scenario, model, ..., overrides).
+    Replaces an earlier run there (a sweep's own folder); raises ``RunFolderError`` when the folder
+    is locked by another writer or holds something that is not a run."""
+    out = Path(out_dir)
+    with folder_lock(out, "run"):
+        check_out_dir(out, overwrite=True)
+        tmp = fresh_tmp(out)
+        write_error_json(tmp, error, tb)
+        write_summary(tmp, RunSummary(status=RunStatus.error, error=f"{type(error).__name__}: {error}", run_id=run_id,
+                                      **(identity or {})))
+        swap_into_place(tmp, out)
+    return out
 
 
 def lock_path(folder: Path) -> Path:

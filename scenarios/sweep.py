@@ -21,19 +21,15 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from scenarios.interrupts import stop_signals_interrupt
 from scenarios.loader import SWEEP_DIR, ScenarioError, format_validation_error, read_yaml
-from scenarios.run_folder import (
-    DONE_STATUSES,
-    STATUS_ERROR,
-    STATUS_INTERRUPTED,
-    folder_lock,
-    run_status,
-)
+from scenarios.run_folder import folder_lock, run_status
+from scenarios.summary import DONE_STATUSES, RunStatus
 from scenarios.sweep_exec import execute_run, run_local, run_ray
+from seeker.belief.config import ModelName
+from seeker.planner.planners import PlannerName
 
 __all__ = ["execute_run", "run_status"]  # re-exported: one place to find a sweep's parts
 
@@ -61,8 +57,8 @@ class SweepConfig(BaseModel):
     name: str = Field("sweep", description="sweep name (default output folder name)")
     description: str = Field("", description="what the sweep reproduces")
     scenarios: list[str] = Field(min_length=1, description="scenario names or YAML paths (relative to the sweep file)")
-    models: list[str | None] = Field([None], description="belief models (fg, gp, gp_limited); null = the scenario's")
-    planners: list[str | None] = Field([None], description="planners; null = the scenario's")
+    models: list[ModelName | None] = Field([None], description="belief models (seeker.model); null = the scenario's")
+    planners: list[PlannerName | None] = Field([None], description="planners (seeker.planner); null = the scenario's")
     seeds: list[int] = Field([0], min_length=1, description="run seeds (the scenario's top-level seed); an int N means 0..N-1")
     base: Literal["legged", "planar"] | None = Field(None, description="robot base for every run; null = the scenario's")
     overrides: list[list[str]] = Field([[]], min_length=1, description="override sets, one grid axis (each a list of key=value)")
@@ -89,8 +85,8 @@ class RunSpec(BaseModel):
 
     run_id: str
     scenario: str
-    model: str | None = None
-    planner: str | None = None
+    model: ModelName | None = None
+    planner: PlannerName | None = None
     seed: int = 0
     base: str | None = None
     overrides: list[str] = []
@@ -101,6 +97,11 @@ class RunSpec(BaseModel):
     def all_overrides(self) -> list[str]:
         """Dotted overrides for ``load_scenario``: model, planner, seed, base, then the sweep's ``set``, then the override set (later wins)."""
         return run_overrides(model=self.model, planner=self.planner, seed=self.seed, base=self.base) + list(self.overrides)
+
+    def identity(self) -> dict:
+        """The ``RunSummary`` fields an error run of this spec records (what was asked for)."""
+        return {"scenario": self.scenario, "model": self.model, "planner": self.planner, "seed": self.seed,
+                "base": self.base, "overrides": list(self.overrides)}
 
 
 def run_overrides(model: str | None = None, planner: str | None = None, seed: int | None = None, base: str | None = None) -> list[str]:
@@ -274,11 +275,11 @@ def run_sweep(
         except KeyboardInterrupt:
             interrupted = True
         finished = {r["run_id"] for r in results}
-        n_err = sum(r["status"] == STATUS_ERROR for r in results)
+        n_err = sum(r["status"] == RunStatus.error for r in results)
         summary = {
             "out_dir": str(out), "executor": executor, "workers": n_workers, "n_runs": total,
             "n_done": sum(r["status"] in DONE_STATUSES for r in results), "n_error": n_err,
-            "n_interrupted": sum(r["status"] == STATUS_INTERRUPTED for r in results),
+            "n_interrupted": sum(r["status"] == RunStatus.interrupted for r in results),
             "skipped": total - len(todo), "interrupted": interrupted,
             "not_started": [r.run_id for r in todo if r.run_id not in finished], "results": results,
         }
@@ -309,7 +310,3 @@ def warm_maps(todo: Sequence[RunSpec]) -> int:
         except Exception:  # noqa: BLE001 - recorded by the run itself
             continue
     return len(seen)
-
-
-def sweep_to_yaml(sweep: SweepConfig) -> str:
-    return yaml.safe_dump(sweep.model_dump(mode="json"), sort_keys=False)

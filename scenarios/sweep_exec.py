@@ -18,13 +18,8 @@ from typing import TYPE_CHECKING, Any
 
 from scenarios._quiet import quiet_libraries
 from scenarios.interrupts import die_with_parent, stop_signals_interrupt
-from scenarios.run_folder import (
-    DONE_STATUSES,
-    STATUS_ERROR,
-    STATUS_INTERRUPTED,
-    RunFolderError,
-    run_status,
-)
+from scenarios.run_folder import RunFolderError, run_status, write_error_run
+from scenarios.summary import RunStatus
 
 if TYPE_CHECKING:
     from scenarios.sweep import RunSpec
@@ -37,20 +32,20 @@ _POLL_S = 0.5  # how often the local pool looks at its workers [s wall]
 def execute_run(spec: RunSpec) -> dict:
     """Load and run one grid point; any failure is written as an error run folder, never raised."""
     quiet_libraries()
-    from scenarios.runner import run_scenario, write_error_run
+    from scenarios.loader import load_scenario
+    from scenarios.runner import run_scenario
 
     t0 = time.perf_counter()
     try:
-        from scenarios.loader import load_scenario
-
         scenario = load_scenario(spec.scenario, spec.all_overrides())
-        summary = run_scenario(scenario, spec.out_dir, video=spec.video, rerun=spec.rerun, quiet=True, overwrite=True)
-        return {"run_id": spec.run_id, "status": summary.get("status", "ok"), "wall_time_s": time.perf_counter() - t0}
+        summary = run_scenario(scenario, spec.out_dir, video=spec.video, rerun=spec.rerun, overwrite=True)
+        return {"run_id": spec.run_id, "status": summary.status, "wall_time_s": time.perf_counter() - t0}
     except RunFolderError as e:  # another writer holds the folder: leave it alone
-        return {"run_id": spec.run_id, "status": "error", "error": str(e), "wall_time_s": time.perf_counter() - t0}
+        return {"run_id": spec.run_id, "status": RunStatus.error, "error": str(e), "wall_time_s": time.perf_counter() - t0}
     except Exception as e:  # noqa: BLE001 - a failing run must not stop the sweep
-        write_error_run(spec.out_dir, e, traceback.format_exc(), extra={"run_id": spec.run_id, **spec.model_dump()})
-        return {"run_id": spec.run_id, "status": "error", "error": f"{type(e).__name__}: {e}", "wall_time_s": time.perf_counter() - t0}
+        write_error_run(spec.out_dir, e, traceback.format_exc(), spec.run_id, spec.identity())
+        return {"run_id": spec.run_id, "status": RunStatus.error, "error": f"{type(e).__name__}: {e}",
+                "wall_time_s": time.perf_counter() - t0}
 
 
 def run_local(todo: Sequence[RunSpec], n_workers: int, done: Callable[[dict], None]) -> None:
@@ -70,7 +65,7 @@ def _stopped_result(spec: RunSpec) -> dict:
     """The result of a run stopped by the sweep: what its folder says ("interrupted" when it got
     that far), or "interrupted" for a run whose process died before writing one."""
     status = run_status(Path(spec.out_dir))
-    return {"run_id": spec.run_id, "status": status if status in (*DONE_STATUSES, STATUS_INTERRUPTED, STATUS_ERROR) else STATUS_INTERRUPTED}
+    return {"run_id": spec.run_id, "status": status if status is not None else RunStatus.interrupted}
 
 
 def _worker_main(spec: RunSpec, conn, parent_pid: int) -> None:
@@ -143,11 +138,9 @@ class _LocalPool:
             return res
         if stopping:
             return _stopped_result(spec)
-        from scenarios.runner import write_error_run
-
         err = RuntimeError(f"worker process exited with code {proc.exitcode} before reporting")
-        write_error_run(spec.out_dir, err, "", extra={"run_id": spec.run_id})
-        return {"run_id": spec.run_id, "status": "error", "error": f"worker died: {err}"}
+        write_error_run(spec.out_dir, err, "", spec.run_id, spec.identity())
+        return {"run_id": spec.run_id, "status": RunStatus.error, "error": f"worker died: {err}"}
 
     def _stop(self, done: Callable[[dict], None]) -> None:
         """SIGTERM to every running run, up to ``STOP_GRACE_S`` for their folders; a second Ctrl-C
@@ -193,10 +186,8 @@ def run_ray(todo: Sequence[RunSpec], n_workers: int, address: str | None, done: 
                     try:
                         done(ray.get(ref))
                     except Exception as e:  # noqa: BLE001 - the task or its worker failed
-                        from scenarios.runner import write_error_run
-
-                        write_error_run(spec.out_dir, e, traceback.format_exc(), extra={"run_id": spec.run_id})
-                        done({"run_id": spec.run_id, "status": "error", "error": f"ray task failed: {type(e).__name__}: {e}"})
+                        write_error_run(spec.out_dir, e, traceback.format_exc(), spec.run_id, spec.identity())
+                        done({"run_id": spec.run_id, "status": RunStatus.error, "error": f"ray task failed: {type(e).__name__}: {e}"})
         except KeyboardInterrupt:
             _stop_ray(ray, pending, done)
             raise
@@ -218,5 +209,5 @@ def _stop_ray(ray, pending: dict, done: Callable[[dict], None]) -> None:
     for ref in left:  # a force-cancel of a finished task trips a check inside Ray: only the live ones
         ray.cancel(ref, force=True)
     for spec in pending.values():
-        if run_status(Path(spec.out_dir)) == STATUS_INTERRUPTED:
+        if run_status(Path(spec.out_dir)) == RunStatus.interrupted:
             done(_stopped_result(spec))

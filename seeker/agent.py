@@ -15,18 +15,20 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field
 
-from seeker.belief.base import BeliefInputError, SignalModel, SnrScale
+from seeker.belief.base import BeliefInputError, LocalRoadmap, SignalModel, SnrScale
+from seeker.belief.config import ModelName
 from seeker.planner.base import Plan, PlanContext, PlannerConfig, StageTimes
 from seeker.planner.follower import FollowerConfig, PathFollower, VelocityLimits
-from seeker.planner.planners import PLANNERS, make_planner
+from seeker.planner.planners import PlannerName, make_planner
 from seeker.readings import Readings
 from seeker.world.belief import WorldBelief, WorldConfig
+from seeker.world.footprint import Footprint
 
 TELEMETRY_GLOBAL_NODES = 400  # global-node dots in the telemetry (video overlay): beyond that, every k-th
 
@@ -36,9 +38,9 @@ class SeekerConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    model: str = Field("fg", description="signal belief model name for seeker.belief.make_model (fg, gp, gp_limited)")
+    model: ModelName = Field(ModelName.fg, description="signal belief model (seeker.belief.make_model)")
     model_params: dict[str, Any] = Field(default_factory=dict, description="keyword parameters of the model")
-    planner: str = Field("hierarchical", description="planner name: hierarchical, greedy, frontier, lawnmower")
+    planner: PlannerName = Field(PlannerName.hierarchical, description="planner (seeker.planner.make_planner)")
     planner_params: PlannerConfig = Field(default_factory=PlannerConfig, description="planner parameters")
     world: WorldConfig = Field(default_factory=WorldConfig, description="world (traversability) belief parameters")
     follower: FollowerConfig = Field(default_factory=FollowerConfig, description="path follower parameters")
@@ -51,45 +53,23 @@ class SeekerConfig(BaseModel):
     incumbent_places: int = Field(20, ge=1, description="measured places (highest SNR) used for the EI incumbent")
     gradient_window_m: float = Field(6.0, gt=0, description="radius of recent measurements used to fit the SNR gradient [m]")
 
-    @field_validator("planner")
-    @classmethod
-    def _known_planner(cls, v: str) -> str:
-        if v not in PLANNERS:
-            raise ValueError(f"unknown planner {v!r}; known: {', '.join(PLANNERS)}")
-        return v
-
-
-def _as_limits(limits: Any) -> VelocityLimits:
-    """VelocityLimits from ours, an object with ``forward_m_s``... attributes (sim.robot's), a
-    mapping with those keys, or a (forward, backward, lateral, yaw) sequence."""
-    if isinstance(limits, VelocityLimits):
-        return limits
-    if limits is None:
-        return VelocityLimits()
-    keys = ("forward_m_s", "backward_m_s", "lateral_m_s", "yaw_rad_s")
-    if isinstance(limits, Mapping):
-        return VelocityLimits(**{k: float(limits[k]) for k in keys if k in limits})
-    if all(hasattr(limits, k) for k in keys):
-        return VelocityLimits(**{k: float(getattr(limits, k)) for k in keys})
-    if isinstance(limits, Sequence) and not isinstance(limits, str) and len(limits) == 4:
-        return VelocityLimits(**dict(zip(keys, map(float, limits), strict=True)))
-    raise ValueError(f"limits: cannot read velocity limits from {limits!r}; give {keys}")
-
 
 class Seeker:
     """The agent. ``reset(readings)`` then ``act(readings) -> [vx, vy, yaw_rate]`` each control step."""
 
-    def __init__(self, config: SeekerConfig | None = None, limits: Any = None, seed: int | np.random.Generator = 0, model: SignalModel | None = None):
-        """``model`` overrides ``config.model`` (tests, or a caller-built model)."""
+    def __init__(self, config: SeekerConfig | None = None, limits: VelocityLimits | None = None,
+                 seed: int | np.random.Generator = 0, model: SignalModel | None = None):
+        """``limits``: the robot's command limits (default ``VelocityLimits()``); ``model``
+        overrides ``config.model`` (tests, or a caller-built model)."""
         self.config = config or SeekerConfig()
-        self.limits = _as_limits(limits)
+        self.limits = limits if limits is not None else VelocityLimits()
         self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
         self.scale = SnrScale(self.config.snr_min_db, self.config.snr_max_db)
         self._model_override = model
         self.model: SignalModel | None = None
         self.world: WorldBelief | None = None
         self.planner = make_planner(self.config.planner, self.config.planner_params)
-        self.follower = PathFollower(self.config.follower, self.limits)
+        self.follower = PathFollower(self.config.follower, self.limits, Footprint(self.config.world.footprint))
 
     # ---- lifecycle ------------------------------------------------------------------------------
     def reset(self, readings: Readings | Mapping) -> None:
@@ -103,7 +83,7 @@ class Seeker:
             self.model = make_model(self.config.model, **self.config.model_params)
         self.world = WorldBelief(self.config.world, r.pose[:2])
         self.planner = make_planner(self.config.planner, self.config.planner_params)
-        self.follower = PathFollower(self.config.follower, self.limits)
+        self.follower = PathFollower(self.config.follower, self.limits, Footprint(self.config.world.footprint))
         self.t0 = r.time_s
         self.active: Plan | None = None
         self.pending: Plan | None = None
@@ -116,12 +96,12 @@ class Seeker:
         self.planner_time_s = 0.0
         self.last_plan_wall_s = 0.0
         self.last_plan_cpu_s = 0.0
+        self._last_local: LocalRoadmap | None = None
         self._meas_xy: list[np.ndarray] = []
         self._meas_v: list[float] = []
         self._hist: deque = deque()
         self._hist_moving = 0  # entries of _hist commanding motion
         self.timer = StageTimes()
-        self._cmd_hist: deque = deque()
         self._backoff_until = -math.inf
         self._backoff_dir = np.zeros(2)
         self._obstacles_body = np.zeros((0, 2))
@@ -267,7 +247,9 @@ class Seeker:
         self._ingest(r)
         # the control logic is the follower's stage; the replans inside it time their own stages
         with self.timer.stage("follower"):
-            return self._control(r)
+            cmd = self._control(r)
+            self.follower.track(cmd, r.time_s)
+        return cmd
 
     def _control(self, r: Readings) -> np.ndarray:
         t, xy = float(r.time_s), np.asarray(r.pose[:2], dtype=float)
@@ -295,7 +277,7 @@ class Seeker:
         if idle and not due and t - self.last_plan_s >= cfg.min_replan_interval_s:
             if self.active is None or self.follower.remaining_m < cfg.goal_reached_m:
                 event = True
-            elif self._plan_blocked(xy):
+            elif self.follower.blocked or self._plan_blocked(xy):
                 self.counters["blocked"] += 1
                 event = True
         if idle and (due or event):
@@ -322,7 +304,7 @@ class Seeker:
         v = self.config.backoff_speed_mps * self._backoff_dir
         v[0] = np.clip(v[0], -self.limits.backward_m_s, self.limits.forward_m_s)
         v[1] = np.clip(v[1], -self.limits.lateral_m_s, self.limits.lateral_m_s)
-        v = self.follower._safe(v, self._obstacles_body)
+        v = self.follower.safe_command(np.array([v[0], v[1], 0.0]), self._obstacles_body)
         return np.array([v[0], v[1], 0.0])
 
     def _emit(self, cmd: np.ndarray) -> np.ndarray:
@@ -336,12 +318,27 @@ class Seeker:
         return out
 
     # ---- telemetry ------------------------------------------------------------------------------
+    @property
+    def started(self) -> bool:
+        """Whether ``reset`` has been called (a mission is under way)."""
+        return self.world is not None
+
+    @property
+    def policy(self) -> str:
+        """The active plan's policy ("local", "global", a baseline's name), "none" without a plan."""
+        return self.active.policy if self.active is not None else "none"
+
+    @property
+    def n_measurements(self) -> int:
+        """SNR measurements added to the belief since ``reset``."""
+        return self.counters["snr_used"]
+
     def telemetry(self) -> dict:
         """Plain dict for metrics and recordings (numpy arrays, floats, ints, strings)."""
         active = self.active
-        local = getattr(self, "_last_local", None)
+        local = self._last_local
         out = {
-            "policy": active.policy if active is not None else "none",
+            "policy": self.policy,
             "plan_waypoints_m": active.waypoints_m.copy() if active is not None else np.zeros((0, 2)),  # [k, 2]
             "plan_targets_m": active.targets_m.copy() if active is not None else np.zeros((0, 2)),
             "plan_value": active.value if active is not None else 0.0,
@@ -370,8 +367,8 @@ class Seeker:
                 out["global_mean"] = self.scale.to_db(self.model.predict(xy).mean)  # [g] dB
             except Exception:  # noqa: BLE001 - telemetry must never break control
                 pass
-        stats = getattr(self.model, "stats", None)
-        if stats is not None:
+        if self.model is not None:
+            stats = self.model.stats
             out["model_stats"] = {"n_measurements": stats.n_measurements, "n_nodes": stats.n_nodes, "solves": stats.solves,
                                   "cache_hits": stats.cache_hits, "cache_misses": stats.cache_misses,
                                   "predict_time_s": stats.predict_time_s, "update_time_s": stats.update_time_s}

@@ -240,6 +240,12 @@ def _run(n_values, models, seed, max_gp_n, n_queries, n_queries_gp, n_queries_gt
     return out
 
 
+def plot_inference_bench(result: dict, png_path: str) -> None:
+    """The paper's scaling figure (query time against measurements per model) of a
+    ``run_inference_bench`` result, written to ``png_path``."""
+    _plot(result["records"], result.get("fg_cache_hit_raw_ms", {}), png_path)
+
+
 def _plot(records: list[dict], hit_raw: dict, path: str) -> None:
     import matplotlib
 

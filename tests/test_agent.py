@@ -7,6 +7,7 @@ import pytest
 from _standin import TinyGP, make_obs, step_kinematic
 
 from seeker.agent import Seeker, SeekerConfig
+from seeker.planner import VelocityLimits
 from seeker.readings import OBSERVATION_KEYS, Readings, ReadingsError
 from sim import constants as C
 from sim.geometry import occupancy_grid
@@ -15,7 +16,7 @@ from sim.layout import Layout
 LAYOUT = Layout(footprint=dict(size_x_m=14.0, size_y_m=10.0), walls=[dict(start_m=(7.0, 0.3), end_m=(7.0, 6.0))])
 TRUTH = occupancy_grid(LAYOUT, 0.05)
 TX = np.array([11.0, 2.0])
-LIMITS = dict(forward_m_s=1.0, backward_m_s=0.5, lateral_m_s=0.4, yaw_rad_s=0.8)
+LIMITS = VelocityLimits(forward_m_s=1.0, backward_m_s=0.5, lateral_m_s=0.4, yaw_rad_s=0.8)
 
 
 def _snr(p):
@@ -129,12 +130,11 @@ def test_zero_latency_runs_are_deterministic_and_telemetry_is_complete():
 def test_config_validation():
     with pytest.raises(ValueError):
         SeekerConfig(planner="nope_extra_field", bogus=1)
-    with pytest.raises(ValueError, match="unknown planner"):
+    with pytest.raises(ValueError, match="hierarchical"):  # the message lists the planners
         SeekerConfig(planner="nope")
-    with pytest.raises(ValueError, match="limits"):
-        Seeker(SeekerConfig(), limits="fast")
-    ag = Seeker(SeekerConfig(), limits=(1.0, 0.5, 0.4, 0.8))
-    assert ag.limits.lateral_m_s == 0.4
+    ag = Seeker(SeekerConfig(), limits=VelocityLimits(lateral_m_s=0.3))
+    assert ag.limits.lateral_m_s == 0.3 and Seeker(SeekerConfig()).limits == VelocityLimits()
+    assert not ag.started
     with pytest.raises(RuntimeError, match="reset"):
         ag.act(make_obs(np.zeros(3), 0.0, TRUTH, _snr))
 
@@ -153,15 +153,13 @@ def test_metrics_recorder_against_hand_computed_series():
     np.testing.assert_allclose(df["cumulative_snr"], [1.0, 1.0, 6.0, 6.0, 8.0])
     np.testing.assert_allclose(df["max_snr_db"], [1.0, 1.0, 5.0, 5.0, 5.0])
     s = rec.summary(falls=0, collisions=2)
-    assert s["status"] == "reached" and s["time_to_source_s"] == 1.0
-    assert s["min_distance_m"] == 1.0 and s["max_snr_db"] == 5.0 and s["cumulative_snr"] == 8.0
-    assert s["collisions"] == 2
-    with pytest.raises(ValueError, match="status"):
-        rec.summary("lost")
+    assert rec.reached and s.time_to_source_s == 1.0
+    assert s.min_distance_m == 1.0 and s.max_snr_db == 5.0 and s.cumulative_snr == 8.0
+    assert s.collisions == 2
     with pytest.raises(ValueError, match="pose_true"):
         rec.record(3.0, (np.nan, 0.0), 1.0, True)
     assert len(rec.frame()) == 5  # the bad row was not added
     never = MetricsRecorder((100.0, 100.0))
     never.record(0.0, (0.0, 0.0), float("nan"), False)
-    assert never.summary()["status"] == "not reached" and never.summary()["time_to_source_s"] is None
-    assert never.summary()["max_snr_db"] is None
+    assert not never.reached and never.summary().time_to_source_s is None
+    assert never.summary().max_snr_db is None

@@ -102,20 +102,36 @@ def test_map_writes_png(tmp_path):
 
 
 def test_bench_dispatches_and_writes_json(tmp_path, monkeypatch):
+    from scenarios import cli_bench
+
     calls = []
 
-    def fake(kind, quick, png=None):
-        calls.append((kind, quick))
-        return {"steps_per_s": 123.5, "nested": {"a": 1}}
+    def fake(*, quick: bool) -> dict:
+        calls.append(quick)
+        return {"steps_per_s": np.float64(123.5), "nested": {"a": 1}, "series": np.arange(3)}
 
-    monkeypatch.setattr(cli, "_call_bench", fake)
+    monkeypatch.setitem(cli_bench.BENCHMARKS, cli_bench.BenchKind.radio, cli_bench._Entry(lambda: fake))
     out = tmp_path / "b.json"
     res = _invoke("bench", "radio", "--quick", "--json", str(out))
     assert res.exit_code == 0, res.output
-    assert calls == [("radio", True)]
+    assert calls == [True]
     data = json.loads(out.read_text())
     assert data["bench"] == "radio" and data["quick"] is True and data["steps_per_s"] == 123.5 and data["nested"] == {"a": 1}
+    assert data["series"] == [0, 1, 2]
     assert "nested.a" in res.output
+
+
+def test_every_benchmark_takes_the_one_signature():
+    import inspect
+
+    from scenarios.cli_bench import BENCHMARKS, BenchKind
+
+    assert set(BENCHMARKS) == set(BenchKind)
+    for kind, entry in BENCHMARKS.items():
+        params = inspect.signature(entry.load()).parameters
+        assert "quick" in params and params["quick"].default is False, kind
+        # everything else has a default: ``fn(quick=...)`` is a complete call
+        assert all(p.default is not inspect.Parameter.empty for p in params.values()), kind
 
 
 def test_bench_inference_writes_the_scaling_figure(tmp_path):

@@ -86,9 +86,9 @@ def test_planar_closed_loop_finds_the_transmitter_in_the_open_room(tmp_path):
     sc = load_scenario("scenarios/open_room.yaml", ["mission.time_budget_s=45", "mission.stop_at_source=true",
                                                      "seeker.planner_params.latency=zero"])
     summary = run_scenario(sc, tmp_path / "run")
-    assert summary["status"] == "reached", summary
-    assert summary["time_to_source_s"] < 45.0
-    assert summary["collisions"] == 0 and summary["collisions_by_obstacle"] == {}
+    assert summary.status == "reached", summary
+    assert summary.time_to_source_s < 45.0
+    assert summary.collisions == 0 and summary.collisions_by_obstacle == {}
 
 
 def test_robot_leaves_a_small_room_through_a_narrow_door():
@@ -137,9 +137,9 @@ def test_transmitter_in_a_sealed_room_ends_not_reached_with_full_metrics(tmp_pat
     path = tmp_path / "sealed.yaml"
     path.write_text(yaml.safe_dump(raw))
     summary = run_scenario(load_scenario(path), tmp_path / "run")
-    assert summary["status"] == "not reached" and summary["time_to_source_s"] is None
-    assert summary["sim_time_s"] == pytest.approx(40.0, abs=0.1)
-    assert summary["min_distance_m"] > 2.0  # the wall at x = 8 keeps it 2.5 m minus its half length away
+    assert summary.status == "not reached" and summary.time_to_source_s is None
+    assert summary.sim_time_s == pytest.approx(40.0, abs=0.1)
+    assert summary.min_distance_m > 2.0  # the wall at x = 8 keeps it 2.5 m minus its half length away
     saved = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert saved["status"] == "not reached" and saved["n_measurements"] > 0
     df = pd.read_parquet(tmp_path / "run" / "metrics.parquet")

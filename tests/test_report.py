@@ -14,7 +14,7 @@ import yaml
 from rich.console import Console
 from typer.testing import CliRunner
 
-from scenarios import cli, report_data
+from scenarios import cli, cli_sweep, report_data
 from scenarios.loader import load_scenario, scenario_to_yaml
 from scenarios.report import make_report
 from scenarios.report_data import (
@@ -297,8 +297,8 @@ def test_read_csv_names_the_file_and_missing_columns(tmp_path):
 def test_report_cli(tmp_path, monkeypatch):
     root = _sweep_folder(tmp_path, {0: [20.0, 21.0]})
     (root / "runs" / "open_room__fg__hierarchical__s0" / "summary.json").write_text("[1, 2")
-    monkeypatch.setattr(cli, "out_console", Console(width=250))
-    monkeypatch.setattr(cli, "err_console", Console(width=250, stderr=True))
+    monkeypatch.setattr(cli_sweep, "out_console", Console(width=250))
+    monkeypatch.setattr(cli_sweep, "err_console", Console(width=250, stderr=True))
     res = CliRunner().invoke(cli.app, ["report", str(root), "--out", str(tmp_path / "rep"), "--no-maps", "--csv", str(tmp_path / "r.csv")])
     assert res.exit_code == 0, res.output
     assert "warning: skipped" in res.output and "open_room__fg__hierarchical__s0" in res.output
@@ -315,7 +315,7 @@ def test_report_cli_write_failure_is_one_line(tmp_path, monkeypatch):
         raise OSError(errno.ENOSPC, "No space left on device", str(target))
 
     monkeypatch.setattr("scenarios.report.write_csv", disk_full)
-    monkeypatch.setattr(cli, "err_console", Console(width=250, stderr=True))
+    monkeypatch.setattr(cli_sweep, "err_console", Console(width=250, stderr=True))
     res = CliRunner().invoke(cli.app, ["report", str(root), "--no-maps", "-q"])
     assert res.exit_code == 1
     assert "Traceback" not in res.output

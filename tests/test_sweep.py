@@ -18,8 +18,8 @@ from scenarios.sweep import (
     check_ray_address,
     expand_runs,
     load_sweep,
-    run_status,
     prepare_sweep_dir,
+    run_status,
     run_sweep,
 )
 
@@ -159,6 +159,6 @@ def test_interrupted_run_leaves_a_valid_marked_folder(tmp_path):
     assert df["time_s"].iloc[-1] == pytest.approx(1.0)
     assert load_scenario(out / "config.yaml") == s
     # a resumed sweep would redo it
-    from scenarios.runner import DONE_STATUSES
+    from scenarios.summary import DONE_STATUSES, RunStatus
 
-    assert run_status(out) not in DONE_STATUSES
+    assert run_status(out) == RunStatus.interrupted and run_status(out) not in DONE_STATUSES

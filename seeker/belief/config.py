@@ -2,9 +2,18 @@
 
 from __future__ import annotations
 
+from enum import StrEnum
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
+
+
+class ModelName(StrEnum):
+    """The signal belief models ``seeker.belief.make_model`` builds by name."""
+
+    fg = "fg"  # the paper's factor graph (global chain + local grid)
+    gp = "gp"  # Gaussian process on every measurement
+    gp_limited = "gp_limited"  # Gaussian process on the limit_k measurements nearest the robot
 
 
 class FactorGraphConfig(BaseModel):

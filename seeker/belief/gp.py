@@ -61,11 +61,6 @@ class GPModel:
         return self.config.signal_var * np.exp(-0.5 * d2 / self.config.length_scale_m**2)
 
     @property
-    def training_positions_m(self) -> np.ndarray:
-        """Training positions [n, 2] (copy)."""
-        return self._data["x"][: self._n].copy()
-
-    @property
     def training_values(self) -> np.ndarray:
         """Averaged training values [n] (copy)."""
         return self._data["ysum"][: self._n] / self._data["cnt"][: self._n]

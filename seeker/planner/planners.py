@@ -11,6 +11,8 @@ unless the other beats it by ``selection_hysteresis``.
 
 from __future__ import annotations
 
+from enum import StrEnum
+
 import numpy as np
 
 from seeker.planner.acquisition import ucb
@@ -147,7 +149,6 @@ class LawnmowerPlanner(Planner):
         super().__init__(config)
         self._lane = 0
         self._end = 0  # which end of the lane is the current goal
-        self._stall = 0
 
     def _bbox(self, ctx: PlanContext) -> tuple[float, float, float, float] | None:
         g = ctx.world.grid
@@ -183,15 +184,24 @@ class LawnmowerPlanner(Planner):
         return None
 
 
-PLANNERS: dict[str, type[Planner]] = {
-    "hierarchical": HierarchicalPlanner,
-    "greedy": GreedyPlanner,
-    "frontier": FrontierPlanner,
-    "lawnmower": LawnmowerPlanner,
+class PlannerName(StrEnum):
+    """The planners ``make_planner`` builds by name."""
+
+    hierarchical = "hierarchical"
+    greedy = "greedy"
+    frontier = "frontier"
+    lawnmower = "lawnmower"
+
+
+PLANNERS: dict[PlannerName, type[Planner]] = {
+    PlannerName.hierarchical: HierarchicalPlanner,
+    PlannerName.greedy: GreedyPlanner,
+    PlannerName.frontier: FrontierPlanner,
+    PlannerName.lawnmower: LawnmowerPlanner,
 }
 
 
-def make_planner(name: str, config: PlannerConfig | None = None) -> Planner:
+def make_planner(name: PlannerName | str, config: PlannerConfig | None = None) -> Planner:
     """A planner by registry name; ``ValueError`` naming the known ones otherwise."""
     if name not in PLANNERS:
         raise ValueError(f"unknown planner {name!r}; known: {', '.join(PLANNERS)}")

@@ -95,10 +95,6 @@ class OccupancyMap:
         iy0, iy1, ix0, ix1 = window
         return self.observed[iy0:iy1, ix0:ix1] & (self.log_odds[iy0:iy1, ix0:ix1] < self.config.free_log_odds) & ~self.inflated[iy0:iy1, ix0:ix1]
 
-    def probability(self) -> np.ndarray:
-        """Occupancy probability # [ny, nx]; 0.5 where unobserved."""
-        return 1.0 / (1.0 + np.exp(-self.log_odds.astype(float)))
-
     # ---- integration --------------------------------------------------------------------------
     def integrate_scan(self, pose: np.ndarray, ranges_m: np.ndarray, hit: np.ndarray, directions: np.ndarray) -> tuple[int, int, int, int] | None:
         """Mark one scan (lidar at the pose, directions in the body-yaw frame). Returns the touched
