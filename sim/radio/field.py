@@ -23,7 +23,7 @@ from sim.radio.config import RadioConfig, RadioConfigError
 from sim.radio.scene import RadioScene
 from sim.radio.solver import NO_PATH_DB, PathSolver, check_points, check_transmitter
 
-_CACHE_VERSION = "radio-map-v4"  # bump when the propagation model changes, to invalidate caches
+_CACHE_VERSION = "radio-map-v5"  # bump when the propagation model changes, to invalidate caches
 
 
 @dataclass(frozen=True, eq=False)
