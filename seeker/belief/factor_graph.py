@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import time
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -49,6 +49,7 @@ class _Local:
     tree: cKDTree  # over the graph nodes
     full_tree: cKDTree  # over every roadmap node
     global_idx: np.ndarray  # the k_g global nodes it was built from
+    nearest: dict = field(default_factory=dict)  # point bytes -> nearest graph node (``_nearest_node``)
 
 
 class FactorGraphModel:
@@ -143,10 +144,10 @@ class FactorGraphModel:
         self._stats.roadmap_time_s += time.perf_counter() - t0
 
     def _finish(self, mean: np.ndarray, var: np.ndarray) -> Prediction:
-        """Map graph-node arrays to every roadmap node, read-only (cached and shared)."""
+        """Map graph-node arrays ([..., n]) to every roadmap node, read-only (cached and shared)."""
         fm = self._local.factors.full_map
         if fm is not None:
-            mean, var = mean[fm], var[fm]
+            mean, var = mean[..., fm], var[..., fm]
         mean, var = np.array(mean), np.array(var)
         mean.flags.writeable = False
         var.flags.writeable = False
@@ -157,28 +158,47 @@ class FactorGraphModel:
             self._clear_cache()
             self._build_local()
 
-    def _set_key(self, raw: tuple[bytes, bytes], idx: np.ndarray, vals: np.ndarray) -> bytes:
-        """Cache key of one hypothetical set: its nodes ``idx`` [H] and values [H] sorted, so
-        the same set in another order is a hit; remembered for the raw bytes ``raw``."""
-        order = np.lexsort((vals, idx))
-        key = idx[order].astype(np.int64).tobytes() + vals[order].tobytes()
+    def _set_keys(self, raws: list[tuple[bytes, bytes]], idx: np.ndarray, vals: np.ndarray) -> list[bytes]:
+        """Cache keys of hypothetical sets: per row of ``idx`` / ``vals`` [S, H] its nodes and
+        values sorted, so the same set in another order is a hit; remembered for ``raws``."""
+        order = np.lexsort((vals, idx), axis=1)
+        ib = np.take_along_axis(idx, order, 1).astype(np.int64).tobytes()
+        vb = np.take_along_axis(vals, order, 1).tobytes()
+        w = 8 * idx.shape[1]
+        keys = [ib[r * w : (r + 1) * w] + vb[r * w : (r + 1) * w] for r in range(len(raws))]
         if len(self._raw_keys) > 4 * self.config.cache_size:
             self._raw_keys.clear()
-        self._raw_keys[raw] = key
-        return key
+        self._raw_keys.update(zip(raws, keys, strict=True))
+        return keys
+
+    def _nearest_node(self, pts: np.ndarray) -> np.ndarray:
+        """Nearest local graph node of each point (# [..., 2] -> [...]); the points a planner
+        conditions on recur (path prefixes), so each answer is remembered per local graph."""
+        flat = np.ascontiguousarray(pts).reshape(-1, 2)
+        raw = flat.tobytes()
+        memo = self._local.nearest
+        out = [memo.get(raw[16 * i : 16 * i + 16], -1) for i in range(len(flat))]
+        ask = [i for i, j in enumerate(out) if j < 0]
+        if ask:
+            found = np.asarray(self._local.tree.query(flat[ask])[1], dtype=int).reshape(-1).tolist()
+            for i, j in zip(ask, found, strict=True):
+                out[i] = memo[raw[16 * i : 16 * i + 16]] = j
+        return np.asarray(out, dtype=int).reshape(pts.shape[:-1])
 
     def _local_conditioned(self, hyp: np.ndarray, vals: np.ndarray) -> list[Prediction]:
         """Algorithm 3 on the local graph with the cache, for B sets at once (hyp [B, H, 2],
         vals [B, H]): one prediction per set, the sets not cached conditioned in one batch."""
         n_sets, h = vals.shape
-        tree = self._local.tree
-        raws = [(hyp[b].tobytes(), vals[b].tobytes()) for b in range(n_sets)]
+        hyp, vals = np.ascontiguousarray(hyp), np.ascontiguousarray(vals)
+        hb, vb = hyp.tobytes(), vals.tobytes()
+        raws = [(hb[b * 16 * h : (b + 1) * 16 * h], vb[b * 8 * h : (b + 1) * 8 * h]) for b in range(n_sets)]
         keys = [b"" if h == 0 else self._raw_keys.get(raw) for raw in raws]
         new = [b for b in range(n_sets) if keys[b] is None]
+        node = np.empty((n_sets, h), dtype=int)  # nearest graph node per hypothetical (where queried)
         if new:
-            idx_new = np.asarray(tree.query(hyp[new].reshape(-1, 2))[1], dtype=int).reshape(len(new), h)
-            for b, idx in zip(new, idx_new, strict=True):
-                keys[b] = self._set_key(raws[b], idx, vals[b])
+            node[new] = self._nearest_node(hyp[new])
+            for b, key in zip(new, self._set_keys([raws[b] for b in new], node[new], vals[new]), strict=True):
+                keys[b] = key
         out: list[Prediction | None] = [None] * n_sets
         miss: dict[bytes, list[int]] = {}  # key -> the sets asking for it, in order
         for b, key in enumerate(keys):
@@ -192,12 +212,15 @@ class FactorGraphModel:
         self._stats.cache_misses += len(miss)
         if miss:
             first = [sets[0] for sets in miss.values()]
-            idx = np.asarray(tree.query(hyp[first].reshape(-1, 2))[1], dtype=int).reshape(len(first), h)
+            known = [b for b in first if b not in new]  # keys from earlier calls: not queried yet
+            if known:
+                node[known] = self._nearest_node(hyp[known])
+            idx = node[first]
             solver = self._local.solver
             noise = solver.var[idx] if self.config.hypothetical_variance == "prior" else np.full(idx.shape, self.config.meas_var)
-            mean, var = solver.condition(idx, vals[first], noise)  # [M, n] each
+            done = self._finish(*solver.condition(idx, vals[first], noise))  # [M, n] each
             for r, (key, sets) in enumerate(miss.items()):
-                pred = self._finish(mean[r], var[r])
+                pred = Prediction(done.mean[r], done.var[r])
                 for b in sets:
                     out[b] = pred
                 self._cache[key] = pred

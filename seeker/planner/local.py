@@ -107,9 +107,10 @@ def plan_local(ctx: PlanContext, cfg: PlannerConfig, name: str = "local") -> Pla
         if not children:
             break
         best = sorted(children.values(), key=lambda c: -c[0])[: cfg.beam_width]
-        mean, var = pred.mean.tolist(), pred.var.tolist()
-        beams = [(sc, beams[bi][1] + [j], beams[bi][2] + [mean[bi][j]], beams[bi][3] + [(mean[bi][j], var[bi][j])])
-                 for sc, bi, j in best]
+        rows, cols = [c[1] for c in best], [c[2] for c in best]
+        mean, var = pred.mean[rows, cols].tolist(), pred.var[rows, cols].tolist()
+        beams = [(sc, beams[bi][1] + [j], beams[bi][2] + [mu], beams[bi][3] + [(mu, v)])
+                 for (sc, bi, j), mu, v in zip(best, mean, var, strict=True)]
     pool = beams + finished
     pool = [b for b in pool if len(b[1]) > 1]
     if not pool:
