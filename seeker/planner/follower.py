@@ -43,6 +43,9 @@ class FollowerConfig(BaseModel):
     escape_speed_mps: float = Field(0.2, gt=0, description="speed of the step away from the nearest returns when nothing else is clear [m/s]")
 
 
+_MIN_SPEED_MPS, _MIN_YAW_RATE_RAD_S = 0.05, 0.05  # slower fallback motions count as standing still
+
+
 def _wrap(a):
     return (a + np.pi) % (2 * np.pi) - np.pi
 
@@ -166,8 +169,9 @@ class PathFollower:
         only, stepping away from the nearest returns, turning in place; the same without the turn;
         stopping) whose footprint motion (the base ramping from ``base_twist`` to the command for
         ``safety_hold_s``, then braking to a stop) keeps ``safety_margin_m`` from every return in
-        ``returns_m`` # [M, 2] (lidar frame), or, already closer, gets no closer. When none does:
-        the stop, or a motion that keeps more clearance than stopping, and ``blocked`` is set."""
+        ``returns_m`` # [M, 2] (lidar frame), or, already closer, gets no closer. When only the stop
+        does, or none: the stop, or a motion that keeps more clearance than stopping, and
+        ``blocked`` is set."""
         cfg, fp = self.config, self.footprint
         cmd = np.asarray(cmd, dtype=float)
         current = self.base_twist
@@ -187,7 +191,7 @@ class PathFollower:
         cands = self._variants(cmd, pts)  # [C, 3]
         lower, ahead = fp.motion_clearance(*self._motions(cands, current), pts)
         ok = np.flatnonzero((lower >= cfg.safety_margin_m) | (ahead >= c0 + 1e-3))
-        if len(ok):
+        if len(ok) and ok[0] < len(cands) - 1:
             return cands[ok[0]]
         self.blocked = True
         # the stop (the last variant) unless another motion keeps more clearance
@@ -221,13 +225,20 @@ class PathFollower:
 
     def _variants(self, cmd: np.ndarray, pts: np.ndarray) -> np.ndarray:
         """Fallback twists for ``cmd`` # [C, 3] in order of preference: keep the turn with a slower,
-        sideways-only (slide to line up with a door instead of pushing a corner), forward-only,
-        away-stepping or no translation; then the same translations without the turn; stop."""
+        sideways-only, forward-only, forward-and-sidestepping, sidestepping (to line up with a door
+        instead of pushing a corner; first to the side away from the returns), away-stepping or
+        no translation; then the same translations without the turn; stop."""
         v, wz = cmd[:2], cmd[2]
         w = pts / np.maximum(np.einsum("ij,ij->i", pts, pts), 1e-6)[:, None]  # [M, 2] nearer returns weigh more
         away = -w.sum(axis=0)
-        away *= self.config.escape_speed_mps / max(float(np.linalg.norm(away)), 1e-9)
-        moves = np.array([0.6 * v, 0.3 * v, [0.0, v[1]], [0.0, 0.5 * v[1]], [0.5 * v[0], 0.0], away, [0.0, 0.0]])  # [7, 2]
+        e = self.config.escape_speed_mps
+        away *= e / max(float(np.linalg.norm(away)), 1e-9)
+        side = e if away[1] >= 0 else -e
+        moves = np.array([0.6 * v, 0.3 * v, [0.0, v[1]], [0.0, 0.5 * v[1]], [0.5 * v[0], 0.0],
+                          [0.5 * v[0], side], [0.5 * v[0], -side], [0.0, side], [0.0, -side], away, [0.0, 0.0]])  # [11, 2]
         with_turn = np.column_stack([moves, np.full(len(moves), wz)])
-        without = np.column_stack([np.vstack([v[None], moves]), np.zeros(len(moves) + 1)])
-        return np.vstack([with_turn, without]) if wz != 0.0 else without
+        without = np.column_stack([np.vstack([v[None], moves[:-1]]), np.zeros(len(moves))])
+        cands = np.vstack([with_turn, without]) if wz != 0.0 else without
+        # motions too slow to get anywhere would pass as "clear" and hold the robot in place
+        moving = (np.hypot(cands[:, 0], cands[:, 1]) >= _MIN_SPEED_MPS) | (np.abs(cands[:, 2]) >= _MIN_YAW_RATE_RAD_S)
+        return np.vstack([cands[moving], np.zeros((1, 3))])  # the stop only last

@@ -1,0 +1,126 @@
+"""The follower's footprint check in closed loop: a holonomic base that ramps its commands at the
+trot gait's accelerations, a 360-ray lidar cast at axis-aligned walls, and the true distance from
+the body box to the walls by shapely at every physics step (an independent reference)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from shapely import box as shapely_box
+from shapely.geometry import Polygon
+from shapely.ops import unary_union
+
+from seeker.planner import FollowerConfig, PathFollower, VelocityLimits
+from seeker.world.footprint import Footprint, box_corners
+
+LIMITS = VelocityLimits(forward_m_s=1.0, backward_m_s=0.5, lateral_m_s=0.4, yaw_rad_s=0.8)
+ACCEL = np.array([1.0, 1.0, 2.0])  # the trot gait's command ramps (vx, vy m/s^2, yaw rad/s^2)
+LIDAR_OFFSET = np.array([0.05, 0.0])
+CONTROL_DT, PHYSICS_DT = 0.05, 0.002
+
+
+def _lidar(pose: np.ndarray, walls: np.ndarray) -> np.ndarray:
+    """Returns # [M, 2] in the lidar frame (body yaw) of 360 rays against boxes # [B, 4] (slabs)."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    origin = pose[:2] + [c * LIDAR_OFFSET[0] - s * LIDAR_OFFSET[1], s * LIDAR_OFFSET[0] + c * LIDAR_OFFSET[1]]
+    ang = np.deg2rad(np.arange(360.0))
+    d = np.column_stack([np.cos(ang + pose[2]), np.sin(ang + pose[2])])  # [R, 2] world directions
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / d
+        t0 = (walls[None, :, 0:2] - origin) * inv[:, None, :]  # [R, B, 2]
+        t1 = (walls[None, :, 2:4] - origin) * inv[:, None, :]
+    near = np.minimum(t0, t1).max(axis=2)
+    far = np.maximum(t0, t1).min(axis=2)
+    t = np.where((far >= near) & (far > 0), np.maximum(near, 0.0), np.inf).min(axis=1)  # [R]
+    hit = t < 30.0
+    return np.column_stack([np.cos(ang), np.sin(ang)])[hit] * t[hit, None]
+
+
+def _run(follower: PathFollower, pose: np.ndarray, walls: np.ndarray, duration_s: float, stop_xy=None):
+    """Closed loop; returns (final pose, smallest true box-to-wall distance, poses)."""
+    solid = unary_union([shapely_box(*w) for w in walls])
+    twist = np.zeros(3)
+    pose = pose.astype(float).copy()
+    returns = _lidar(pose, walls)
+    d_min, trace = np.inf, [pose.copy()]
+    for k in range(int(round(duration_s / CONTROL_DT))):
+        if k % 2 == 0:  # lidar at 10 Hz, control at 20 Hz
+            returns = _lidar(pose, walls)
+        cmd, reached = follower.command(pose, returns)
+        follower.track(cmd, k * CONTROL_DT)
+        if reached or (stop_xy is not None and np.linalg.norm(pose[:2] - stop_xy) < 0.3):
+            break
+        for _ in range(int(round(CONTROL_DT / PHYSICS_DT))):
+            twist += np.clip(cmd - twist, -ACCEL * PHYSICS_DT, ACCEL * PHYSICS_DT)
+            c, s = math.cos(pose[2]), math.sin(pose[2])
+            pose += PHYSICS_DT * np.array([c * twist[0] - s * twist[1], s * twist[0] + c * twist[1], twist[2]])
+            d_min = min(d_min, Polygon(box_corners(pose[None], 0.53, 0.22)[0]).distance(solid))
+        trace.append(pose.copy())
+    return pose, d_min, np.array(trace)
+
+
+def _follower(waypoints) -> PathFollower:
+    f = PathFollower(FollowerConfig(), LIMITS)
+    f.set_path(np.asarray(waypoints, dtype=float))
+    return f
+
+
+def test_full_speed_at_a_wall_stops_short_of_it():
+    """The path runs through a wall 4 m ahead: the base, braking at 1 m/s^2, stops clear of it."""
+    walls = np.array([[4.0, -3.0, 4.3, 3.0]])
+    pose, d_min, _ = _run(_follower([[0.0, 0.0], [8.0, 0.0]]), np.zeros(3), walls, 12.0)
+    assert d_min > 0.02
+    assert pose[0] > 4.0 - 0.53 - 0.4  # and it got close (the check is not a blanket stop)
+
+
+def test_turning_around_beside_a_wall_keeps_the_corners_off_it():
+    """Standing 0.1 m from a wall on its left, facing along it, with the path behind: turning in
+    place would swing a corner 0.35 m into the wall; the robot must not touch it and still turns."""
+    walls = np.array([[-5.0, 0.32, 5.0, 0.6], [-5.0, -3.6, 5.0, -3.3]])  # the wall, and a far one
+    f = _follower([[0.0, 0.0], [-1.0, -1.0], [-4.0, -1.0]])
+    pose, d_min, trace = _run(f, np.zeros(3), walls, 30.0)
+    assert d_min > 0.0
+    assert np.linalg.norm(pose[:2] - [-4.0, -1.0]) < 0.6
+    # the same turn in place, unchecked, reaches into the wall: the check had something to do
+    solid = unary_union([shapely_box(*w) for w in walls])
+    swing = [Polygon(box_corners(np.array([[0.0, 0.0, a]]), 0.53, 0.22)[0]).intersects(solid) for a in np.linspace(0, math.pi, 30)]
+    assert any(swing)
+
+
+@pytest.mark.parametrize("offset_m", [0.0, 0.15])
+def test_an_aligned_door_between_width_and_diagonal_is_passed_without_contact(offset_m):
+    """A 0.8 m door (wider than the 0.44 m box, narrower than its 1.15 m diagonal), the path
+    straight through it: the robot passes without touching a jamb."""
+    walls = np.array([[-0.1, -6.0, 0.1, -0.4], [-0.1, 0.4, 0.1, 6.0]])
+    f = _follower([[-3.0, offset_m], [3.0, offset_m]])
+    pose, d_min, _ = _run(f, np.array([-3.0, offset_m, 0.0]), walls, 20.0)
+    assert d_min > 0.0
+    assert pose[0] > 2.0
+
+
+def test_motion_clearance_is_a_lower_bound_of_the_dense_motion():
+    """For random commands and returns, the clearance the follower's motion check reports never
+    exceeds the smallest distance over the same ramped motion integrated every millisecond."""
+    rng = np.random.default_rng(3)
+    f = PathFollower(FollowerConfig(), LIMITS)
+    fp = Footprint()
+    for _ in range(20):
+        f.base_twist = rng.uniform([-0.5, -0.4, -0.8], [1.0, 0.4, 0.8])
+        cmd = rng.uniform([-0.5, -0.4, -0.8], [1.0, 0.4, 0.8])
+        pts = rng.uniform(-2.0, 2.0, (30, 2))
+        pts = pts[fp.clearance(np.zeros((1, 3)), pts)[0] > 0]
+        poses, step = f._motions(cmd[None], f.base_twist)
+        lower, _ = fp.motion_clearance(poses, step, pts)
+        # dense: the same ramp-then-brake profile, fine Euler steps
+        cfg, twist, pose, dense = f.config, f.base_twist.copy(), np.zeros(3), np.inf
+        horizon = poses.shape[1] - 1
+        t_end = horizon * (f._horizon_s / cfg.safety_samples)
+        for t in np.arange(0.0, t_end, 1e-3):
+            target = cmd if t < cfg.safety_hold_s else np.zeros(3)
+            twist += np.clip(target - twist, -ACCEL * 1e-3, ACCEL * 1e-3)
+            c, s = math.cos(pose[2]), math.sin(pose[2])
+            pose = pose + 1e-3 * np.array([c * twist[0] - s * twist[1], s * twist[0] + c * twist[1], twist[2]])
+            dense = min(dense, float(fp.clearance(pose[None], pts).min()))
+        assert lower[0] <= dense + 2e-3
