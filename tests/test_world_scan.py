@@ -111,6 +111,45 @@ def test_scan_integration_matches_the_per_ray_reference(config):
     assert g.occupied_bounds() == (iy.min(), iy.max() + 1, ix.min(), ix.max() + 1)
 
 
+def _segment_clear_reference(g, a, b, allow_unknown, skip_start_m, n_samples):
+    """The numpy formulation the compiled segment check replaced: every sample of every segment
+    at once, then a reduction per segment."""
+    length = np.linalg.norm(b - a, axis=1)
+    n = n_samples if n_samples is not None else int(math.ceil(length.max() / (0.5 * g.resolution_m))) + 1
+    u = np.linspace(0.0, 1.0, max(n, 2))
+    pts = a[:, None, :] + (b - a)[:, None, :] * u[None, :, None]  # [N, S, 2]
+    iy, ix = g.index(pts.reshape(-1, 2))
+    ok = g.inside(iy, ix)
+    good = np.zeros(len(iy), dtype=bool)
+    gc = ~g.inflated[iy[ok], ix[ok]]
+    if not allow_unknown:
+        gc &= g.observed[iy[ok], ix[ok]] & (g.log_odds[iy[ok], ix[ok]] < g.config.free_log_odds)
+    good[ok] = gc
+    good = good.reshape(len(a), -1)
+    if skip_start_m > 0:
+        good |= (u[None, :] * length[:, None]) < skip_start_m
+    return np.all(good, axis=1)
+
+
+@pytest.mark.parametrize("allow_unknown", [True, False])
+@pytest.mark.parametrize("skip_start_m", [0.0, 0.4])
+@pytest.mark.parametrize("n_samples", [None, 3, 31])
+def test_segment_check_matches_the_numpy_reference(allow_unknown, skip_start_m, n_samples):
+    """Random segments over a mapped grid (through walls, margins, unknown space and off the
+    map) are judged as the numpy formulation judges them."""
+    g = OccupancyMap(GridConfig(half_extent_m=14.0), np.array([12.0, 7.0]))
+    for pose, r, h, d in _scans(2, 6):
+        g.integrate_scan(pose, r, h, d)
+    rng = np.random.default_rng(int(allow_unknown) + 10 * n_samples if n_samples else 5)
+    a = rng.uniform(-4.0, 28.0, (400, 2))
+    b = a + rng.normal(0.0, 3.0, (400, 2))
+    b[:50] = a[:50]  # zero-length segments
+    got = g.segment_clear(a, b, allow_unknown=allow_unknown, skip_start_m=skip_start_m, n_samples=n_samples)
+    ref = _segment_clear_reference(g, a, b, allow_unknown, skip_start_m, n_samples)
+    np.testing.assert_array_equal(got, ref)
+    assert 40 < ref.sum() < 360  # both outcomes are exercised
+
+
 def test_cleared_obstacles_release_their_margin():
     """Cells that stop being occupied (a moved car) give back their inflation and bounds."""
     g = OccupancyMap(GridConfig(half_extent_m=10.0), np.zeros(2))

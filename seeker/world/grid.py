@@ -14,7 +14,7 @@ import math
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from seeker.world.scan_kernel import integrate_rays
+from seeker.world.scan_kernel import integrate_rays, segments_clear
 
 
 class GridConfig(BaseModel):
@@ -68,6 +68,7 @@ class OccupancyMap:
         # the kernel updates the float32 log-odds in float32, as numpy's in-place ops on them do
         self._log_odds_update = (np.float32(config.log_odds_miss), np.float32(config.log_odds_hit), np.float32(config.log_odds_clamp))
         self._occupied_log_odds = np.float32(config.occupied_log_odds)
+        self._free_log_odds = np.float32(config.free_log_odds)  # compared with the f32 layer in f32, as numpy does
         self.n_scans = 0
         self.n_invalid_rays = 0
 
@@ -166,26 +167,16 @@ class OccupancyMap:
         inflated and (``allow_unknown`` or known free). Samples every half cell of the longest
         segment, or ``n_samples`` evenly per segment; the first ``skip_start_m`` of each segment
         is not checked (the robot may start inside the margin). Out-of-map cells are blocked."""
-        a = np.atleast_2d(np.asarray(a_m, dtype=float))
-        b = np.atleast_2d(np.asarray(b_m, dtype=float))
+        a = np.ascontiguousarray(np.atleast_2d(np.asarray(a_m, dtype=float)))
+        b = np.ascontiguousarray(np.atleast_2d(np.asarray(b_m, dtype=float)))
         if len(a) == 0:
             return np.zeros(0, dtype=bool)
-        length = np.linalg.norm(b - a, axis=1)
-        n = n_samples if n_samples is not None else int(math.ceil(length.max() / (0.5 * self.resolution_m))) + 1
-        u = np.linspace(0.0, 1.0, max(n, 2))  # [S]
-        pts = a[:, None, :] + (b - a)[:, None, :] * u[None, :, None]  # [N, S, 2]
-        iy, ix = self.index(pts.reshape(-1, 2))
-        ok = self.inside(iy, ix)
-        good = np.zeros(len(iy), dtype=bool)
-        iyc, ixc = iy[ok], ix[ok]
-        g = ~self.inflated[iyc, ixc]
-        if not allow_unknown:
-            g &= self.observed[iyc, ixc] & (self.log_odds[iyc, ixc] < self.config.free_log_odds)
-        good[ok] = g
-        good = good.reshape(len(a), -1)
-        if skip_start_m > 0:
-            good |= (u[None, :] * length[:, None]) < skip_start_m
-        return np.all(good, axis=1)
+        if n_samples is None:
+            d = b - a
+            n_samples = int(math.ceil(np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]).max() / (0.5 * self.resolution_m))) + 1
+        u = np.linspace(0.0, 1.0, max(n_samples, 2))  # [S]
+        return segments_clear(a, b, u, float(skip_start_m), self.origin_m, float(self.resolution_m), self.inflated,
+                              self.observed, self.log_odds, self._free_log_odds, allow_unknown)
 
     def traversable_at(self, xy_m: np.ndarray) -> np.ndarray:
         """Not inflated and inside the map, per point # [N, 2] -> [N] bool (unknown counts as traversable)."""

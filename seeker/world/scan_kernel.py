@@ -1,5 +1,5 @@
-"""The occupancy grid's scan integration as one compiled loop (numba): ray traversal, log-odds
-update and the derived layers of the cells whose occupancy flipped.
+"""The occupancy grid's compiled loops (numba): a scan's integration (ray traversal, log-odds
+update and the derived layers of the cells whose occupancy flipped) and segment checks.
 
 Why compiled: a 360-ray scan visits ~30,000 half-cell samples; numpy needs a dozen passes over
 them and over the touched window (about 0.8 ms per scan on a 2-core machine), the loop one
@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 
 import numba
+import numpy as np
 
 FREE, HIT = 1, 2  # scratch marks: a ray passed the cell / a ray ended in it (wins)
 
@@ -77,3 +78,30 @@ def integrate_rays(layers, counts, mark, touched, pose_xy, dwx, dwy, free_len, e
                     inflated[cy, cx] = infl_count[cy + m, cx + m] > 0
     return n, y0, y1 + 1, x0, x1 + 1
 
+
+
+@numba.njit(cache=True, nogil=True)
+def segments_clear(a_xy, b_xy, u, skip_start_m, origin_xy, res, inflated, observed, log_odds, free_log_odds,
+                   allow_unknown):  # pragma: no cover - compiled
+    """Per segment a -> b (``a_xy``, ``b_xy`` [N, 2]): True where every sample point
+    a + (b - a) u (``u`` [S] in [0, 1]) at least ``skip_start_m`` from a lies in a cell inside
+    the grid that is not ``inflated`` and, unless ``allow_unknown``, ``observed`` with
+    ``log_odds`` below ``free_log_odds`` (f32, as the layer). The arithmetic is numpy's
+    formulation's, operation for operation. Returns bool [N]."""
+    ny, nx = inflated.shape
+    ox, oy = origin_xy[0], origin_xy[1]
+    out = np.ones(len(a_xy), dtype=np.bool_)
+    for i in range(len(a_xy)):
+        ax, ay = a_xy[i, 0], a_xy[i, 1]
+        dx, dy = b_xy[i, 0] - ax, b_xy[i, 1] - ay
+        length = math.sqrt(dx * dx + dy * dy)
+        for s in range(len(u)):
+            if u[s] * length < skip_start_m:
+                continue
+            ix = int(math.floor((ax + dx * u[s] - ox) / res))
+            iy = int(math.floor((ay + dy * u[s] - oy) / res))
+            if not (0 <= iy < ny and 0 <= ix < nx) or inflated[iy, ix] or not (
+                    allow_unknown or (observed[iy, ix] and log_odds[iy, ix] < free_log_odds)):
+                out[i] = False
+                break
+    return out
