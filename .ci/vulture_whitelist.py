@@ -48,6 +48,7 @@ _.after_compile
 _.initialize_episode
 _.before_step
 _.before_substep
+_.physics_timestep
 _.after_step
 _.get_reward
 _.get_discount

@@ -40,9 +40,10 @@ class SeekingEnv(composer.Environment):
     """``composer.Environment`` for ``SourceSeekingTask`` on ``SpotPhysics``.
 
     Composer compiles a plain ``mjcf.Physics`` and, by default, once more at the first reset;
-    here the world is compiled once, as ``SpotPhysics`` (the walker's named getters). Composer's
-    invalid-state check (``Physics.check_invalid_state``) ends the episode with status
-    ``physics_error`` instead of raising. ``status``, ``stats``, ``events`` are the task's.
+    here the world is compiled once, as ``SpotPhysics`` (the walker's named getters), which steps
+    ``task.mj_steps_per_substep`` MuJoCo steps per composer substep. Composer's invalid-state
+    check (``Physics.check_invalid_state``) ends the episode with status ``physics_error`` instead
+    of raising. ``status``, ``stats``, ``events`` are the task's.
     """
 
     def __init__(self, task: SourceSeekingTask, seed: int):
@@ -54,6 +55,7 @@ class SeekingEnv(composer.Environment):
         if self._physics is None:
             self._physics = SpotPhysics.from_mjcf_model(self.task.root_entity.mjcf_model)
             self._physics.legacy_step = self._legacy_step
+            self._physics.batch_steps(self.task.mj_steps_per_substep)
 
     def step(self, action) -> dm_env.TimeStep:
         """Advance one control period with ``action`` = [vx, vy, yaw_rate]; restarts after a last step."""

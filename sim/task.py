@@ -111,7 +111,7 @@ def _command_bounds(config: EnvConfig, walker: SpotWalker) -> tuple[np.ndarray, 
 
 
 def _whole_steps(period_s: float, timestep_s: float) -> int:
-    """A periodic event's interval in physics steps (rounded, at least one)."""
+    """A periodic event's interval in MuJoCo steps (rounded, at least one)."""
     return max(1, int(math.floor(period_s / timestep_s + 0.5)))
 
 
@@ -138,18 +138,22 @@ class SourceSeekingTask(composer.Task):
         self._arena, self._walker = arena, walker
         self.start_pose = start_pose
         walker.attach_to(arena)
-        try:
-            self.set_timesteps(1.0 / config.control_rate_hz, self.physics_timestep)
-        except ValueError:
-            raise ValueError(
-                f"control_rate_hz={config.control_rate_hz} is not a whole number of physics steps of "
-                f"{self.physics_timestep} s"
-            ) from None
-        dt = self.physics_timestep
-        self._ctrl_steps = _whole_steps(walker.control_period_s, dt)
+        dt = float(arena.mjcf_model.option.timestep)  # MuJoCo's step
+        check_whole_steps(config.control_rate_hz, dt)
+        control = _whole_steps(1.0 / config.control_rate_hz, dt)
+        ctrl = _whole_steps(walker.control_period_s, dt)
+        lidar = _whole_steps(1.0 / config.lidar.rate_hz, dt)
+        snr = _whole_steps(1.0 / config.snr_rate_hz, dt)
+        # Composer calls its hooks and observables once per substep; nothing of ours happens
+        # between the events of the base controller, the control step and the sensors, so a
+        # substep is the longest run of MuJoCo steps that divides all their periods.
+        self.mj_steps_per_substep = math.gcd(control, ctrl, lidar, snr)
+        self._substep_s = self.mj_steps_per_substep * dt
+        self._control_s = control * dt
+        self._ctrl_substeps = ctrl // self.mj_steps_per_substep
         self.sensors = SensorSuite(
             config.lidar, config.pose_sensor, snr_sensor,
-            lidar_steps=_whole_steps(1.0 / config.lidar.rate_hz, dt), snr_steps=_whole_steps(1.0 / config.snr_rate_hz, dt),
+            lidar_steps=lidar // self.mj_steps_per_substep, snr_steps=snr // self.mj_steps_per_substep,
             recovering=lambda: self._recovering,
         )
         self._lo, self._hi = _command_bounds(config, walker)
@@ -167,6 +171,16 @@ class SourceSeekingTask(composer.Task):
     @property
     def root_entity(self) -> GarageArena:
         return self._arena
+
+    @property
+    def physics_timestep(self) -> float:
+        """Composer's substep [s]: ``mj_steps_per_substep`` MuJoCo steps (``SpotPhysics.step`` batches them)."""
+        return self._substep_s
+
+    @property
+    def control_timestep(self) -> float:
+        """The agent's control period [s], a whole number of substeps."""
+        return self._control_s
 
     @property
     def walker(self) -> SpotWalker:
@@ -190,8 +204,8 @@ class SourceSeekingTask(composer.Task):
         self.sensors.bind(model)
         self._geom_names = [model.geom(i).name for i in range(model.ngeom)]
         root = physics.root_body_id
-        self._robot_geom = model.body_rootid[model.geom_bodyid] == model.body_rootid[root]  # [ngeom]
-        self._obstacle_geom = obstacle_geom_mask(model, self._arena.layout)  # [ngeom]
+        robot = model.body_rootid[model.geom_bodyid] == model.body_rootid[root]  # [ngeom]
+        self._geom_role = np.where(robot, 1, 2 * obstacle_geom_mask(model, self._arena.layout)).astype(np.int8)  # [ngeom]
 
     def initialize_episode(self, physics: SpotPhysics, random_state) -> None:
         """Stand the walker at the start pose and reseed the sensors from ``random_state``."""
@@ -199,7 +213,7 @@ class SourceSeekingTask(composer.Task):
         self._walker.reset_controller(physics)
         self.sensors.reset(random_state)
         self._episode += 1
-        self._k = 0  # physics steps this episode
+        self._k = 0  # composer substeps this episode
         self._next_ctrl = 0
         self._command = np.zeros(3)
         self._touching: set[int] = set()
@@ -219,11 +233,12 @@ class SourceSeekingTask(composer.Task):
         a = np.asarray(action, dtype=float)
         if a.shape != (3,):
             raise ValueError(f"action must have shape (3,) [vx, vy, yaw_rate], got shape {a.shape}: {action!r}")
-        if not np.all(np.isfinite(a)):
+        vx, vy, wz = a.tolist()
+        if not (math.isfinite(vx) and math.isfinite(vy) and math.isfinite(wz)):
             raise ValueError(f"action must be finite, got {action!r}")
-        clipped = np.clip(a, self._lo, self._hi)
-        if np.any(clipped != a):
-            self.stats["clipped_actions"] += 1
+        clipped = np.minimum(np.maximum(a, self._lo), self._hi)  # np.clip's values at a third of its overhead
+        if not np.array_equal(clipped, a):
+            self._stats["clipped_actions"] += 1
         self._command = clipped
         self.sensors.start_step()
 
@@ -236,7 +251,7 @@ class SourceSeekingTask(composer.Task):
     def after_step(self, physics: SpotPhysics, random_state) -> None:
         physics.forward()  # observation quantities consistent with qpos at the step's end
         self._check_collisions(physics)
-        st = self.stats
+        st = self._stats
         st["steps"] += 1
         xy = physics.base_position()[:2]
         st["distance_travelled_m"] += float(np.linalg.norm(xy - self._last_xy))
@@ -278,7 +293,7 @@ class SourceSeekingTask(composer.Task):
             self._recovery_tick(physics)
         else:
             self._walker.apply_action(physics, self._command)
-        self._next_ctrl += self._ctrl_steps
+        self._next_ctrl += self._ctrl_substeps
 
     def _end(self, physics: SpotPhysics, status: EpisodeStatus) -> None:
         self.status = status
@@ -289,19 +304,19 @@ class SourceSeekingTask(composer.Task):
         ceiling; not the floor or ramps) as ``collision`` events."""
         d = physics.data.ptr
         ncon = d.ncon
+        g = d.contact.geom[:ncon]  # [ncon, 2]
+        # geom role: robot 1, obstacle 2, else 0; a robot-obstacle contact has product 2
+        hits = np.flatnonzero(self._geom_role[g[:, 0]] * self._geom_role[g[:, 1]] == 2) if ncon else ()
+        if not len(hits) and not self._touching:
+            return  # the usual case: feet on the floor only
         now: dict[int, int] = {}
-        if ncon:
-            g = d.contact.geom[:ncon]  # [ncon, 2]
-            robot, obst = self._robot_geom, self._obstacle_geom
-            a = robot[g[:, 0]] & obst[g[:, 1]]
-            b = robot[g[:, 1]] & obst[g[:, 0]]
-            for k in np.flatnonzero(a):
-                now.setdefault(int(g[k, 1]), int(g[k, 0]))
-            for k in np.flatnonzero(b):
-                now.setdefault(int(g[k, 0]), int(g[k, 1]))
+        for k in hits:
+            a, b = int(g[k, 0]), int(g[k, 1])
+            robot_id, obst_id = (a, b) if self._geom_role[a] == 1 else (b, a)
+            now.setdefault(obst_id, robot_id)
         for obst_id, robot_id in now.items():
             if obst_id not in self._touching:
-                self.stats["collisions"] += 1
+                self._stats["collisions"] += 1
                 self.events.append((float(d.time), "collision", {
                     "obstacle": self._geom_names[obst_id].removeprefix(C.ARENA_PREFIX),
                     "robot_geom": self._geom_names[robot_id] or f"geom{robot_id}",
@@ -315,8 +330,8 @@ class SourceSeekingTask(composer.Task):
         rc = self._walker.config
         if not (self.config.terminate_on_fall and physics.fallen(rc.fall_min_height_m, rc.fall_max_tilt_rad)):
             return None
-        self.stats["falls"] += 1
-        if self._righting is None or self.stats["recoveries"] >= self.config.recovery.max_recoveries:
+        self._stats["falls"] += 1
+        if self._righting is None or self._stats["recoveries"] >= self.config.recovery.max_recoveries:
             return EpisodeStatus.FALLEN
         pose = tuple(float(v) for v in physics.base_pose())
         self.events.append((float(physics.time()), "fall", {"pose_true": pose, "tilt_rad": physics.torso_tilt_rad()}))
@@ -330,9 +345,9 @@ class SourceSeekingTask(composer.Task):
         r = self._righting
         if r.step(physics) == DONE:
             self._recovering = False
-            self.stats["recoveries"] += 1
+            self._stats["recoveries"] += 1
             took = float(physics.time()) - self._recovery_t0
-            self.stats["recovery_time_s"] += took
+            self._stats["recovery_time_s"] += took
             self.events.append((float(physics.time()), "recovered", {"after_s": took, "maneuvers": r.maneuvers}))
             self._walker.reset_controller(physics)
             self._walker.apply_action(physics, self._command)
@@ -341,5 +356,5 @@ class SourceSeekingTask(composer.Task):
         if self.transmitter_m is None:
             return
         dist = self.distance_to_transmitter_m(physics.antenna_position())
-        old = self.stats["min_distance_to_transmitter_m"]
-        self.stats["min_distance_to_transmitter_m"] = dist if math.isnan(old) else min(old, dist)
+        old = self._stats["min_distance_to_transmitter_m"]
+        self._stats["min_distance_to_transmitter_m"] = dist if math.isnan(old) else min(old, dist)

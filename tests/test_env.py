@@ -113,8 +113,8 @@ def test_rates_and_controller_period():
     env = _env(control_rate_hz=20.0, snr_rate_hz=5.0)
     walker = env.task.walker
     calls = walker.apply_action = _Recorder(walker.apply_action)
-    lidar_obs = env.task.observables[C.OBS_LIDAR_RANGES]
-    assert lidar_obs.update_interval == 20  # 10 Hz at the planar base's 5 ms step
+    # 10 Hz: composer substeps of 2 MuJoCo steps (10 ms, the common period of 20, 50, 100 and 200 ms)
+    assert env.task.mj_steps_per_substep == 2 and env.task.observables[C.OBS_LIDAR_RANGES].update_interval == 10
     ts = env.reset()
     assert ts.observation[C.OBS_LIDAR_FRESH] and ts.observation[C.OBS_SNR_FRESH]
     lidar_fresh, snr_fresh, snr, ranges = [], [], [], []
@@ -139,10 +139,13 @@ def test_rates_and_controller_period():
 
 
 def test_lidar_updates_at_10_hz_on_the_legged_step():
-    """At 500 Hz physics and 20 Hz control, composer updates the lidar every 50 physics steps: a
-    fresh scan (the noise-free ranges of that moment) every second step, held in between."""
+    """At 500 Hz physics and 20 Hz control, composer updates the lidar every 10 substeps of 5
+    MuJoCo steps (0.1 s): a fresh scan (the noise-free ranges of that moment) every second step,
+    held in between."""
     env = _env(RobotConfig(base="legged"), lidar=LidarConfig(horizontal_resolution_deg=4.0, noise_std_m=0.0))
-    assert env.task.observables[C.OBS_LIDAR_RANGES].update_interval == 50
+    task = env.task
+    assert task.mj_steps_per_substep == 5 and task.physics_steps_per_control_step == 5
+    assert task.observables[C.OBS_LIDAR_RANGES].update_interval == 10
     last = env.reset().observation[C.OBS_LIDAR_RANGES]
     lidar = env.task.sensors.lidar
     fresh = []
@@ -157,6 +160,19 @@ def test_lidar_updates_at_10_hz_on_the_legged_step():
             assert not np.allclose(obs[C.OBS_LIDAR_RANGES], truth, atol=1e-6)
         last = obs[C.OBS_LIDAR_RANGES]
     assert fresh == [False, True] * 5
+
+
+@pytest.mark.parametrize("base", ["legged", "planar"])
+def test_batched_substeps_match_single_mujoco_steps(base):
+    """A substep of several MuJoCo steps changes nothing but the hook count: against an env whose
+    odd SNR rate forces one MuJoCo step per substep, the true trajectory is the same bit for bit."""
+    batched = _env(RobotConfig(base=base), snr=False)
+    single = _env(RobotConfig(base=base), snr=False, snr_rate_hz=3.0)
+    assert batched.task.mj_steps_per_substep > 1 and single.task.mj_steps_per_substep == 1
+    a, b = _run(batched, 40), _run(single, 40)
+    for oa, ob in zip(a, b, strict=True):
+        np.testing.assert_array_equal(oa[C.OBS_POSE_TRUE], ob[C.OBS_POSE_TRUE])
+        np.testing.assert_array_equal(oa[C.OBS_LIDAR_RANGES], ob[C.OBS_LIDAR_RANGES])
 
 
 def test_lidar_noise_is_a_corruptor_seeded_by_the_environment():

@@ -47,8 +47,9 @@ def test_contact_bits_exclude_self_and_include_arena():
     m = mujoco.MjModel.from_xml_path(str(SPOT_XML))
     colliding = [g for g in range(m.ngeom) if m.geom_contype[g] or m.geom_conaffinity[g]]
     names = {m.geom(g).name for g in colliding}
-    assert names == {C.TORSO_GEOM, C.BUMPER_GEOM, *C.FOOT_GEOMS}
+    assert names == {*C.BODY_COLLISION_GEOMS, *C.FOOT_GEOMS}
     for a in colliding:
+        assert (m.geom_contype[a], m.geom_conaffinity[a]) == (C.ROBOT_CONTYPE, C.ROBOT_CONAFFINITY)
         # robot-arena: MuJoCo's filter rule with the arena's bits
         assert (m.geom_contype[a] & C.ARENA_CONAFFINITY) or (C.ARENA_CONTYPE & m.geom_conaffinity[a])
         for b in colliding:

@@ -94,7 +94,9 @@ class PlanarController:
         self.config = config
         self.control_period_s = config.control_period_s
         self.clipped_count = 0
-        self._cmd = np.zeros(3)
+        self._cmd = [0.0, 0.0, 0.0]  # ramped command (vx, vy, yaw rate); scalar math beats numpy for 3 values
+        pc, dt = config.planar, self.control_period_s
+        self._ramp = (pc.linear_accel_m_s2 * dt, pc.linear_accel_m_s2 * dt, pc.yaw_accel_rad_s2 * dt)
         self._act = None
 
     def reset(self, physics: SpotPhysics) -> None:
@@ -102,7 +104,7 @@ class PlanarController:
             raise ValueError("PlanarController.reset: physics is in legged mode")
         self._act = physics.planar_actuator_ids
         m = physics.model.ptr
-        self._cmd[:] = 0.0
+        self._cmd = [0.0, 0.0, 0.0]
         self.clipped_count = 0
         # Heading lead: the world-frame velocity is held for a control period and the actuator
         # lags by mass / kv, so rotate the command by the yaw expected over that delay.
@@ -114,10 +116,7 @@ class PlanarController:
         if self._act is None:
             raise RuntimeError("PlanarController: call reset(physics) first")
         self.clipped_count += int(clipped)
-        pc = self.config.planar
-        dt = self.control_period_s
-        a = np.array([pc.linear_accel_m_s2, pc.linear_accel_m_s2, pc.yaw_accel_rad_s2]) * dt
-        self._cmd += np.clip(cmd - self._cmd, -a, a)
+        self._cmd = [v + min(max(c - v, -a), a) for c, v, a in zip(cmd.tolist(), self._cmd, self._ramp, strict=True)]
         vx, vy, wz = self._cmd
         yaw = physics.base_yaw() + wz * self._lead_s
         c, s = math.cos(yaw), math.sin(yaw)

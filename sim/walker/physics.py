@@ -37,13 +37,25 @@ class SpotPhysics(mjcf.Physics):
     def _reload_from_data(self, data):
         super()._reload_from_data(data)
         self._index_robot()
+        self._steps_per_call = 1
+
+    def batch_steps(self, n: int) -> None:
+        """Make each ``step(nstep)`` advance ``n * nstep`` MuJoCo steps, under one invalid-state check
+        (``sim.env.SeekingEnv``: one composer substep is ``n`` MuJoCo steps). Raises ValueError for n < 1."""
+        if not (isinstance(n, int) and n >= 1):
+            raise ValueError(f"batch_steps: n must be an int >= 1, got {n!r}")
+        self._steps_per_call = n
+
+    def step(self, nstep: int = 1) -> None:
+        """Advance ``nstep`` calls' worth of MuJoCo steps (see ``batch_steps``); raises
+        ``PhysicsError`` when MuJoCo flags a bad state meanwhile."""
+        super().step(nstep * self._steps_per_call)
 
     def _index_robot(self) -> None:
         m = self.model.ptr
         # Raw mujoco.MjData: its arrays are cheaper to reach than through dm_control's wrapper.
         self._d = self.data.ptr
-        J, B, S, A, G = (mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_SITE,
-                         mujoco.mjtObj.mjOBJ_ACTUATOR, mujoco.mjtObj.mjOBJ_GEOM)
+        J, B, S, A = mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_SITE, mujoco.mjtObj.mjOBJ_ACTUATOR
         self._root = _need(m, B, C.ROOT_BODY)
         # The legged walker's free joint sits on its attachment frame, the torso's parent.
         frame = int(m.body_parentid[self._root])
@@ -68,8 +80,6 @@ class SpotPhysics(mjcf.Physics):
         self._home_legs = self._numeric(C.HOME_LEG_ANGLES_NUMERIC, len(C.JOINTS))  # [12]
         self._home_height_m = float(self._numeric(C.HOME_HEIGHT_NUMERIC, 1)[0])
         self._foot_site = np.array([_need(m, S, n) for n in C.FOOT_SITES])  # [4]
-        self._foot_geom = np.array([_need(m, G, n) for n in C.FOOT_GEOMS])  # [4]
-        self._imu = _need(m, S, C.IMU_SITE)
         self._lidar = _need(m, S, C.LIDAR_SITE)
         self._antenna = _need(m, S, C.ANTENNA_SITE)
 
@@ -213,10 +223,6 @@ class SpotPhysics(mjcf.Physics):
         """Foot centres in the world [4, 3] m (as of the last kinematics pass)."""
         return self._d.site_xpos[self._foot_site].copy()
 
-    def foot_forces_n(self) -> np.ndarray:
-        """Touch-sensor normal forces per foot [4] N."""
-        return self._d.sensordata[self._touch].copy()
-
     def foot_contacts(self) -> np.ndarray:
         """Per-foot contact flags [4] bool (touch force above ``FOOT_CONTACT_THRESHOLD_N``); all False in planar mode."""
         return self._d.sensordata[self._touch] > FOOT_CONTACT_THRESHOLD_N
@@ -241,10 +247,6 @@ class SpotPhysics(mjcf.Physics):
     def lidar_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Lidar site (position [3] m, rotation [3, 3] site-to-world)."""
         return self._d.site_xpos[self._lidar].copy(), self._d.site_xmat[self._lidar].reshape(3, 3).copy()
-
-    def lidar_site_id(self) -> int:
-        """MuJoCo id of the lidar site."""
-        return int(self._lidar)
 
     @property
     def root_body_id(self) -> int:
