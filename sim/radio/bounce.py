@@ -21,9 +21,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from sim.radio.bounce_kernel import splat_legs, table_lookup
 from sim.radio.em import C_M_PER_S, fresnel_reflection_loss_db, slab_transmission_loss_db
 from sim.radio.scene import RadioScene
-from sim.radio.splat_kernel import splat_legs
 
 _N_COS = 1025  # nodes of the reflection / transmission tables over the incidence cosine
 _MAX_SPREAD = 64  # most samples one grazing ray tube's footprint is spread over
@@ -170,16 +170,7 @@ class _SurfaceTables:
         self.t2[self.row[metal]] = 0.0
 
     def _lookup(self, table: np.ndarray, box: np.ndarray, cos: np.ndarray) -> np.ndarray:
-        f = np.clip(cos, 0.0, 1.0) * (_N_COS - 1)
-        i = np.minimum(f.astype(np.int64), _N_COS - 2)
-        a = f - i
-        flat = table.ravel()
-        te = 2 * _N_COS * self.row[box] + i  # [K] flat index of the TE node below; TM is one row on
-        out = np.empty((len(box), 2))
-        for k, at in enumerate((te, te + _N_COS)):
-            lo = flat.take(at)
-            out[:, k] = lo + a * (flat.take(at + 1) - lo)
-        return out  # [K, 2]
+        return table_lookup(table.ravel(), _N_COS, self.row[box], np.asarray(cos, dtype=np.float32))  # [K, 2]
 
     def reflection(self, box: np.ndarray, cos: np.ndarray) -> np.ndarray:
         """|R|^2 (TE, TM) at incidence cosines ``cos`` [K] on ``box`` [K] # [K, 2]."""
@@ -207,7 +198,7 @@ def _splat(acc, o, u, w, t_hit, radius0_m, tube_m, height_m, origin_m, shape, re
     A tube of radius r meets the plane in an ellipse 2 r / |cos theta_z| long along the ray: its
     power is spread over that length in up to ``_MAX_SPREAD`` bilinear samples (the part of the
     footprint beyond the leg's end is shadowed and dropped), so grazing rays do not pile into one
-    node (``sim.radio.splat_kernel``)."""
+    node (``sim.radio.bounce_kernel``)."""
     ny, nx = shape
     splat_legs(acc, o, u, w, t_hit, radius0_m, float(tube_m), float(height_m), float(origin_m[0]), float(origin_m[1]),
                nx, ny, float(resolution_m), _MIN_COS_Z, float(_MAX_SPREAD))

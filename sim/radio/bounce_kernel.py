@@ -1,9 +1,12 @@
-"""The ray-tube splat of ``sim.radio.bounce`` as one compiled loop (numba).
+"""The hot loops of ``sim.radio.bounce`` compiled (numba): the ray-tube splat and the surface
+table lookup.
 
 Why compiled: at order 6 a million shot rays make some 10 million legs, each spread over up to
-``max_spread`` footprint samples and 4 bilinear nodes; numpy needs a dozen passes and temporary
-arrays over all of them (most of a 60 x 40 m map's time), the loop one pass with no temporaries.
-The arithmetic is the numpy formulation's (in float64). Compiled once per machine (``cache=True``).
+``max_spread`` footprint samples and 4 bilinear nodes, and each hit looks up two polarisations
+of a table; numpy needs a dozen passes and temporary arrays over all of them (most of a 60 x 40 m
+map's time), a loop one pass with no temporaries. The splat's arithmetic is the numpy
+formulation's in float64, the lookup's the same operations in the same types (equal results).
+Compiled once per machine (``cache=True``).
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ from __future__ import annotations
 import math
 
 import numba
+import numpy as np
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")  # IEEE division: a ray in the plane gives inf, skipped
@@ -51,3 +55,21 @@ def splat_legs(acc, o, u, w, t_hit, radius0_m, tube_m, height_m, origin_x, origi
                     jx = ix + dx
                     if 0 <= jx < nx:
                         acc[jy * nx + jx] += val * wy * (ax if dx else 1.0 - ax)
+
+
+@numba.njit(cache=True, nogil=True)
+def table_lookup(flat, n_nodes, row, cos):  # pragma: no cover - compiled
+    """Linear interpolation of tables over the cosine in [0, 1]: ``flat`` [U * 2 * n_nodes] holds
+    per table row ``row`` [K] its TE then TM values at ``n_nodes`` evenly spaced cosines; ``cos``
+    [K] float32 -> [K, 2] (TE, TM)."""
+    out = np.empty((cos.shape[0], 2))
+    scale = np.float32(n_nodes - 1)
+    for k in range(cos.shape[0]):
+        f = min(max(cos[k], np.float32(0.0)), np.float32(1.0)) * scale
+        i = min(int(f), n_nodes - 2)
+        a = f - i
+        base = 2 * n_nodes * row[k] + i
+        for pol in range(2):
+            lo = flat[base + pol * n_nodes]
+            out[k, pol] = lo + a * (flat[base + pol * n_nodes + 1] - lo)
+    return out

@@ -1,11 +1,11 @@
-"""The compiled ray-tube splat against the array formulation it replaced (written out here)."""
+"""The compiled loops of the ray shooting against the array formulations they replaced (written out here)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from sim.radio import bounce
-from sim.radio.splat_kernel import splat_legs
+from sim.radio.bounce_kernel import splat_legs, table_lookup
 
 
 def _splat_numpy(acc, o, u, w, t_hit, radius0_m, tube_m, height_m, origin_m, shape, resolution_m, min_cos_z, max_spread):
@@ -56,3 +56,16 @@ def test_compiled_splat_matches_the_array_formulation():
     splat_legs(acc, *args, origin[0], origin[1], shape[1], shape[0], res, bounce._MIN_COS_Z, float(bounce._MAX_SPREAD))
     assert ref.sum() > 0 and np.count_nonzero(ref) > 0.5 * ref.size
     np.testing.assert_allclose(acc, ref, rtol=1e-9, atol=1e-12 * ref.max())
+
+
+def test_compiled_table_lookup_equals_the_array_formulation():
+    rng = np.random.default_rng(2)
+    n_nodes, rows = 1025, 5
+    table = rng.uniform(0.0, 1.0, (rows, 2, n_nodes))
+    row = rng.integers(0, rows, 50_000)
+    cos = np.concatenate([rng.uniform(0.0, 1.0, 49_996), [0.0, 1.0, -1e-7, 1.0 + 1e-7]]).astype(np.float32)
+    f = np.clip(cos, 0.0, 1.0) * (n_nodes - 1)
+    i = np.minimum(f.astype(np.int64), n_nodes - 2)
+    lo = table[row, :, i]  # [K, 2]
+    ref = lo + (f - i)[:, None] * (table[row, :, i + 1] - lo)
+    np.testing.assert_array_equal(table_lookup(table.ravel(), n_nodes, row, cos), ref)
