@@ -107,34 +107,13 @@ class OccupancyMap:
         once. ``occupied``, ``inflated`` and the occupied bounds change only around the cells
         whose occupancy flipped (``seeker.world.scan_kernel``)."""
         cfg = self.config
-        pose = np.asarray(pose, dtype=float)
-        ranges_m = np.asarray(ranges_m, dtype=float)
-        hit = np.asarray(hit, dtype=bool)
-        directions = np.asarray(directions, dtype=float)
-        finite = np.isfinite(ranges_m) & np.all(np.isfinite(directions), axis=1)
-        self.n_invalid_rays += int(np.count_nonzero(~finite))
-        d2 = directions[:, :2]
-        horiz = np.linalg.norm(d2, axis=1)
-        elev_ok = np.abs(directions[:, 2]) <= math.sin(cfg.max_elevation_rad) * np.linalg.norm(directions, axis=1)
-        use = finite & elev_ok & (horiz > 1e-6) & (ranges_m > 0)
-        if not np.any(use):
-            return None
-        c, s = math.cos(pose[2]), math.sin(pose[2])
-        dw = d2[use] / horiz[use, None]
-        dwx, dwy = c * dw[:, 0] - s * dw[:, 1], s * dw[:, 0] + c * dw[:, 1]  # [R] world direction
-        r = ranges_m[use] * horiz[use]  # [R] horizontal range
-        h = hit[use]
-        free_len = np.where(h, r - 0.75 * self.resolution_m, np.minimum(r, cfg.no_return_clear_m))
-        free_len = np.maximum(free_len, 0.0)
-        step = 0.5 * self.resolution_m
-        t = np.arange(int(math.ceil(free_len.max() / step)) + 1) * step  # [S] sample distances
-        n_samples = np.searchsorted(t, free_len, side="left")  # [R] samples with t < free length
-        touched = np.empty(int(n_samples.sum()) + len(r), dtype=np.int64)
-        n, iy0, iy1, ix0, ix1 = integrate_rays(
+        invalid, n, iy0, iy1, ix0, ix1 = integrate_rays(
             (self.log_odds, self.observed, self.occupied, self.inflated), (self._infl_count, self._occ_rows, self._occ_cols),
-            self._mark, touched, pose[:2], dwx, dwy, free_len, r, h, t, self.origin_m, float(self.resolution_m),
-            self._log_odds_update, self._occupied_log_odds, self._disc_dy, self._disc_dx,
+            self._mark, np.asarray(pose, dtype=float), np.asarray(ranges_m, dtype=float), np.asarray(hit, dtype=bool),
+            np.asarray(directions, dtype=float), self.origin_m, float(self.resolution_m), math.sin(cfg.max_elevation_rad),
+            float(cfg.no_return_clear_m), self._log_odds_update, self._occupied_log_odds, self._disc_dy, self._disc_dx,
         )
+        self.n_invalid_rays += invalid
         if n == 0:
             return None
         self.n_scans += 1

@@ -1,11 +1,12 @@
 """The occupancy grid's compiled loops (numba): a scan's integration (ray traversal, log-odds
 update and the derived layers of the cells whose occupancy flipped) and segment checks.
 
-Why compiled: a 360-ray scan visits ~30,000 half-cell samples; numpy needs a dozen passes over
-them and over the touched window (about 0.8 ms per scan on a 2-core machine), the loop one
-(well under 0.3 ms). The arithmetic is the numpy formulation's, operation for operation (cell
-= floor((pose + direction * distance - origin) / resolution); float32 log-odds), so results do
-not depend on which one computed them. Compiled once per machine (``cache=True``).
+Why compiled: a 360-ray scan visits ~20,000-30,000 half-cell samples; numpy needs a dozen
+passes over them and over the touched window (about 0.8 ms per scan on a 2-core machine), the
+loop one (0.15 ms of CPU per scan of a planar garage_a run, ray selection included). The
+arithmetic is the numpy formulation's, operation for operation (cell = floor((pose + direction
+* distance - origin) / resolution); float32 log-odds), so results do not depend on which one
+computed them. Compiled once per machine (``cache=True``).
 """
 
 from __future__ import annotations
@@ -19,46 +20,84 @@ FREE, HIT = 1, 2  # scratch marks: a ray passed the cell / a ray ended in it (wi
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")  # IEEE division: no zero check per sample
-def integrate_rays(layers, counts, mark, touched, pose_xy, dwx, dwy, free_len, end_r, hit, t, origin_xy, res,
-                   log_odds_update, occupied_log_odds, disc_dy, disc_dx):  # pragma: no cover - compiled
-    """Integrate one scan into the grid layers in place; returns (touched cells, iy0, iy1, ix0, ix1).
+def integrate_rays(layers, counts, mark, pose, ranges, hit, directions, origin_xy, res, sin_max_elevation,
+                   no_return_clear_m, log_odds_update, occupied_log_odds, disc_dy, disc_dx):  # pragma: no cover - compiled
+    """Integrate one scan into the grid layers in place; returns (invalid rays, touched cells,
+    iy0, iy1, ix0, ix1).
 
     ``layers``: (log_odds f32, observed, occupied, inflated) [ny, nx]; ``counts``: (occupied cells
     within the disc per cell [ny + 2m, nx + 2m] (padded by the disc radius m), occupied cells per
-    row [ny], per column [nx]); ``mark`` [ny, nx] uint8 scratch, all zero (left zero);
-    ``touched`` [>= samples + rays] int64 scratch. Per ray [R]: world direction ``dwx, dwy``,
-    ``free_len`` (samples at ``t`` [S] below it clear their cell), ``end_r`` and ``hit`` (the
-    cell at ``end_r`` holds a return). ``log_odds_update``: f32 (miss, hit, clamp);
-    ``occupied_log_odds`` f32; ``disc_dy, disc_dx`` [D] inflation disc offsets."""
+    row [ny], per column [nx]); ``mark`` [ny, nx] uint8 scratch, all zero (left zero). The scan:
+    ``pose`` [3], per ray [R] ``ranges``, ``hit``, body-yaw-frame ``directions`` [R, 3]; rays with
+    a non-finite range or direction are invalid, those steeper than the elevation limit, without
+    horizontal extent or with a range <= 0 are not mapped. ``log_odds_update``: f32 (miss, hit,
+    clamp); ``occupied_log_odds`` f32; ``disc_dy, disc_dx`` [D] inflation disc offsets."""
     log_odds, observed, occupied, inflated = layers
     infl_count, occ_rows, occ_cols = counts
     miss, gain, clamp = log_odds_update
     ny, nx = log_odds.shape
-    px, py = pose_xy[0], pose_xy[1]
+    px, py = pose[0], pose[1]
     ox, oy = origin_xy[0], origin_xy[1]
     m = (infl_count.shape[0] - ny) // 2
+    # the rays to map, in the world frame: direction, horizontal range, free length
+    n_rays = len(ranges)
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    dwx, dwy = np.empty(n_rays), np.empty(n_rays)
+    end_r, free_len = np.empty(n_rays), np.empty(n_rays)
+    ret = np.empty(n_rays, np.bool_)
+    invalid, n_use, longest = 0, 0, 0.0
+    for k in range(n_rays):
+        dx, dy, dz = directions[k, 0], directions[k, 1], directions[k, 2]
+        if not (math.isfinite(ranges[k]) and math.isfinite(dx) and math.isfinite(dy) and math.isfinite(dz)):
+            invalid += 1
+            continue
+        horiz = math.sqrt(dx * dx + dy * dy)
+        if not (abs(dz) <= sin_max_elevation * math.sqrt((dx * dx + dy * dy) + dz * dz) and horiz > 1e-6 and ranges[k] > 0):
+            continue
+        ux, uy = dx / horiz, dy / horiz
+        dwx[n_use], dwy[n_use] = c * ux - s * uy, s * ux + c * uy
+        r = ranges[k] * horiz
+        f = r - 0.75 * res if hit[k] else min(r, no_return_clear_m)
+        end_r[n_use], ret[n_use], free_len[n_use] = r, hit[k], max(f, 0.0)
+        longest = max(longest, free_len[n_use])
+        n_use += 1
+    if n_use == 0:
+        return invalid, 0, 0, 0, 0, 0
+    step = 0.5 * res
+    t = np.arange(int(math.ceil(longest / step)) + 1) * step  # [S] sample distances
+    n_free = np.empty(n_use, np.int64)  # per ray: samples with t < its free length
+    for k in range(n_use):
+        n_free[k] = np.searchsorted(t, free_len[k])
+    ty = np.empty(n_free.sum() + n_use, np.int64)  # touched cells
+    tx = np.empty_like(ty)
     n = 0
-    for k in range(len(dwx)):  # returns first: a cell with a return is not cleared by another ray
-        if hit[k]:
+    for k in range(n_use):  # returns first: a cell with a return is not cleared by another ray
+        if ret[k]:
             ix = int(math.floor((px + dwx[k] * end_r[k] - ox) / res))
             iy = int(math.floor((py + dwy[k] * end_r[k] - oy) / res))
             if 0 <= iy < ny and 0 <= ix < nx and mark[iy, ix] != HIT:
                 mark[iy, ix] = HIT
-                touched[n] = iy * nx + ix
+                ty[n], tx[n] = iy, ix
                 n += 1
-    for k in range(len(dwx)):
-        for i in range(len(t)):
-            if not t[i] < free_len[k]:
-                break
-            ix = int(math.floor((px + dwx[k] * t[i] - ox) / res))
-            iy = int(math.floor((py + dwy[k] * t[i] - oy) / res))
+    cx, cy = np.empty(len(t), np.int64), np.empty(len(t), np.int64)  # one ray's sample cells
+    for k in range(n_use):
+        ns, ax, ay = n_free[k], dwx[k], dwy[k]
+        for i in range(ns):  # branch-free, so the compiler vectorises it
+            cx[i] = int(math.floor((px + ax * t[i] - ox) / res))
+            cy[i] = int(math.floor((py + ay * t[i] - oy) / res))
+        lx, ly = -1, -1
+        for i in range(ns):
+            ix, iy = cx[i], cy[i]
+            if ix == lx and iy == ly:
+                continue  # the sample before was in this cell already
+            lx, ly = ix, iy
             if 0 <= iy < ny and 0 <= ix < nx and mark[iy, ix] == 0:
                 mark[iy, ix] = FREE
-                touched[n] = iy * nx + ix
+                ty[n], tx[n] = iy, ix
                 n += 1
     y0, y1, x0, x1 = ny, -1, nx, -1
     for j in range(n):
-        iy, ix = touched[j] // nx, touched[j] % nx
+        iy, ix = ty[j], tx[j]
         v = log_odds[iy, ix] - miss if mark[iy, ix] == FREE else log_odds[iy, ix] + gain
         v = min(max(v, -clamp), clamp)
         log_odds[iy, ix] = v
@@ -76,7 +115,7 @@ def integrate_rays(layers, counts, mark, touched, pose_xy, dwx, dwy, free_len, e
                 infl_count[cy + m, cx + m] += d
                 if 0 <= cy < ny and 0 <= cx < nx:
                     inflated[cy, cx] = infl_count[cy + m, cx + m] > 0
-    return n, y0, y1 + 1, x0, x1 + 1
+    return invalid, n, y0, y1 + 1, x0, x1 + 1
 
 
 
