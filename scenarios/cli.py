@@ -14,7 +14,7 @@ import sys
 import time
 from enum import StrEnum
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.markup import escape
@@ -23,7 +23,9 @@ from rich.table import Table
 from scenarios.cli_bench import bench
 from scenarios.cli_common import EXIT_RUN_FAILED, err_console, fail, fmt, guarded, out_console
 from scenarios.cli_sweep import report, sweep
-from scenarios.summary import MISSION_STATUSES, RunSummary
+
+if TYPE_CHECKING:
+    from scenarios.summary import RunSummary
 
 app = typer.Typer(
     add_completion=False,
@@ -72,7 +74,8 @@ def run(
     """Run one scenario and write its run folder (config, metrics, summary, optional video/recording)."""
     from scenarios.check import check_scenario
     from scenarios.loader import load_scenario
-    from scenarios.sweep import run_overrides
+    from scenarios.run_spec import run_overrides
+    from scenarios.summary import MISSION_STATUSES
 
     overrides = run_overrides(model=model, planner=planner, seed=seed, base=base.value if base else None)
     sc = load_scenario(scenario, overrides + list(set_ or []))

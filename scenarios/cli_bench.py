@@ -128,8 +128,10 @@ def bench(
     res = {"bench": kind.value, "quick": quick, "bench_wall_s": time.perf_counter() - t0, **res}
     _print_result(res, f"bench {kind.value}{' (quick)' if quick else ''}")
     if json_file is not None:
+        from scenarios.summary import plain
+
         json_file.parent.mkdir(parents=True, exist_ok=True)
-        json_file.write_text(json.dumps(res, indent=2, default=_json_default))
+        json_file.write_text(json.dumps(plain(res), indent=2))
         out_console.print(f"wrote {json_file}")
 
 
@@ -152,15 +154,6 @@ def _print_result(res: dict, title: str) -> None:
 
 def _is_records(v) -> bool:
     return isinstance(v, list) and bool(v) and all(isinstance(r, dict) for r in v)
-
-
-def _json_default(o):
-    """numpy scalars and arrays in a benchmark's result as JSON numbers and lists."""
-    import numpy as np
-
-    if isinstance(o, np.generic | np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON-serialisable: {type(o).__name__}")
 
 
 def _flatten(d: dict, prefix: str = "") -> dict:

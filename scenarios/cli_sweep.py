@@ -18,7 +18,6 @@ from scenarios.cli_common import (
     guarded,
     out_console,
 )
-from scenarios.summary import RunStatus
 
 
 class Executor(StrEnum):
@@ -50,6 +49,8 @@ def sweep(
 
 
 def _sweep_with_progress(sweep_file, executor, address, workers, resume, out, quiet, run_sweep) -> dict:
+    from scenarios.summary import RunStatus
+
     if quiet:
         res = run_sweep(sweep_file, out, executor.value if executor else None, workers, address, resume)
     else:
@@ -74,6 +75,8 @@ def _sweep_with_progress(sweep_file, executor, address, workers, resume, out, qu
 
 
 def _print_sweep(res: dict, quiet: bool) -> None:
+    from scenarios.summary import RunStatus
+
     if not quiet:
         out_console.print(f"sweep folder {res['out_dir']}: {res['n_runs']} runs, {res['skipped']} skipped (done before), "
                           f"{res['n_done']} finished, {res['n_error']} failed")

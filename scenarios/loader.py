@@ -76,11 +76,12 @@ def read_yaml(path: Path) -> Any:
             return loader.construct_document(node)
         finally:
             loader.dispose()
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None) or getattr(e, "context_mark", None)
+    except yaml.MarkedYAMLError as e:  # a syntax error: where it is
+        mark = e.problem_mark or e.context_mark
         where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark is not None else str(path)
-        problem = getattr(e, "problem", None) or str(e).splitlines()[0]
-        raise ScenarioError(f"{where}: malformed YAML: {problem}") from None
+        raise ScenarioError(f"{where}: malformed YAML: {e.problem or str(e).splitlines()[0]}") from None
+    except yaml.YAMLError as e:
+        raise ScenarioError(f"{path}: malformed YAML: {str(e).splitlines()[0]}") from None
 
 
 def expanded_size(node: yaml.Node) -> int:

@@ -16,7 +16,6 @@ import time
 import traceback
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -33,7 +32,14 @@ from scenarios.run_folder import (
     write_error_json,
 )
 from scenarios.schema import Scenario
-from scenarios.summary import AgentSummary, EndReason, MetricsSummary, RunSummary, write_summary
+from scenarios.summary import (
+    AgentSummary,
+    EndReason,
+    MetricsSummary,
+    RunSummary,
+    plain,
+    write_summary,
+)
 from seeker.agent import Seeker
 from seeker.planner import VelocityLimits
 from sim.env import EpisodeStatus, SeekingEnv
@@ -172,18 +178,9 @@ def _record(recorder: MetricsRecorder, obs: dict, tel: dict) -> None:
     recorder.record(float(obs["time_s"]), obs["pose_true"], float(obs["snr_db"]), bool(obs["snr_fresh"]), tel)
 
 
-def _plain(obj: Any) -> Any:
-    """numpy scalars and arrays (and tuples) inside dicts and lists as plain JSON values."""
-    if isinstance(obj, dict):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple | np.ndarray):
-        return [_plain(v) for v in obj]
-    return obj.item() if isinstance(obj, np.generic) else obj
-
-
 def _env_part(env: SeekingEnv) -> dict:
     """The ``RunSummary`` fields the environment fills: counters, status, events, contacts per obstacle."""
-    stats = _plain(env.stats)
+    stats = plain(env.stats)
     hits: dict[str, int] = {}
     for _, kind, info in env.events:
         if kind == "collision":
@@ -194,7 +191,7 @@ def _env_part(env: SeekingEnv) -> dict:
         "env_status": env.status,
         "recoveries": int(stats.get("recoveries", 0)),
         # resets, falls, recoveries and the end (collisions are counted in env_stats)
-        "events": [{"time_s": t, "kind": kind, **_plain(info)} for t, kind, info in env.events if kind != "collision"],
+        "events": [{"time_s": t, "kind": kind, **plain(info)} for t, kind, info in env.events if kind != "collision"],
         "collisions_by_obstacle": dict(sorted(hits.items(), key=lambda kv: -kv[1])),
     }
 
@@ -230,7 +227,7 @@ def _finish(scenario: Scenario, tmp: Path, end: EndReason, wall: tuple[float, fl
         try:
             tel = agent.telemetry()
             agent_part = AgentSummary(model_time_s=tel["model_time_s"], planner_time_s=tel["planner_time_s"],
-                                      counters=tel["counters"], model_stats=_plain(tel["model_stats"]))
+                                      counters=tel["counters"], model_stats=plain(tel["model_stats"]))
         except Exception as e:  # noqa: BLE001
             notes.append(f"agent telemetry failed: {type(e).__name__}: {e}")
     err_text = None

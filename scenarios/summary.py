@@ -16,6 +16,7 @@ from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from seeker.belief.config import ModelName
@@ -118,6 +119,16 @@ class RunSummary(MetricsSummary):
     agent: AgentSummary | None = Field(None, description="the seeker's totals")
     error: str | None = Field(None, description="'Type: message' of the exception of an error run (details in error.json)")
     notes: list[str] = Field(default_factory=list, description="parts of the folder that could not be written, and why")
+
+
+def plain(obj: Any) -> Any:
+    """``obj`` with numpy scalars and arrays (and tuples), inside dicts and lists too, as plain
+    JSON values: what ``json.dumps`` and the summary's ``dict[str, int | float]`` fields take."""
+    if isinstance(obj, dict):
+        return {str(k): plain(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple | np.ndarray):
+        return [plain(v) for v in obj]
+    return obj.item() if isinstance(obj, np.generic) else obj
 
 
 # Keys that early sweeps wrote into their error runs' summaries (the run spec); dropped on reading.

@@ -26,6 +26,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from scenarios.interrupts import stop_signals_interrupt
 from scenarios.loader import SWEEP_DIR, ScenarioError, format_validation_error, read_yaml
 from scenarios.run_folder import folder_lock, run_status
+from scenarios.run_spec import RunSpec
 from scenarios.summary import DONE_STATUSES, RunStatus
 from scenarios.sweep_exec import execute_run, run_local, run_ray
 from seeker.belief.config import ModelName
@@ -76,46 +77,6 @@ class SweepConfig(BaseModel):
                 raise ValueError(f"seeds: a count must be >= 1, got {v}")
             return list(range(v))
         return v
-
-
-class RunSpec(BaseModel):
-    """One run of a sweep: what to load and where to write it."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    run_id: str
-    scenario: str
-    model: ModelName | None = None
-    planner: PlannerName | None = None
-    seed: int = 0
-    base: str | None = None
-    overrides: list[str] = []
-    out_dir: str = ""
-    video: bool = False
-    rerun: bool = False
-
-    def all_overrides(self) -> list[str]:
-        """Dotted overrides for ``load_scenario``: model, planner, seed, base, then the sweep's ``set``, then the override set (later wins)."""
-        return run_overrides(model=self.model, planner=self.planner, seed=self.seed, base=self.base) + list(self.overrides)
-
-    def identity(self) -> dict:
-        """The ``RunSummary`` fields an error run of this spec records (what was asked for)."""
-        return {"scenario": self.scenario, "model": self.model, "planner": self.planner, "seed": self.seed,
-                "base": self.base, "overrides": list(self.overrides)}
-
-
-def run_overrides(model: str | None = None, planner: str | None = None, seed: int | None = None, base: str | None = None) -> list[str]:
-    """The dotted overrides that select a model, planner, seed and base (shared with ``seeker run``)."""
-    out = []
-    if model is not None:
-        out.append(f"seeker.model={model}")
-    if planner is not None:
-        out.append(f"seeker.planner={planner}")
-    if seed is not None:
-        out.append(f"seed={int(seed)}")
-    if base is not None:
-        out.append(f"robot.base={base}")
-    return out
 
 
 def load_sweep(path: str | Path) -> tuple[SweepConfig, Path]:

@@ -14,15 +14,13 @@ import time
 import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from scenarios._quiet import quiet_libraries
 from scenarios.interrupts import die_with_parent, stop_signals_interrupt
 from scenarios.run_folder import RunFolderError, run_status, write_error_run
+from scenarios.run_spec import RunSpec
 from scenarios.summary import RunStatus
-
-if TYPE_CHECKING:
-    from scenarios.sweep import RunSpec
 
 _STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
 STOP_GRACE_S = 10.0  # after a stop, running runs get this long to write their folders [s wall]

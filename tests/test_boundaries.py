@@ -38,9 +38,9 @@ def test_boundary_check_detects_an_import(tmp_path):
 
 
 def _project_modules() -> dict[str, Path]:
-    """Dotted name -> file of every module of sim/, seeker/ and models/ (packages as their __init__)."""
+    """Dotted name -> file of every module of sim/, seeker/, scenarios/ and models/ (packages as their __init__)."""
     mods = {}
-    for pkg in ("sim", "seeker", "models"):
+    for pkg in ("sim", "seeker", "scenarios", "models"):
         for path in (ROOT / pkg).rglob("*.py"):
             parts = list(path.relative_to(ROOT).with_suffix("").parts)
             if parts[-1] == "__init__":

@@ -223,3 +223,10 @@ def test_video_of_a_short_run(tmp_path):
     frames = [f for f in imageio.get_reader(str(out / "video.mp4"))]  # noqa: C416 - list() asks len(): inf
     assert len(frames) >= 4  # one frame per 0.25 s of sim time
     assert frames[0].ndim == 3 and frames[0].shape[2] == 3 and frames[-1].std() > 1.0  # not a blank frame
+
+
+def test_help_imports_neither_the_simulator_nor_the_seeker():
+    """``seeker --help`` stays fast: the command modules import sim/ and seeker/ only when a command runs."""
+    code = "import sys, scenarios.cli; print(sorted(m for m in sys.modules if m.split('.')[0] in ('sim', 'seeker')))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True).stdout
+    assert out.strip() == "[]"
