@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from sim.radio import bounce
-from sim.radio.bounce_kernel import splat_legs, table_lookup
+from sim.radio.bounce_kernel import escaping, reflect_rays, splat_legs, table_lookup
 
 
 def _splat_numpy(acc, o, u, w, t_hit, radius0_m, tube_m, height_m, origin_m, shape, resolution_m, min_cos_z, max_spread):
@@ -69,3 +69,26 @@ def test_compiled_table_lookup_equals_the_array_formulation():
     lo = table[row, :, i]  # [K, 2]
     ref = lo + (f - i)[:, None] * (table[row, :, i + 1] - lo)
     np.testing.assert_array_equal(table_lookup(table.ravel(), n_nodes, row, cos), ref)
+
+
+def test_compiled_reflection_and_escape_equal_the_array_formulation():
+    rng = np.random.default_rng(3)
+    k = 50_000
+    u = rng.normal(size=(k, 3)).astype(np.float32)
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    axis = rng.integers(0, 3, k)
+    normal = np.zeros((k, 3), dtype=np.float32)
+    normal[np.arange(k), axis] = rng.choice([-1.0, 1.0], k)
+    normal[:100] = rng.normal(size=(100, 3))  # oblique faces (rotated boxes)
+    normal /= np.linalg.norm(normal, axis=1)[:, None]
+    p = rng.uniform(-10, 10, (k, 3)).astype(np.float32)
+    r = np.sort(rng.choice(k, k // 2, replace=False))
+    step = np.float32(1e-4)
+    ref_u = u[r] - 2.0 * np.einsum("ij,ij->i", u[r], normal[r])[:, None] * normal[r]
+    ref_o = p[r] + step * np.sign(np.einsum("ij,ij->i", ref_u, normal[r]))[:, None] * normal[r]
+    r_u, r_o = reflect_rays(u, normal, p, r, step)
+    np.testing.assert_array_equal(r_u, ref_u)
+    np.testing.assert_array_equal(r_o, ref_o)
+    on_lo, on_hi = rng.random((7, 3)) < 0.3, rng.random((7, 3)) < 0.3
+    box = rng.integers(0, 7, k)
+    np.testing.assert_array_equal(escaping(box, u, on_lo, on_hi), np.any((on_lo[box] & (u < 0)) | (on_hi[box] & (u > 0)), axis=1))

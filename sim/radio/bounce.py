@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.radio.bounce_kernel import splat_legs, table_lookup
+from sim.radio.bounce_kernel import escaping, reflect_rays, splat_legs, table_lookup
 from sim.radio.em import C_M_PER_S, fresnel_reflection_loss_db, slab_transmission_loss_db
 from sim.radio.scene import RadioScene
 
@@ -106,10 +106,9 @@ def bounce_gain_grid(
         # Reflected rays (every hit below the top order); dielectric ones keep their Fresnel power.
         r = np.nonzero((order < max_order) & ~leaving)[0]
         r_w = w[r] * tables.reflection(box[r], cos_i[r]).astype(np.float32)
-        r_u = u[r] - 2.0 * np.einsum("ij,ij->i", u[r], normal[r])[:, None] * normal[r]
-        r_o = p[r] + np.float32(_STEP_M) * np.sign(np.einsum("ij,ij->i", r_u, normal[r]))[:, None] * normal[r]
+        r_u, r_o = reflect_rays(u, normal, p, r, np.float32(_STEP_M))
         # Transmitted rays (dielectric hits): through the box to its exit face, same direction.
-        escapes = np.any((on_lo[box] & (u < 0)) | (on_hi[box] & (u > 0)), axis=1)
+        escapes = escaping(box, u, on_lo, on_hi)
         t_idx = np.nonzero(~metal & ~escapes & ~leaving)[0]
         k_idx = np.nonzero(leaving)[0]
         chord = _exit_distance(scene, box[t_idx], p[t_idx], u[t_idx])

@@ -1,11 +1,11 @@
-"""The hot loops of ``sim.radio.bounce`` compiled (numba): the ray-tube splat and the surface
-table lookup.
+"""The hot loops of ``sim.radio.bounce`` compiled (numba): the ray-tube splat, the surface table
+lookup, the specular reflection of the rays and the test for rays leaving the scene.
 
 Why compiled: at order 6 a million shot rays make some 10 million legs, each spread over up to
 ``max_spread`` footprint samples and 4 bilinear nodes, and each hit looks up two polarisations
 of a table; numpy needs a dozen passes and temporary arrays over all of them (most of a 60 x 40 m
 map's time), a loop one pass with no temporaries. The splat's arithmetic is the numpy
-formulation's in float64, the lookup's the same operations in the same types (equal results).
+formulation's in float64, the others' the same operations in the same types (equal results).
 Compiled once per machine (``cache=True``).
 """
 
@@ -72,4 +72,38 @@ def table_lookup(flat, n_nodes, row, cos):  # pragma: no cover - compiled
         for pol in range(2):
             lo = flat[base + pol * n_nodes]
             out[k, pol] = lo + a * (flat[base + pol * n_nodes + 1] - lo)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def reflect_rays(u, normal, p, idx, step_m):  # pragma: no cover - compiled
+    """Specular reflections of the rays ``idx`` [R] (``u`` [K, 3] float32 directions hitting faces
+    of outward ``normal`` [K, 3] at ``p`` [K, 3]): (directions u - 2 (u.n) n [R, 3], origins
+    ``step_m`` off the face on the reflected side [R, 3]), in float32 as numpy computes them."""
+    r_u = np.empty((idx.shape[0], 3), dtype=np.float32)
+    r_o = np.empty((idx.shape[0], 3), dtype=np.float32)
+    two = np.float32(2.0)
+    for j in range(idx.shape[0]):
+        k = idx[j]
+        d = u[k, 0] * normal[k, 0] + u[k, 1] * normal[k, 1] + u[k, 2] * normal[k, 2]
+        for c in range(3):
+            r_u[j, c] = u[k, c] - two * d * normal[k, c]
+        s = r_u[j, 0] * normal[k, 0] + r_u[j, 1] * normal[k, 1] + r_u[j, 2] * normal[k, 2]
+        off = step_m * (np.float32(1.0) if s > 0 else (np.float32(-1.0) if s < 0 else np.float32(0.0)))
+        for c in range(3):
+            r_o[j, c] = p[k, c] + off * normal[k, c]
+    return r_u, r_o
+
+
+@numba.njit(cache=True, nogil=True)
+def escaping(box, u, on_lo, on_hi):  # pragma: no cover - compiled
+    """Rays ``u`` [K, 3] entering ``box`` [K] towards a face of the scene's bounding box that the
+    box lies on (``on_lo``, ``on_hi`` [M, 3] bool per axis) # [K] bool."""
+    out = np.zeros(box.shape[0], dtype=np.bool_)
+    for k in range(box.shape[0]):
+        b = box[k]
+        for c in range(3):
+            if (on_lo[b, c] and u[k, c] < 0) or (on_hi[b, c] and u[k, c] > 0):
+                out[k] = True
+                break
     return out
