@@ -371,5 +371,6 @@ class Seeker:
             stats = self.model.stats
             out["model_stats"] = {"n_measurements": stats.n_measurements, "n_nodes": stats.n_nodes, "solves": stats.solves,
                                   "cache_hits": stats.cache_hits, "cache_misses": stats.cache_misses,
-                                  "predict_time_s": stats.predict_time_s, "update_time_s": stats.update_time_s}
+                                  "predict_time_s": stats.predict_time_s, "update_time_s": stats.update_time_s,
+                                  "roadmap_time_s": stats.roadmap_time_s}
         return out

@@ -33,9 +33,6 @@ class Material:
         sigma = self.c * f_ghz**self.d
         return complex(eps_real, -sigma / (2 * math.pi * frequency_hz * EPS0))
 
-    def conductivity_s_per_m(self, frequency_hz: float) -> float:
-        return self.c * (frequency_hz / 1e9) ** self.d
-
 
 MATERIALS: dict[str, Material] = {
     m.name: m

@@ -48,7 +48,6 @@ class _Local:
     solver: BandedSolve | GtsamSolve
     tree: cKDTree  # over the graph nodes
     full_tree: cKDTree  # over every roadmap node
-    global_idx: np.ndarray  # the k_g global nodes it was built from
     nearest: dict = field(default_factory=dict)  # point bytes -> nearest graph node (``_nearest_node``)
 
 
@@ -136,7 +135,7 @@ class FactorGraphModel:
         lf, tree = assemble(c, rm, self._global.positions_m[gi], g_mean, g_var)
         solver = make_solver(c, lf)
         full_tree = tree if lf.full_map is None else cKDTree(rm.positions_m)
-        self._local = _Local(lf, solver, tree, full_tree, gi)
+        self._local = _Local(lf, solver, tree, full_tree)
         self._cache[b""] = self._finish(solver.mean, solver.var)
         self._stats.local_solves += 1
         self._stats.solves += 1

@@ -36,7 +36,6 @@ class WorldBelief:
         self.grid = OccupancyMap(config.grid, start_xy_m)
         self.roadmap = GlobalRoadmap(self.grid, config.roadmap)
         self.footprint = Footprint(config.footprint)
-        self.last_window: tuple[int, int, int, int] | None = None
         self._dirty: tuple[int, int, int, int] | None = None
 
     def integrate(self, pose: np.ndarray, ranges_m: np.ndarray, hit: np.ndarray, directions: np.ndarray, update_roadmap: bool = True) -> bool:
@@ -44,7 +43,6 @@ class WorldBelief:
         ``update_roadmap=False`` the touched window is remembered and the roadmap is brought up to
         date by ``sync()`` (the agent does that once per plan instead of once per scan)."""
         w = self.grid.integrate_scan(pose, ranges_m, hit, directions)
-        self.last_window = w
         if w is not None:
             d = self._dirty
             self._dirty = w if d is None else (min(d[0], w[0]), max(d[1], w[1]), min(d[2], w[2]), max(d[3], w[3]))
