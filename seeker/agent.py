@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from seeker.belief.arrays import GrowableColumns
 from seeker.belief.base import BeliefInputError, LocalRoadmap, SignalModel, SnrScale
 from seeker.belief.config import ModelName
 from seeker.planner.base import Plan, PlanContext, PlannerConfig, StageTimes
@@ -97,8 +98,7 @@ class Seeker:
         self.last_plan_wall_s = 0.0
         self.last_plan_cpu_s = 0.0
         self._last_local: LocalRoadmap | None = None
-        self._meas_xy: list[np.ndarray] = []
-        self._meas_v: list[float] = []
+        self._meas = GrowableColumns({"xy": (2,), "v": ()})  # the SNR measurements used (position, model value)
         self._hist: deque = deque()
         self._hist_moving = 0  # entries of _hist commanding motion
         self.timer = StageTimes()
@@ -131,31 +131,41 @@ class Seeker:
                     try:
                         self.model.add_measurement(np.asarray(r.pose[:2], dtype=float), v, float(r.time_s))
                         self.counters["snr_used"] += 1
-                        self._meas_xy.append(np.asarray(r.pose[:2], dtype=float).copy())
-                        self._meas_v.append(v)
+                        i = self._meas.append()
+                        self._meas["xy"][i], self._meas["v"][i] = r.pose[:2], v
                     except BeliefInputError:
                         self.counters["snr_skipped"] += 1
                 self.model_time_s += time.perf_counter() - t
 
     # ---- planning helpers -----------------------------------------------------------------------
+    @property
+    def _meas_xy(self) -> np.ndarray:
+        """Positions of the measurements used so far # [m, 2] (a view: do not write)."""
+        return self._meas["xy"][: self._meas.n]
+
+    @property
+    def _meas_v(self) -> np.ndarray:
+        """Their model values # [m] (a view)."""
+        return self._meas["v"][: self._meas.n]
+
     def _incumbent(self) -> tuple[float, np.ndarray | None]:
         """(max posterior mean over the ``incumbent_places`` best measured places, that place)."""
-        if not self._meas_v:
+        if not self._meas.n:
             return -math.inf, None
-        v = np.asarray(self._meas_v)
+        v = self._meas_v
         k = self.config.incumbent_places
         idx = np.argsort(-v)[:k]
-        xy = np.asarray(self._meas_xy)[idx]
+        xy = self._meas_xy[idx]
         p = self.model.predict(xy)
         j = int(np.argmax(p.mean))
         return float(p.mean[j]), xy[j].copy()
 
     def _gradient(self, xy: np.ndarray) -> np.ndarray | None:
         """Least-squares plane fit of recent measurements within ``gradient_window_m``: [2] slope."""
-        if len(self._meas_v) < 8:
+        if self._meas.n < 8:
             return None
-        P = np.asarray(self._meas_xy[-400:])
-        v = np.asarray(self._meas_v[-400:])
+        P = self._meas_xy[-400:]
+        v = self._meas_v[-400:]
         near = np.linalg.norm(P - xy, axis=1) < self.config.gradient_window_m
         if near.sum() < 8:
             return None
@@ -183,7 +193,7 @@ class Seeker:
             incumbent=incumbent, time_remaining_s=max(cfg.time_budget_s - (r.time_s - self.t0), 0.0),
             rng=self.rng, gradient=gradient,
             active_policy=self.active.policy if self.active is not None else None, best_xy=best_xy,
-            measured_xy=np.asarray(self._meas_xy) if self._meas_xy else None, timer=timer,
+            measured_xy=self._meas_xy.copy() if self._meas.n else None, timer=timer,
         )
         with timer.stage(self.planner.stage):
             plan = self.planner.plan(ctx)
@@ -359,10 +369,10 @@ class Seeker:
                 out["local_var"] = self.scale.var_to_db2(p.var)  # [n] dB^2
             except Exception:  # noqa: BLE001 - telemetry must never break control
                 pass
-        if self._meas_xy and self.model is not None:
+        if self._meas.n and self.model is not None:
             try:
                 # the measured places (the global nodes), thinned to at most ~TELEMETRY_GLOBAL_NODES dots for the video
-                xy = np.asarray(self._meas_xy[:: max(1, len(self._meas_xy) // TELEMETRY_GLOBAL_NODES)])  # [g, 2]
+                xy = self._meas_xy[:: max(1, self._meas.n // TELEMETRY_GLOBAL_NODES)].copy()  # [g, 2]
                 out["global_nodes_m"] = xy
                 out["global_mean"] = self.scale.to_db(self.model.predict(xy).mean)  # [g] dB
             except Exception:  # noqa: BLE001 - telemetry must never break control

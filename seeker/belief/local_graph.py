@@ -126,7 +126,12 @@ def assemble(cfg: FactorGraphConfig, rm: LocalRoadmap, global_pos: np.ndarray, g
     else:
         unary_idx, unary_var = np.zeros(0, dtype=int), np.zeros(0)
     n = len(nodes)
-    prior_idx = np.arange(n) if cfg.local_prior == "every_cell" else unanchored(n, edges, unary_idx)
+    if cfg.local_prior == "every_cell" or (grid_shape is not None and len(unary_idx) == 0):
+        prior_idx = np.arange(n)
+    elif grid_shape is not None:  # a grid's links join all its cells: one linked part, anchored
+        prior_idx = np.zeros(0, dtype=int)
+    else:
+        prior_idx = unanchored(n, edges, unary_idx)
     lf = LocalFactors(rm.positions_m[nodes], nodes, edges, link_var, unary_idx, np.asarray(global_mean, float),
                       unary_var, prior_idx, full_map, grid_shape)
     return lf, tree
