@@ -66,9 +66,9 @@ def _differences_markdown(diffs: pd.DataFrame, metric_labels: dict[str, str]) ->
     head = "| comparison | scenario | model or ablation value | metric | pairs | mean [95 % CI] |\n|---|---|---|---|---|---|\n"
     level_col = "model" if "model" in diffs.columns else "ablation_value"
     body = "".join(
-        f"| {r.comparison} | {r.scenario} | {getattr(r, level_col)} | {metric_labels[r.metric]} | {r.n_pairs} "
+        f"| {r.comparison} | {r.scenario} | {level} | {metric_labels[r.metric]} | {r.n_pairs} "
         f"| {fmt_ci(r.mean, r.ci_low, r.ci_high, _digits(r.metric))} |\n"
-        for r in diffs.itertuples()
+        for r, level in zip(diffs.itertuples(), diffs[level_col], strict=True)
     )
     return head + body
 
