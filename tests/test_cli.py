@@ -141,9 +141,13 @@ def test_bench_inference_writes_the_scaling_figure(tmp_path):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     records = json.loads((tmp_path / "s.json").read_text())["records"]
     assert {r["model"] for r in records} == {"fg", "fg_gtsam", "gp", "gp_limited"}
-    # --png is refused by benchmarks that draw no figure, before any work is done
+    # --png is refused by benchmarks that draw no figure, --compare by all but radio with a known
+    # reference, before any work is done
     res = _invoke("bench", "radio", "--png", str(tmp_path / "r.png"))
     assert res.exit_code == 2 and not (tmp_path / "r.png").exists()
+    for args in (("sim", "--compare", "sionna"), ("radio", "--compare", "raytracer-x")):
+        res = _invoke("bench", *args)
+        assert res.exit_code == 2 and "only 'seeker bench radio --compare sionna'" in res.stderr, res.stderr
 
 
 def test_view_without_display_explains(tmp_path, monkeypatch):

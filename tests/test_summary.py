@@ -96,3 +96,8 @@ def test_end_reasons_map_onto_run_statuses():
     for end in (EndReason.fallen, EndReason.physics_error, EndReason.interrupted, EndReason.error):
         assert end.status(reached=True).value == end.value  # a fall counts even next to the source
     assert set(MISSION_STATUSES) < set(DONE_STATUSES) and RunStatus.error not in DONE_STATUSES
+
+
+def test_every_summary_field_is_documented():
+    undocumented = [name for name, f in RunSummary.model_fields.items() if not f.description]
+    assert undocumented == []
