@@ -3,6 +3,9 @@ k-nearest search that stays O(1) per insert."""
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -47,28 +50,41 @@ class GrowingKNN:
             self.tree = cKDTree(pts_all)
             self.n_tree = n
         k = min(k, n)
-        cand_d, cand_i = [], []
+        q = np.ascontiguousarray(q, dtype=np.float64)
         if self.tree is not None and self.n_tree > 0:
             kt = min(k, self.n_tree)
             d, i = self.tree.query(q, k=kt)
-            cand_d.append(np.asarray(d).reshape(len(q), kt))
-            cand_i.append(np.asarray(i).reshape(len(q), kt))
-        if n > self.n_tree:
-            tail = pts_all[self.n_tree :]
-            dx, dy = q[:, 0:1] - tail[:, 0], q[:, 1:2] - tail[:, 1]  # [Q, T] each
-            d = np.sqrt(dx * dx + dy * dy)  # numpy's norm over the pair, without its slow short-axis reduction
-            i = np.broadcast_to(np.arange(self.n_tree, n), d.shape)
-            if k < d.shape[1]:
-                # only the tail's k nearest per query can win: select them (in index order, as
-                # the stable sort below would meet them) unless a tie at the k-th distance
-                # makes the choice depend on the order, then keep the whole tail
-                kth = np.partition(d, k - 1, axis=1)[:, k - 1 : k]  # [Q, 1]
-                sel = d <= kth
-                if np.all(np.count_nonzero(sel, axis=1) == k):
-                    d, i = d[sel].reshape(len(q), k), i[sel].reshape(len(q), k)
-            cand_d.append(d)
-            cand_i.append(i)
-        d = np.concatenate(cand_d, axis=1)
-        i = np.concatenate(cand_i, axis=1)
-        order = np.argsort(d, axis=1, kind="stable")[:, :k]
-        return np.take_along_axis(d, order, 1), np.take_along_axis(i, order, 1)
+            tree_d, tree_i = np.asarray(d).reshape(len(q), kt), np.asarray(i, dtype=np.int64).reshape(len(q), kt)
+        else:
+            tree_d, tree_i = np.zeros((len(q), 0)), np.zeros((len(q), 0), dtype=np.int64)
+        if n == self.n_tree:
+            return tree_d, tree_i
+        return _merge_tail(tree_d, tree_i, q, np.ascontiguousarray(pts_all[self.n_tree :]), self.n_tree, k)
+
+
+@numba.njit(cache=True, nogil=True)
+def _merge_tail(tree_d, tree_i, q, tail, offset, k):  # pragma: no cover - compiled
+    """The k nearest per query among the tree's answers (``tree_d``, ``tree_i`` [Q, kt], sorted)
+    and the brute-force ``tail`` [T, 2] (indices from ``offset``): what a stable sort of the
+    tree's answers followed by the tail would put first, ties to the earlier. Distances as
+    numpy's norm computes them, sqrt(dx^2 + dy^2). Returns distances, indices [Q, k]."""
+    out_d = np.empty((len(q), k))
+    out_i = np.empty((len(q), k), np.int64)
+    for r in range(len(q)):
+        m = 0  # entries so far, sorted; a new one goes after every entry not farther
+        for c in range(tree_d.shape[1] + len(tail)):
+            if c < tree_d.shape[1]:
+                d, i = tree_d[r, c], tree_i[r, c]
+            else:
+                dx, dy = q[r, 0] - tail[c - tree_d.shape[1], 0], q[r, 1] - tail[c - tree_d.shape[1], 1]
+                d, i = math.sqrt(dx * dx + dy * dy), offset + c - tree_d.shape[1]
+            if m == k and not d < out_d[r, k - 1]:
+                continue
+            p = m if m < k else k - 1
+            while p > 0 and out_d[r, p - 1] > d:
+                if p < k:
+                    out_d[r, p], out_i[r, p] = out_d[r, p - 1], out_i[r, p - 1]
+                p -= 1
+            out_d[r, p], out_i[r, p] = d, i
+            m = min(m + 1, k)
+    return out_d, out_i
