@@ -93,7 +93,8 @@ def _snap_passages(grid: OccupancyMap, pos: np.ndarray, trav: np.ndarray, e: np.
     stack = np.concatenate([free, np.ones((len(blocked), gap, w), dtype=bool)], axis=1).reshape(-1, w)
     clear = (ndimage.distance_transform_edt(stack) * res).reshape(len(blocked), w + gap, w)[:, :w]
     cc = np.stack(np.broadcast_arrays(grid.origin_m[0] + (wx + 0.5) * res, grid.origin_m[1] + (wy + 0.5) * res), axis=-1)  # [B, w, w, 2]
-    dist = np.linalg.norm(cc - pos[blocked][:, None, None, :], axis=-1)
+    off = cc - pos[blocked][:, None, None, :]  # [B, w, w, 2]
+    dist = np.sqrt(off[..., 0] * off[..., 0] + off[..., 1] * off[..., 1])  # numpy's norm, without its slow 2-long reduction
     ok = free & (dist <= radius_m + 1e-9)
     score = np.where(ok, np.minimum(clear, _SNAP_CLEARANCE_CAP_M) - 0.05 * dist, -np.inf).reshape(len(blocked), -1)
     best = cc.reshape(len(blocked), -1, 2)[np.arange(len(blocked)), np.argmax(score, axis=1)]  # [B, 2]
