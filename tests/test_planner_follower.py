@@ -53,9 +53,25 @@ def test_safety_check_stops_before_a_return_ahead():
     cmd, _ = f.command(np.zeros(3), wall)
     # the box front is 0.75 + 0.05 (lidar offset) - 0.53 = 0.27 m from the wall; at 0.8 m/s,
     # braking at 1 m/s^2 takes 0.32 m: every motion ends inside the 0.08 m margin, so the robot
-    # stops and flags the plan as blocked (test_follower_footprint.py checks the distances)
+    # stops (test_follower_footprint.py checks the distances in closed loop)
     np.testing.assert_array_equal(cmd, np.zeros(3))
-    assert f.blocked
+
+
+def test_boxed_in_robot_flags_its_plan_blocked_after_a_while():
+    """Returns all round the box, 5 cm off (inside the margin): no motion is clear, the robot
+    stays put, and after blocked_replan_s of that the plan counts as blocked (a replan)."""
+    f = PathFollower(FollowerConfig(), LIMITS)
+    f.set_path(np.array([[0.0, 0.0], [5.0, 0.0]]))
+    hx, hy = 0.53 + 0.05, 0.22 + 0.05
+    u = np.linspace(-1, 1, 41)
+    ring = np.vstack([np.column_stack([hx * u, np.full(41, hy)]), np.column_stack([hx * u, np.full(41, -hy)]),
+                      np.column_stack([np.full(41, hx), hy * u]), np.column_stack([np.full(41, -hx), hy * u])])
+    returns = ring - [0.05, 0.0]  # measured from the lidar, 5 cm ahead of the centre
+    for k in range(25):
+        cmd, _ = f.command(np.zeros(3), returns)
+        np.testing.assert_array_equal(cmd, np.zeros(3))
+        f.track(cmd, 0.05 * k)
+        assert f.blocked == (0.05 * k >= FollowerConfig().blocked_replan_s - 1e-9)
 
 
 def test_bad_path_raises_and_keeps_old_path():
@@ -75,3 +91,14 @@ def test_points_at_interpolates_the_polyline():
     s = np.concatenate([[-1.0, 0.0, 3.0, cum[-1], cum[-1] + 2.0], rng.uniform(0, cum[-1], 50)])
     ref = np.stack([np.interp(s, cum, f.path[:, 0]), np.interp(s, cum, f.path[:, 1])], axis=1)
     np.testing.assert_allclose(f.points_at(s), ref, atol=1e-12)
+
+
+def test_paths_that_double_back_lose_the_spike_but_lattice_turns_stay():
+    """An entry node 0.7 m behind the start (out and back, 166 degrees) is dropped; a lattice
+    path's 135-degree turn after 1 m legs is kept."""
+    f = PathFollower(FollowerConfig(), LIMITS)
+    f.set_path(np.array([[5.1, 35.5], [5.3, 34.7], [5.3, 36.3], [5.7, 36.7]]))
+    np.testing.assert_array_equal(f.path, [[5.1, 35.5], [5.3, 36.3], [5.7, 36.7]])
+    lattice = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 2.0]])
+    f.set_path(lattice)
+    np.testing.assert_array_equal(f.path, lattice)

@@ -35,11 +35,14 @@ class FollowerConfig(BaseModel):
     slow_radius_m: float = Field(0.8, gt=0, description="slow down within this distance of the path end [m]")
     goal_tolerance_m: float = Field(0.35, gt=0, description="path end reached within this distance [m]")
     turn_in_place_rad: float = Field(2.2, gt=0, description="heading errors above this (target behind) mostly turn in place [rad]; below it the base also translates (holonomic)")
+    spike_length_m: float = Field(1.5, ge=0, description="an inner waypoint where the path doubles back after or before a leg shorter than this is dropped [m] (0 keeps all): a roadmap entry node behind the robot")
+    spike_turn_rad: float = Field(2.6, gt=0, le=math.pi, description="... doubling back: turning by more than this there [rad] (150 degrees; lattice paths turn by 135 at most)")
     safety_margin_m: float = Field(0.08, ge=0, description="clearance kept between the footprint (seeker.world.footprint) and lidar returns [m]")
     safety_hold_s: float = Field(0.25, gt=0, description="a command is checked as held this long, then braked to a stop; the whole motion must stay clear [s]")
     safety_samples: int = Field(24, ge=2, le=200, description="poses sampled along the checked motion (the clearance is lowered by the most the box moves between two)")
     base_accel_m_s2: float = Field(1.0, gt=0, description="the base's ramp for vx and vy commands [m/s^2] (the trot gait's, sim GaitConfig.linear_accel_m_s2; the planar base ramps faster)")
     base_yaw_accel_rad_s2: float = Field(2.0, gt=0, description="the base's ramp for yaw-rate commands [rad/s^2] (the trot gait's, sim GaitConfig.yaw_accel_rad_s2)")
+    blocked_replan_s: float = Field(1.0, ge=0, description="no clear motion for this long flags the plan blocked (a replan) [s]")
     escape_speed_mps: float = Field(0.2, gt=0, description="speed of the step away from the nearest returns when nothing else is clear [m/s]")
 
 
@@ -53,14 +56,17 @@ def _wrap(a):
 class PathFollower:
     """Follows a waypoint polyline; ``command(pose, obstacles_body)`` -> (cmd [3], reached).
     ``track(cmd, time_s)`` after each command sent keeps the estimate of the base's velocity (its
-    command ramps) that the safety check starts from; ``blocked`` tells whether the last check
-    found no clear motion."""
+    command ramps) that the safety check starts from; ``blocked`` tells whether the check has
+    found no clear motion for ``blocked_replan_s``."""
 
     def __init__(self, config: FollowerConfig, limits: VelocityLimits, footprint: Footprint | None = None):
         self.config = config
         self.limits = limits
         self.footprint = footprint or Footprint()
-        self.blocked = False
+        self._turn_sign = 0.0  # direction of a turn towards a target behind, kept until it is done
+        self._stopped = False  # the last check found no clear motion
+        self._stopped_since_s: float | None = None
+        self._now_s = 0.0
         self.base_twist = np.zeros(3)  # estimated velocity of the base [vx, vy, yaw rate]
         self._sent: tuple[np.ndarray, float] | None = None  # last command sent, since when [s]
         self._accel = np.array([config.base_accel_m_s2, config.base_accel_m_s2, config.base_yaw_accel_rad_s2])  # [3]
@@ -81,12 +87,30 @@ class PathFollower:
         if len(w) > 1:
             keep = np.concatenate([[True], np.linalg.norm(np.diff(w, axis=0), axis=1) > 1e-6])
             w = w[keep]
+        w = self._drop_spikes(w)
         # leading waypoints right next to the start only make the robot zigzag: skip them
         while len(w) > 2 and np.linalg.norm(w[1] - w[0]) < 0.6:
             w = np.vstack([w[:1], w[2:]])
         self.path = w
         self._cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(w, axis=0), axis=1))]) if len(w) else np.zeros(1)
         self._progress_s = 0.0
+
+    def _drop_spikes(self, w: np.ndarray) -> np.ndarray:
+        """Drop inner waypoints # [k, 2] where the path doubles back (turns by more than
+        ``spike_turn_rad``) after or before a leg shorter than ``spike_length_m``: out and back
+        costs two turns in place, which near walls the footprint check makes slow, for nothing."""
+        cfg = self.config
+        i = 1
+        while i < len(w) - 1:
+            a, b = w[i] - w[i - 1], w[i + 1] - w[i]
+            la, lb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+            turn = abs(math.remainder(math.atan2(b[1], b[0]) - math.atan2(a[1], a[0]), 2 * math.pi))
+            if min(la, lb) < cfg.spike_length_m and turn > cfg.spike_turn_rad:
+                w = np.delete(w, i, axis=0)
+                i = max(i - 1, 1)
+            else:
+                i += 1
+        return w
 
     @property
     def progress_m(self) -> float:
@@ -130,6 +154,17 @@ class PathFollower:
             step = self._accel * max(time_s - t0, 0.0)
             self.base_twist = self.base_twist + np.clip(prev - self.base_twist, -step, step)
         self._sent = (np.array(cmd_sent, dtype=float), float(time_s))
+        self._now_s = float(time_s)
+        if not self._stopped:
+            self._stopped_since_s = None
+        elif self._stopped_since_s is None:
+            self._stopped_since_s = float(time_s)
+
+    @property
+    def blocked(self) -> bool:
+        """The safety check has found no clear motion at every step for ``blocked_replan_s``
+        (a moment's stop while braking does not count): the plan needs replacing."""
+        return self._stopped_since_s is not None and self._now_s - self._stopped_since_s >= self.config.blocked_replan_s
 
     def command(self, pose: np.ndarray, obstacles_body_m: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
         """Velocity command [vx, vy, yaw_rate] (body frame) towards the look-ahead point and whether
@@ -160,22 +195,32 @@ class PathFollower:
         v = speed * np.array([math.cos(err), math.sin(err)])
         v[0] = np.clip(v[0], -lim.backward_m_s, lim.forward_m_s)
         v[1] = np.clip(v[1], -lim.lateral_m_s, lim.lateral_m_s)
-        wz = float(np.clip(cfg.yaw_gain * err, -lim.yaw_rad_s, lim.yaw_rad_s))
+        # a target behind: keep turning the way the turn started (the error's sign flips as it
+        # passes 180 degrees; following it the robot jitters in place)
+        if abs(err) <= cfg.turn_in_place_rad:
+            self._turn_sign = 0.0
+        elif self._turn_sign == 0.0:
+            self._turn_sign = math.copysign(1.0, err)
+        wz = float(np.clip(cfg.yaw_gain * (self._turn_sign * abs(err) if self._turn_sign else err), -lim.yaw_rad_s, lim.yaw_rad_s))
         self.desired_speed_mps = float(np.linalg.norm(v))  # before the safety check (stuck detection)
-        return self.safe_command(np.array([v[0], v[1], wz]), obstacles_body_m), False
+        cmd = self.safe_command(np.array([v[0], v[1], wz]), obstacles_body_m, either_way=self._turn_sign != 0.0)
+        if self._turn_sign and cmd[2] * wz < 0:  # the other way was clear: go on that way
+            self._turn_sign = -self._turn_sign
+        return cmd, False
 
-    def safe_command(self, cmd: np.ndarray, returns_m: np.ndarray | None) -> np.ndarray:
+    def safe_command(self, cmd: np.ndarray, returns_m: np.ndarray | None, either_way: bool = False) -> np.ndarray:
         """``cmd`` [vx, vy, yaw_rate], or else the first of its variants (slower, sideways or forward
         only, stepping away from the nearest returns, turning in place; the same without the turn;
         stopping) whose footprint motion (the base ramping from ``base_twist`` to the command for
         ``safety_hold_s``, then braking to a stop) keeps ``safety_margin_m`` from every return in
-        ``returns_m`` # [M, 2] (lidar frame), or, already closer, gets no closer. When only the stop
+        ``returns_m`` # [M, 2] (lidar frame), or, already closer, gets no closer (``either_way``:
+        turning in place the other way is a variant too). When only the stop
         does, or none: the stop, or a motion that keeps more clearance than stopping, and
-        ``blocked`` is set."""
+        the check counts towards ``blocked``."""
         cfg, fp = self.config, self.footprint
         cmd = np.asarray(cmd, dtype=float)
         current = self.base_twist
-        self.blocked = False
+        self._stopped = False
         if returns_m is None or len(returns_m) == 0:
             return cmd
         pts = returns_m + fp.lidar_offset_m  # [M, 2] about the box centre
@@ -188,12 +233,12 @@ class PathFollower:
         lower, ahead = fp.motion_clearance(*self._motions(cmd[None], current), pts)
         if lower[0] >= cfg.safety_margin_m or ahead[0] >= c0 + 1e-3:
             return cmd
-        cands = self._variants(cmd, pts)  # [C, 3]
+        cands = self._variants(cmd, pts, either_way)  # [C, 3]
         lower, ahead = fp.motion_clearance(*self._motions(cands, current), pts)
         ok = np.flatnonzero((lower >= cfg.safety_margin_m) | (ahead >= c0 + 1e-3))
         if len(ok) and ok[0] < len(cands) - 1:
             return cands[ok[0]]
-        self.blocked = True
+        self._stopped = True
         # the stop (the last variant) unless another motion keeps more clearance
         best = int(np.argmax(lower))
         return cands[-1] if lower[-1] >= lower[best] - 1e-9 else cands[best]
@@ -223,11 +268,12 @@ class PathFollower:
         step = dt * np.max(np.hypot(u[..., 0], u[..., 1]) + np.abs(u[..., 2]) * self.footprint.circumradius_m, axis=1)
         return poses, step
 
-    def _variants(self, cmd: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    def _variants(self, cmd: np.ndarray, pts: np.ndarray, either_way: bool) -> np.ndarray:
         """Fallback twists for ``cmd`` # [C, 3] in order of preference: keep the turn with a slower,
         sideways-only, forward-only, forward-and-sidestepping, sidestepping (to line up with a door
         instead of pushing a corner; first to the side away from the returns), away-stepping or
-        no translation; then the same translations without the turn; stop."""
+        no translation (and with ``either_way`` turning in place the other way); then the same
+        translations without the turn; stop."""
         v, wz = cmd[:2], cmd[2]
         w = pts / np.maximum(np.einsum("ij,ij->i", pts, pts), 1e-6)[:, None]  # [M, 2] nearer returns weigh more
         away = -w.sum(axis=0)
@@ -237,6 +283,8 @@ class PathFollower:
         moves = np.array([0.6 * v, 0.3 * v, [0.0, v[1]], [0.0, 0.5 * v[1]], [0.5 * v[0], 0.0],
                           [0.5 * v[0], side], [0.5 * v[0], -side], [0.0, side], [0.0, -side], away, [0.0, 0.0]])  # [11, 2]
         with_turn = np.column_stack([moves, np.full(len(moves), wz)])
+        if either_way:
+            with_turn = np.vstack([with_turn, [0.0, 0.0, -wz]])
         without = np.column_stack([np.vstack([v[None], moves[:-1]]), np.zeros(len(moves))])
         cands = np.vstack([with_turn, without]) if wz != 0.0 else without
         # motions too slow to get anywhere would pass as "clear" and hold the robot in place
