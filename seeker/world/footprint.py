@@ -98,15 +98,15 @@ class Footprint:
         self.lidar_offset_m = np.asarray(self.config.lidar_offset_m, dtype=float)  # [2]
 
     # ---- the follower: a short motion against lidar returns -----------------------------------
-    def clearance(self, poses: np.ndarray, points_m: np.ndarray, grow_m: float = 0.0) -> np.ndarray:
-        """Signed distance [m] from the box (grown by ``grow_m`` on each side) at each pose # [P, 3]
-        to each point # [M, 2], both in one frame -> [P, M]; negative inside."""
+    def clearance(self, poses: np.ndarray, points_m: np.ndarray) -> np.ndarray:
+        """Signed distance [m] from the box at each pose # [P, 3] to each point # [M, 2], both in
+        one frame -> [P, M]; negative inside."""
         p = np.atleast_2d(np.asarray(poses, dtype=float))
         c, s = np.cos(p[:, 2])[:, None], np.sin(p[:, 2])[:, None]
         dx = points_m[None, :, 0] - p[:, 0:1]
         dy = points_m[None, :, 1] - p[:, 1:2]
-        ex = np.abs(c * dx + s * dy) - (self.half_length_m + grow_m)  # [P, M] outside the box along its x
-        ey = np.abs(-s * dx + c * dy) - (self.half_width_m + grow_m)
+        ex = np.abs(c * dx + s * dy) - self.half_length_m  # [P, M] outside the box along its x
+        ey = np.abs(-s * dx + c * dy) - self.half_width_m
         return np.hypot(np.maximum(ex, 0.0), np.maximum(ey, 0.0)) + np.minimum(np.maximum(ex, ey), 0.0)
 
     def motion_clearance(self, poses: np.ndarray, step_m: np.ndarray, points_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
