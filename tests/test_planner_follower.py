@@ -102,3 +102,15 @@ def test_paths_that_double_back_lose_the_spike_but_lattice_turns_stay():
     lattice = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 2.0]])
     f.set_path(lattice)
     np.testing.assert_array_equal(f.path, lattice)
+
+
+def test_base_velocity_estimate_ramps_at_the_base_accelerations():
+    """After a step command the estimate follows the trot gait's ramps (1 m/s^2, 2 rad/s^2):
+    v(t) = min(a t, v_cmd) per component."""
+    f = PathFollower(FollowerConfig(), LIMITS)
+    cmd = np.array([0.8, -0.3, 0.6])
+    for k in range(40):
+        t = 0.05 * k
+        f.track(cmd, t)
+        expected = np.sign(cmd) * np.minimum(np.array([1.0, 1.0, 2.0]) * t, np.abs(cmd))
+        np.testing.assert_allclose(f.base_twist, expected, atol=1e-12)
