@@ -142,12 +142,14 @@ class FactorGraphModel:
         self._stats.extra["local_nodes"] = len(lf.nodes)
         self._stats.roadmap_time_s += time.perf_counter() - t0
 
-    def _finish(self, mean: np.ndarray, var: np.ndarray) -> Prediction:
-        """Map graph-node arrays ([..., n]) to every roadmap node, read-only (cached and shared)."""
+    def _finish(self, mean: np.ndarray, var: np.ndarray, fresh: bool = False) -> Prediction:
+        """Map graph-node arrays ([..., n]) to every roadmap node, read-only (cached and shared);
+        ``fresh``: the arrays are the caller's own (not copied unless mapped)."""
         fm = self._local.factors.full_map
         if fm is not None:
             mean, var = mean[..., fm], var[..., fm]
-        mean, var = np.array(mean), np.array(var)
+        elif not fresh:
+            mean, var = np.array(mean), np.array(var)
         mean.flags.writeable = False
         var.flags.writeable = False
         return Prediction(mean, var)
@@ -217,7 +219,7 @@ class FactorGraphModel:
             idx = node[first]
             solver = self._local.solver
             noise = solver.var[idx] if self.config.hypothetical_variance == "prior" else np.full(idx.shape, self.config.meas_var)
-            done = self._finish(*solver.condition(idx, vals[first], noise))  # [M, n] each
+            done = self._finish(*solver.condition(idx, vals[first], noise), fresh=True)  # [M, n] each
             for r, (key, sets) in enumerate(miss.items()):
                 pred = Prediction(done.mean[r], done.var[r])
                 for b in sets:
