@@ -55,7 +55,13 @@ class HierarchicalPlanner(Planner):
     Commitment: once a global plan is chosen, its first frontier stays the global policy's first
     target (the rest of the sequence is re-optimised) until it is reached, stops being a frontier,
     becomes unreachable, or ``commit_timeout_factor`` x its expected arrival time has passed. Without
-    it the robot dithers between frontiers of similar value as the belief changes."""
+    it the robot dithers between frontiers of similar value as the belief changes.
+
+    Exploitation patience: an exploitation phase (incumbent above ``exploit_threshold``) whose
+    incumbent has not risen by ``exploit_margin`` within ``exploit_patience_s`` ends, and the next
+    one needs an incumbent ``exploit_margin`` above the stale one. A bright spot far from the
+    source (multi-bounce energy, leakage through a wall) held the robot for the rest of a mission
+    without it (planar garage_b, seed 1: 55 dB 25-30 m from the source, 450 s spent around it)."""
 
     name = "hierarchical"
 
@@ -64,6 +70,26 @@ class HierarchicalPlanner(Planner):
         self._commit: dict | None = None
         self._policy: str | None = None
         self._since = -np.inf
+        # exploitation patience: (sim time, incumbent) when the current phase started or last
+        # rose by exploit_margin (None: not exploiting), and the threshold lifted after a stale phase
+        self._phase: tuple[float, float] | None = None
+        self._floor = -np.inf
+        self._lifted = config
+
+    def exploitation_config(self, ctx: PlanContext) -> PlannerConfig:
+        """The config for this replan: ``exploit_threshold`` lifted ``exploit_margin`` above the
+        incumbent of an exploitation phase that made no progress for ``exploit_patience_s``."""
+        c = self.config
+        if c.exploit_patience_s <= 0 or not np.isfinite(ctx.incumbent):
+            return c
+        if ctx.incumbent < max(c.exploit_threshold, self._floor):
+            self._phase = None
+        elif self._phase is None or ctx.incumbent >= self._phase[1] + c.exploit_margin - 1e-9:
+            self._phase = (ctx.time_s, ctx.incumbent)
+        elif ctx.time_s - self._phase[0] > c.exploit_patience_s:
+            self._floor, self._phase = ctx.incumbent + c.exploit_margin, None
+            self._lifted = c.model_copy(update={"exploit_threshold": self._floor})
+        return self._lifted if self._floor > c.exploit_threshold else c
 
     def _commit_target(self, ctx: PlanContext) -> np.ndarray | None:
         c = self._commit
@@ -79,13 +105,14 @@ class HierarchicalPlanner(Planner):
     def plan(self, ctx: PlanContext) -> Plan | None:
         timer = ctx.timer or StageTimes()
         local = glob = commit = None
+        cfg = self.exploitation_config(ctx)
         if self.config.policies != "global":
             with timer.stage("local_plan"):
-                local = plan_local(ctx, self.config, "local")
+                local = plan_local(ctx, cfg, "local")
         if self.config.policies != "local":
             with timer.stage("global_plan"):
                 commit = self._commit_target(ctx)
-                glob = plan_global(ctx, self.config, "global", commit_m=commit)
+                glob = plan_global(ctx, cfg, "global", commit_m=commit)
         chosen = select_plan([local, glob], ctx.active_policy, self.config.selection_hysteresis)
         # dwell: a freshly chosen policy is kept for min_policy_dwell_s (values fluctuate as the
         # belief moves with the robot; flip-flopping costs turns and time)
