@@ -175,10 +175,11 @@ class _LowRank(ABC):
         N(l_idx[b] | vals[b], noise_var[b]) ([B, H] each)."""
         cols = self.rows(idx).transpose(0, 2, 1)  # [B, n, H] Sigma[:, idx[b]]
         h = idx.shape[1]
-        s_ss = np.take_along_axis(cols, idx[:, :, None], axis=1)  # [B, H, H] Sigma[idx[b], idx[b]]
+        k = self._cov_rows[idx[:, None, :], idx[:, :, None]]  # [B, H, H] Sigma[idx[b], idx[b]]
+        k[:, np.arange(h), np.arange(h)] += noise_var
         # K = Sigma_SS + R is H x H SPD and well conditioned (>= R on the diagonal): invert it
         # once rather than solve against n right-hand sides.
-        gain = cols @ np.linalg.inv(s_ss + noise_var[:, :, None] * np.eye(h))  # [B, n, H]
+        gain = cols @ np.linalg.inv(k)  # [B, n, H]
         innov = vals - self.mean[idx]  # [B, H]
         return self.mean + (gain @ innov[:, :, None])[:, :, 0], self.var - np.sum(gain * cols, axis=2)
 

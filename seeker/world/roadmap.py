@@ -364,15 +364,18 @@ def _cheapest(ok: np.ndarray, dist: np.ndarray, sa, sb, pref_m: float) -> np.nda
         cols.append(ib)
         wts.append(math.hypot(dy, dx) * 0.5 * (pa + pb))
     n = int(ok.sum())
-    mat = csr_matrix((np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+    r, c, wt = np.concatenate(rows), np.concatenate(cols), np.concatenate(wts)
+    # CSR arrays in the canonical (row, column) order scipy's COO conversion would give them
+    order = np.lexsort((c, r))
+    indptr = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(np.bincount(r, minlength=n), out=indptr[1:])
+    mat = csr_matrix((wt[order], c[order].astype(np.int32), indptr), shape=(n, n))
     s, t = int(idx[sa]), int(idx[sb])
     _, pred = dijkstra(mat, directed=False, indices=s, return_predecessors=True)
     path = extract_path(pred, s, t)
     if not path:
         return None
-    yy, xx = np.nonzero(ok)
-    order = np.argsort(idx[ok])  # idx increases in row-major order of ok cells
-    yy, xx = yy[order], xx[order]
+    yy, xx = np.nonzero(ok)  # row-major, as idx numbers the cells
     return np.stack([yy[path], xx[path]], axis=1)
 
 
