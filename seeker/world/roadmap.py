@@ -94,7 +94,8 @@ class GlobalRoadmap:
         diff_occ = occ != self._occ[fy0:fy1, fx0:fx1]
         self._occ[fy0:fy1, fx0:fx1] = occ
         pad = ((0, (cy1 - cy0) * k - ok.shape[0]), (0, (cx1 - cx0) * k - ok.shape[1]))
-        ok, diff, diff_occ = np.pad(ok, pad), np.pad(diff, pad), np.pad(diff_occ, pad)
+        if pad[0][1] or pad[1][1]:  # the window ends at the grid's edge inside a coarse cell
+            ok, diff, diff_occ = np.pad(ok, pad), np.pad(diff, pad), np.pad(diff_occ, pad)
         self._update_nodes(cy0, cy1, cx0, cx1, ok)
         changed = diff.reshape(cy1 - cy0, k, cx1 - cx0, k).any(axis=(1, 3))  # [cy, cx]
         self._update_edges(np.argwhere(changed) + (cy0, cx0))
@@ -110,7 +111,8 @@ class GlobalRoadmap:
         fy0, fy1 = cy0 * k, min(cy1 * k, g.shape[0])
         fx0, fx1 = cx0 * k, min(cx1 * k, g.shape[1])
         fr = g.frontier_cells((fy0, fy1, fx0, fx1))
-        fr = np.pad(fr, ((0, ok.shape[0] - fr.shape[0]), (0, ok.shape[1] - fr.shape[1])))
+        if fr.shape != ok.shape:
+            fr = np.pad(fr, ((0, ok.shape[0] - fr.shape[0]), (0, ok.shape[1] - fr.shape[1])))
         ny, nx = cy1 - cy0, cx1 - cx0
         blocks = ok.reshape(ny, k, nx, k).transpose(0, 2, 1, 3).reshape(ny, nx, k * k)
         ordered = blocks[:, :, self._offs_flat]  # [ny, nx, k*k] in centre-distance order
@@ -299,9 +301,10 @@ class GlobalRoadmap:
         lin = -np.ones(self.cshape, dtype=np.int64)
         lin[ok] = np.arange(n)
         pos = self.node_xy[ok]
+        times = self.edge_time[ok]  # [N, 8]
         rows, cols, w = [], [], []
         for d, (dy, dx) in enumerate(_NEIGH8):
-            t = self.edge_time[cidx[:, 0], cidx[:, 1], d]
+            t = times[:, d]
             good = np.isfinite(t)
             src = np.nonzero(good)[0]
             ty, tx = cidx[good, 0] + dy, cidx[good, 1] + dx
@@ -327,10 +330,7 @@ class GlobalRoadmap:
             pos = np.vstack([pos, s[None]])
             fr = np.append(fr, False)
             n += 1
-        r = np.concatenate(rows) if rows else np.zeros(0, int)
-        c = np.concatenate(cols) if cols else np.zeros(0, int)
-        ww = np.concatenate(w) if w else np.zeros(0)
-        mat = csr_matrix((ww, (r, c)), shape=(n, n))
+        mat = _csr(np.concatenate(rows), np.concatenate(cols), np.concatenate(w), n)
         return mat, pos, fr, cidx
 
 
@@ -341,6 +341,15 @@ def _disc_around(shape, centres, r: int) -> np.ndarray:
     for cy, cx in centres:
         out |= (yy - cy) ** 2 + (xx - cx) ** 2 <= r * r
     return out
+
+
+def _csr(rows: np.ndarray, cols: np.ndarray, data: np.ndarray, n: int) -> csr_matrix:
+    """The [n, n] matrix with ``data`` at (``rows``, ``cols``) (pairs distinct, # [E] each), its
+    CSR arrays built directly in the canonical (row, column) order scipy's COO conversion gives."""
+    order = np.lexsort((cols, rows))
+    indptr = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+    return csr_matrix((data[order], cols[order].astype(np.int32), indptr), shape=(n, n))
 
 
 def _cheapest(ok: np.ndarray, dist: np.ndarray, sa, sb, pref_m: float) -> np.ndarray | None:
@@ -364,12 +373,7 @@ def _cheapest(ok: np.ndarray, dist: np.ndarray, sa, sb, pref_m: float) -> np.nda
         cols.append(ib)
         wts.append(math.hypot(dy, dx) * 0.5 * (pa + pb))
     n = int(ok.sum())
-    r, c, wt = np.concatenate(rows), np.concatenate(cols), np.concatenate(wts)
-    # CSR arrays in the canonical (row, column) order scipy's COO conversion would give them
-    order = np.lexsort((c, r))
-    indptr = np.zeros(n + 1, dtype=np.int32)
-    np.cumsum(np.bincount(r, minlength=n), out=indptr[1:])
-    mat = csr_matrix((wt[order], c[order].astype(np.int32), indptr), shape=(n, n))
+    mat = _csr(np.concatenate(rows), np.concatenate(cols), np.concatenate(wts), n)
     s, t = int(idx[sa]), int(idx[sb])
     _, pred = dijkstra(mat, directed=False, indices=s, return_predecessors=True)
     path = extract_path(pred, s, t)
