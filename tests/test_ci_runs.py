@@ -150,7 +150,7 @@ def _tiny_sweep(name: str, tmp_path: Path) -> Path:
     """The sweep file ``name`` shrunk for CI: the open room, one seed (two for the paper sweeps, so
     pairs exist), the first two override sets, a 3 s budget, planar base, zero latency."""
     sweep, _ = load_sweep(name)
-    body = sweep.model_dump(exclude={"workers", "executor", "video", "rerun"})
+    body = sweep.model_dump(mode="json", exclude={"workers", "executor", "video", "rerun"})
     body.update(name=f"tiny_{name}", scenarios=["open_room"], seeds=[0, 1] if name.startswith("paper") else [0], base="planar",
                 overrides=sweep.overrides[:2], set=list(sweep.set) + TINY_SET)
     path = tmp_path / f"tiny_{name}.yaml"
