@@ -272,7 +272,7 @@ def composite_map_overlay(img: np.ndarray, view: _OrthoView, ov: MapOverlay) -> 
 
 
 class FrameRenderer:
-    """Renders ``cameras`` side by side for a model (``MjModel`` or dm_control's wrapper);
+    """Renders ``cameras`` side by side for a ``mujoco.MjModel``;
     ``multisamples``: MSAA samples of the offscreen buffer (0 = none, the fast choice without a GPU).
 
     Calls ``select_gl_backend()`` itself when ``MUJOCO_GL`` names no offscreen backend; raises
@@ -283,7 +283,6 @@ class FrameRenderer:
                  max_markers: int = 5000, multisamples: int = 0):
         import mujoco
 
-        model = getattr(model, "ptr", model)
         if width < 16 or height < 16 or width % 2 or height % 2:
             raise ValueError(f"frame size must be even and at least 16 px, got {width} x {height}")
         if multisamples not in (0, 2, 4, 8, 16):
@@ -379,7 +378,6 @@ class FrameRenderer:
     def render(self, data, markers: Sequence[Marker] = (), overlay: MapOverlay | None = None) -> np.ndarray:
         """One frame, cameras side by side # [height, width * n_cameras, 3] uint8. ``markers`` are
         drawn in every panel (as dots in the top-down map), ``overlay`` into the top-down map only."""
-        data = getattr(data, "ptr", data)
         images = [self._render_map(data, markers, overlay) if isinstance(cam, int) and cam == self._map_cam
                   else self._render_scene(data, cam, markers) for cam in self._cams]
         return np.concatenate(images, axis=1)
@@ -406,14 +404,14 @@ class VideoRecorder:
             raise ValueError(f"video path must end in .mp4, got {self.path}")
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._physics = physics
-        self._frames = FrameRenderer(physics.model, width, height, cameras)
+        self._frames = FrameRenderer(physics.model.ptr, width, height, cameras)
         self._writer = imageio.get_writer(str(self.path), fps=fps, codec="libx264", quality=7,
                                           macro_block_size=2, ffmpeg_log_level="error")
         self.frames = 0
 
     def capture(self, markers: Sequence[Marker] = (), overlay: MapOverlay | None = None) -> np.ndarray:
         """Render one frame (``FrameRenderer.render``) and append it to the video; returns it."""
-        frame = self._frames.render(self._physics.data, markers, overlay)
+        frame = self._frames.render(self._physics.data.ptr, markers, overlay)
         self._writer.append_data(frame)
         self.frames += 1
         return frame

@@ -14,6 +14,9 @@ Falls end the episode (status ``fallen``, discount 0) unless ``EnvConfig.recover
 the robot gets up (``sim.walker.recovery``), commands being ignored meanwhile, and ``fall`` /
 ``recovered`` events and ``stats["falls"]`` / ``stats["recoveries"]`` record it. The time limit
 ends it with status ``time_limit`` (discount 1: a truncation).
+Composer's substep (``physics_timestep``) is ``mj_steps_per_substep`` MuJoCo steps: the longest run
+that divides the control period, the base controller's period and the sensor periods (legged
+5 x 2 ms, planar 2 x 5 ms), so the per-substep hooks run only where something can be due.
 """
 
 from __future__ import annotations

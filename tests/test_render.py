@@ -45,10 +45,10 @@ with VideoRecorder(env.physics, path, fps=10, width=64, height=48) as rec:
         env.step([0.5, 0.0, 0.0])
         pts = np.array([[4.0 + 0.2 * i, 4.5, 0.1] for i in range(k + 1)])
         rec.capture(snr_markers(pts, np.arange(k + 1, dtype=float)))
-fr = FrameRenderer(env.physics.model, 64, 48, cameras=("topdown",))
-plain = fr.render(env.physics.data)
+fr = FrameRenderer(env.physics.model.ptr, 64, 48, cameras=("topdown",))
+plain = fr.render(env.physics.data.ptr)
 # A big pure-red sphere in the middle of the garage, seen from above.
-red = fr.render(env.physics.data, [Marker((6.0, 4.5, 1.0), (1.0, 0.0, 0.0, 1.0), 1.5)])
+red = fr.render(env.physics.data.ptr, [Marker((6.0, 4.5, 1.0), (1.0, 0.0, 0.0, 1.0), 1.5)])
 def reddish(img):
     img = img.astype(int)
     return (img[..., 0] > 150) & (img[..., 1] < 60) & (img[..., 2] < 60)
@@ -63,7 +63,7 @@ g = np.arange(6.5, 12.0, 0.5)
 lattice = np.stack(np.meshgrid(g, np.arange(0.5, 9.0, 0.5)), axis=-1).reshape(-1, 2)
 ov = MapOverlay(heat_xy_m=lattice, heat_values=np.full(len(lattice), 40.0), dots_xy_m=np.array([[2.0, 2.0]]),
                 dots_values=np.array([-10.0]), vmin=-10.0, vmax=40.0, heat_alpha=1.0)
-heat = fr.render(env.physics.data, overlay=ov)
+heat = fr.render(env.physics.data.ptr, overlay=ov)
 ex, ey = np.floor(view.to_px(np.array([[9.0, 4.5]]))[0]).astype(int)
 wx, wy = np.floor(view.to_px(np.array([[4.0, 7.0]]))[0]).astype(int)
 dx, dy = np.floor(view.to_px(np.array([[2.0, 2.0]]))[0]).astype(int)
