@@ -307,9 +307,11 @@ class SourceSeekingTask(composer.Task):
         ceiling; not the floor or ramps) as ``collision`` events."""
         d = physics.data.ptr
         ncon = d.ncon
+        if not ncon and not self._touching:
+            return  # reaching d.contact builds a view: skip it when there is nothing to see
         g = d.contact.geom[:ncon]  # [ncon, 2]
         # geom role: robot 1, obstacle 2, else 0; a robot-obstacle contact has product 2
-        hits = np.flatnonzero(self._geom_role[g[:, 0]] * self._geom_role[g[:, 1]] == 2) if ncon else ()
+        hits = np.flatnonzero(self._geom_role[g[:, 0]] * self._geom_role[g[:, 1]] == 2)
         if not len(hits) and not self._touching:
             return  # the usual case: feet on the floor only
         now: dict[int, int] = {}
