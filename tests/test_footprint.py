@@ -116,7 +116,8 @@ def test_turning_sweep_covers_the_corner_arc():
     assert r == pytest.approx(0.574, abs=1e-3)
     wps = np.array([[-3.0, 0.0], [0.0, 0.0], [0.0, 3.0]])  # heading 0, then +90 degrees at the origin
     _, turns = fp.sweep(wps, skip_m=0.0)
-    pieces = unary_union([Polygon(t) for t in turns])
+    assert len(turns) == 1 and len(turns[0]) == 4  # one turn, 90 degrees in 0.5 rad pieces
+    pieces = unary_union([Polygon(t) for t in turns[0]])
     corner = math.atan2(HW, HL)
     for a in np.linspace(0, math.pi / 2, 91):  # the front-left corner's arc, and the others'
         for c in (corner, math.pi - corner, math.pi + corner, -corner):
@@ -130,7 +131,7 @@ def test_turning_sweep_covers_the_corner_arc():
     end = Polygon(box_corners(np.array([[0, 0, math.pi / 2]]), HL, HW)[0])
     assert not cells.intersects(start) and not cells.intersects(end)
     assert _dense_sweep(wps).intersects(cells)
-    assert fp.path_collisions(g, wps, skip_m=2.0) > 0  # (two corners cross it: several turn pieces)
+    assert fp.path_collisions(g, wps, skip_m=2.0) == 1  # the turn (two corners cross it), counted once
     assert fp.path_collisions(g, np.array([[-3.0, 0.0], [3.0, 0.0]]), skip_m=2.0) == 0  # no turn, no hit
     # the next cell out, [0.6, 0.8]^2, is 0.85 m from the centre: beyond every corner
     assert fp.path_collisions(_grid([(0.65, 0.65, 0.75, 0.75)]), wps, skip_m=2.0) == 0

@@ -85,8 +85,8 @@ class WorldBelief:
         """P(success) of following the polyline (# [k, 2]): the product over the distinct fine cells
         it crosses of (1 - r), r = 1 for cells within the robot radius of an obstacle,
         ``unknown_cell_risk`` for unobserved cells, ``free_cell_risk`` for known-free ones, times
-        (1 - ``footprint.plan_collision_risk``) per piece of the footprint's sweep along it that
-        overlaps an occupied cell (``Footprint.path_collisions``). The first robot radius is not
+        (1 - ``footprint.plan_collision_risk``) per segment or turn of the footprint's sweep along
+        it that overlaps an occupied cell (``Footprint.path_collisions``). The first robot radius is not
         counted (the robot stands there already)."""
         w = np.atleast_2d(np.asarray(waypoints_m, dtype=float))
         if len(w) < 2:

@@ -35,7 +35,7 @@ class FootprintConfig(BaseModel):
     plan_margin_m: float = Field(0.0, ge=0, le=1.0, description="clearance the swept footprint keeps from occupied cells when a plan is checked [m] (the cells themselves already extend up to one cell in front of the surface they saw)")
     plan_check_length_m: float = Field(8.0, gt=0, description="only the first this much of a plan is swept [m]: the rest is replanned before the robot gets there")
     plan_turn_step_rad: float = Field(0.5, gt=0.05, le=1.6, description="turns are swept in pieces of at most this angle [rad]")
-    plan_collision_risk: float = Field(0.5, ge=0, le=1, description="failure probability a plan gets per sweep piece that overlaps an occupied cell (1: such plans are never preferred)")
+    plan_collision_risk: float = Field(0.25, ge=0, le=1, description="failure probability a plan gets per segment or turn whose sweep overlaps an occupied cell (1: such plans are never preferred); a preference only: the follower keeps the body clear")
 
 
 def box_corners(poses: np.ndarray, half_length_m: float, half_width_m: float) -> np.ndarray:
@@ -125,8 +125,8 @@ class Footprint:
     # ---- candidate plans: the sweep against the occupancy grid --------------------------------
     def sweep(self, waypoints_m: np.ndarray, skip_m: float = 0.0) -> tuple[list[tuple[float, float, float, float, float]], list[np.ndarray]]:
         """The box swept along the polyline # [k, 2], its centre from arc length ``skip_m`` to
-        ``plan_check_length_m``: (straight pieces as boxes (cx, cy, yaw, length, width), turns as
-        convex polygons # [n, 2]), all grown by ``plan_margin_m``."""
+        ``plan_check_length_m``: (one box per segment (cx, cy, yaw, length, width), one set of
+        convex pieces # [n, 8, 2] per turning waypoint), all grown by ``plan_margin_m``."""
         cfg = self.config
         w = np.asarray(waypoints_m, dtype=float).reshape(-1, 2)
         seg = np.diff(w, axis=0)
@@ -144,16 +144,14 @@ class Footprint:
             if b > a:
                 mid = w[i] + seg[i] / lens[i] * (0.5 * (a + b) - arc[i])
                 boxes.append((float(mid[0]), float(mid[1]), float(heading[i]), (b - a) + 2 * (self.half_length_m + m), 2 * (self.half_width_m + m)))
-            if i > 0 and skip_m <= arc[i] <= end:
-                turns += self._turn_pieces(w[i], heading[i - 1], heading[i])
+            if i > 0 and skip_m <= arc[i] <= end and abs(math.remainder(heading[i] - heading[i - 1], 2 * math.pi)) > 1e-6:
+                turns.append(self._turn_pieces(w[i], heading[i - 1], heading[i]))
         return boxes, turns
 
-    def _turn_pieces(self, xy: np.ndarray, yaw_from: float, yaw_to: float) -> list[np.ndarray]:
-        """Convex pieces covering the box turning in place at ``xy`` from one heading to the other
-        (the shorter way)."""
+    def _turn_pieces(self, xy: np.ndarray, yaw_from: float, yaw_to: float) -> np.ndarray:
+        """Convex pieces # [n, 8, 2] covering the box turning in place at ``xy`` from one heading
+        to the other (the shorter way)."""
         delta = math.remainder(yaw_to - yaw_from, 2 * math.pi)
-        if abs(delta) < 1e-6:
-            return []
         n = max(1, math.ceil(abs(delta) / self.config.plan_turn_step_rad))
         step = delta / n
         # a corner's arc leaves the chord between its end positions by at most R (1 - cos(step / 2))
@@ -166,19 +164,21 @@ class Footprint:
         pairs = np.concatenate([corners[:-1], corners[1:]], axis=1)  # [n, 8, 2]
         d = pairs - xy
         order = np.argsort(np.arctan2(d[..., 1], d[..., 0]), axis=1)
-        return list(np.take_along_axis(pairs, order[..., None], axis=1))
+        return np.take_along_axis(pairs, order[..., None], axis=1)
 
     def path_collisions(self, grid: OccupancyMap, waypoints_m: np.ndarray, skip_m: float | None = None) -> int:
-        """Number of sweep pieces (``sweep``) along the polyline # [k, 2] that overlap an occupied
-        cell of ``grid`` (fcl). ``skip_m`` defaults to the half length: the robot turns or slides
-        clear of where it stands under the follower's own check."""
+        """Number of segments and turns of the sweep (``sweep``) along the polyline # [k, 2] that
+        overlap an occupied cell of ``grid`` (fcl). ``skip_m`` defaults to the half length: the
+        robot turns or slides clear of where it stands under the follower's own check."""
         boxes, turns = self.sweep(waypoints_m, self.half_length_m if skip_m is None else skip_m)
         if not boxes and not turns:
             return 0
         b = np.array(boxes).reshape(-1, 5)  # [B, 5] cx, cy, yaw, length, width
         ex = 0.5 * (np.abs(np.cos(b[:, 2])) * b[:, 3] + np.abs(np.sin(b[:, 2])) * b[:, 4])  # [B] half extents
         ey = 0.5 * (np.abs(np.sin(b[:, 2])) * b[:, 3] + np.abs(np.cos(b[:, 2])) * b[:, 4])
-        t = np.array(turns).reshape(-1, 8, 2)  # [T, 8, 2]
+        t = np.concatenate(turns) if turns else np.zeros((0, 8, 2))  # [T, 8, 2] all turn pieces
+        # which segment or turn each piece belongs to
+        event = np.concatenate([np.arange(len(boxes)), len(boxes) + np.repeat(np.arange(len(turns)), [len(x) for x in turns])]).astype(int)
         aabbs = np.vstack([np.column_stack([b[:, 0] - ex, b[:, 1] - ey, b[:, 0] + ex, b[:, 1] + ey]),
                            np.hstack([t.min(axis=1), t.max(axis=1)])])  # [P, 4] x0, y0, x1, y1
         rects = self._rectangles(grid, aabbs)  # [Q, 4] world x0, y0, x1, y1
@@ -187,20 +187,22 @@ class Footprint:
         overlap = ((aabbs[:, None, 0] < rects[None, :, 2]) & (rects[None, :, 0] < aabbs[:, None, 2])
                    & (aabbs[:, None, 1] < rects[None, :, 3]) & (rects[None, :, 1] < aabbs[:, None, 3]))  # [P, Q]
         request = fcl.CollisionRequest()
-        hits = 0
+        hit = np.zeros(len(boxes) + len(turns), dtype=bool)
         for p in np.flatnonzero(overlap.any(axis=1)):
+            if hit[event[p]]:
+                continue
             if p < len(boxes):
                 cx, cy, yaw, length, width = boxes[p]
                 piece = fcl.CollisionObject(fcl.Box(length, width, _BOX_HEIGHT_M), _transform(cx, cy, yaw))
             else:
-                piece = fcl.CollisionObject(_prism(turns[p - len(boxes)]), _transform(0.0, 0.0))
+                piece = fcl.CollisionObject(_prism(t[p - len(boxes)]), _transform(0.0, 0.0))
             for q in np.flatnonzero(overlap[p]):
                 x0, y0, x1, y1 = rects[q]
                 cell = fcl.CollisionObject(fcl.Box(x1 - x0, y1 - y0, _BOX_HEIGHT_M), _transform(0.5 * (x0 + x1), 0.5 * (y0 + y1)))
                 if fcl.collide(piece, cell, request, fcl.CollisionResult()):
-                    hits += 1
+                    hit[event[p]] = True
                     break
-        return hits
+        return int(np.count_nonzero(hit))
 
     @staticmethod
     def _rectangles(grid: OccupancyMap, aabbs: np.ndarray) -> np.ndarray:
