@@ -61,7 +61,9 @@ class HierarchicalPlanner(Planner):
     incumbent has not risen by ``exploit_margin`` within ``exploit_patience_s`` ends, and the next
     one needs an incumbent ``exploit_margin`` above the stale one. A bright spot far from the
     source (multi-bounce energy, leakage through a wall) held the robot for the rest of a mission
-    without it (planar garage_b, seed 1: 55 dB 25-30 m from the source, 450 s spent around it)."""
+    without it (planar garage_b, seed 1: 55 dB 25-30 m from the source, 450 s spent around it);
+    with it, a legged robot that needed minutes to find a door next to the source gave up on it
+    (garage_a, seed 1), so it is off by default until ``ablation_exploit_patience`` settles it."""
 
     name = "hierarchical"
 
