@@ -34,6 +34,7 @@ from sim import constants as C
 from sim.arena.garage import GarageArena, obstacle_geom_mask
 from sim.observables import SensorSuite
 from sim.sensors import LidarConfig, PoseSensorConfig
+from sim.walker.config import check_velocity_command
 from sim.walker.recovery import DONE, FAILED, RecoveryConfig, SelfRighting
 from sim.walker.spot import SpotWalker
 
@@ -233,12 +234,7 @@ class SourceSeekingTask(composer.Task):
 
     def before_step(self, physics: SpotPhysics, action, random_state) -> None:
         """Check and clip the command; raises ValueError (nothing changed) for a bad one."""
-        a = np.asarray(action, dtype=float)
-        if a.shape != (3,):
-            raise ValueError(f"action must have shape (3,) [vx, vy, yaw_rate], got shape {a.shape}: {action!r}")
-        vx, vy, wz = a.tolist()
-        if not (math.isfinite(vx) and math.isfinite(vy) and math.isfinite(wz)):
-            raise ValueError(f"action must be finite, got {action!r}")
+        a, _ = check_velocity_command(action, "action")
         clipped = np.minimum(np.maximum(a, self._lo), self._hi)  # np.clip's values at a third of its overhead
         if not np.array_equal(clipped, a):
             self._stats["clipped_actions"] += 1

@@ -14,6 +14,19 @@ SPOT_MAX_SPEED_M_S = 1.6  # Boston Dynamics spec sheet
 LEGGED_TIMESTEP_S = 0.002  # physics step the trot's foot contacts are stable at [s]
 
 
+def check_velocity_command(command, name: str = "command") -> tuple[np.ndarray, tuple[float, float, float]]:
+    """``command`` (vx, vy, yaw rate) as (float array [3], its three floats); raises ValueError
+    naming ``name`` for a wrong shape or a non-finite value."""
+    a = np.asarray(command, dtype=float)
+    if a.shape != (3,):
+        raise ValueError(f"{name} must have shape (3,) [vx, vy, yaw_rate], got shape {a.shape}: {command!r}")
+    vx, vy, wz = a.tolist()
+    # math.isfinite on three floats: a third of np.isfinite(...).all()'s overhead on this hot path
+    if not (math.isfinite(vx) and math.isfinite(vy) and math.isfinite(wz)):
+        raise ValueError(f"{name} must be finite, got {command!r}")
+    return a, (vx, vy, wz)
+
+
 class _Frozen(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -31,12 +44,7 @@ class VelocityLimits(_Frozen):
 
         Raises ValueError for a wrong shape or a non-finite value.
         """
-        cmd = np.asarray(command, dtype=float)
-        if cmd.shape != (3,):
-            raise ValueError(f"command must have shape (3,) (vx, vy, yaw_rate), got shape {cmd.shape}")
-        vx, vy, wz = cmd.tolist()
-        if not (math.isfinite(vx) and math.isfinite(vy) and math.isfinite(wz)):
-            raise ValueError(f"command must be finite, got {[vx, vy, wz]}")
+        _, (vx, vy, wz) = check_velocity_command(command)
         out = (min(max(vx, -self.backward_m_s), self.forward_m_s), min(max(vy, -self.lateral_m_s), self.lateral_m_s),
                min(max(wz, -self.yaw_rad_s), self.yaw_rad_s))
         return np.array(out), out != (vx, vy, wz)
