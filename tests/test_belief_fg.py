@@ -232,14 +232,20 @@ def test_local_graph_equals_dense(local_setup):
     np.testing.assert_allclose(got.var, np.diag(cov), atol=TOL, rtol=0)
 
 
-@pytest.mark.parametrize("hyp_var", ["prior", "measurement"])
-def test_hypothetical_low_rank_equals_dense_and_gtsam(local_setup, hyp_var):
+def _with_hypothetical_variance(local_setup, hyp_var):
+    """``local_setup`` with its model rebuilt for ``hyp_var`` (same data and roadmap) if it differs."""
     cfg, m, rm, nodes, gmean, gcov = local_setup
     if hyp_var != cfg.hypothetical_variance:
         cfg = cfg.model_copy(update={"hypothetical_variance": hyp_var})
         m = make_model("fg", config=cfg)
         m.add_measurements(*_local_stream())
         m.set_local_roadmap(rm)
+    return cfg, m, rm, nodes, gmean, gcov
+
+
+@pytest.mark.parametrize("hyp_var", ["prior", "measurement"])
+def test_hypothetical_low_rank_equals_dense_and_gtsam(local_setup, hyp_var):
+    cfg, m, rm, nodes, gmean, gcov = _with_hypothetical_variance(local_setup, hyp_var)
     rng = np.random.default_rng(4)
     hyp = rm.positions_m[rng.choice(len(rm.positions_m), 10)] + rng.normal(0, 0.1, (10, 2))
     hyp[1] = hyp[0] + 0.01  # two hypotheticals on one node
@@ -270,12 +276,7 @@ def test_hypothetical_low_rank_equals_dense_and_gtsam(local_setup, hyp_var):
 def test_batched_hypotheticals_equal_dense(local_setup, hyp_var):
     """One ``predict_local_batch`` call: each set's posterior equals the dense Gaussian with that
     set's hypothetical factors (Algorithm 3 per set, independently of the others)."""
-    cfg, m, rm, nodes, gmean, gcov = local_setup
-    if hyp_var != cfg.hypothetical_variance:
-        cfg = cfg.model_copy(update={"hypothetical_variance": hyp_var})
-        m = make_model("fg", config=cfg)
-        m.add_measurements(*_local_stream())
-        m.set_local_roadmap(rm)
+    cfg, m, rm, nodes, gmean, gcov = _with_hypothetical_variance(local_setup, hyp_var)
     rng = np.random.default_rng(8)
     n_sets, h = 5, 6
     hyp = rm.positions_m[rng.choice(len(rm.positions_m), (n_sets, h))] + rng.normal(0, 0.1, (n_sets, h, 2))
