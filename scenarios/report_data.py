@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from scipy.stats import theilslopes
 
 from scenarios.run_folder import LEFTOVER_SUFFIXES, METRICS_FILE
 from scenarios.summary import DONE_STATUSES, SUMMARY_FILE, RunSummary, SummaryError, read_summary
@@ -119,7 +120,9 @@ def _plan_scaling(metrics: pd.DataFrame) -> dict:
     if len(ev):
         out["mean_plan_wall_ms"] = 1e3 * float(ev["plan_wall_s"].mean())
     if len(ev) >= 3 and np.ptp(ev["n_measurements"]) > 0:
-        slope = np.polyfit(ev["n_measurements"].to_numpy(), ev["plan_wall_s"].to_numpy(), 1)[0]  # [s per measurement]
+        # Theil-Sen, not least squares: a replan's wall time on a shared machine has rare
+        # multi-second outliers (the process descheduled or paused) that would tilt a fitted line.
+        slope = theilslopes(ev["plan_wall_s"].to_numpy(), ev["n_measurements"].to_numpy())[0]  # [s per measurement]
         out["plan_ms_per_1k_measurements"] = 1e6 * float(slope)
     return out
 

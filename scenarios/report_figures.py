@@ -150,21 +150,23 @@ def plot_forest(effects: pd.DataFrame, path: Path, title: str) -> Path:
     return _save(fig, path)
 
 
-def _binned(x: np.ndarray, y: np.ndarray, n_bins: int = 12) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(bin centres, mean, std) of ``y`` in equal-width bins of ``x`` (empty bins left out)."""
+def _binned(x: np.ndarray, y: np.ndarray, n_bins: int = 12) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(bin centres, 25th, 50th, 75th percentile of ``y``) in equal-width bins of ``x`` (empty bins left out)."""
     if len(x) == 0:
-        return np.zeros(0), np.zeros(0), np.zeros(0)
+        return np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0)
     edges = np.linspace(x.min(), x.max() + 1e-9, n_bins + 1)
     k = np.clip(np.digitize(x, edges) - 1, 0, n_bins - 1)
     keep = [b for b in range(n_bins) if np.any(k == b)]
-    return (np.array([(edges[b] + edges[b + 1]) / 2 for b in keep]), np.array([y[k == b].mean() for b in keep]),
-            np.array([y[k == b].std() for b in keep]))
+    q = np.array([np.percentile(y[k == b], [25, 50, 75]) for b in keep]).reshape(-1, 3)  # [n_kept, 3]
+    return np.array([(edges[b] + edges[b + 1]) / 2 for b in keep]), q[:, 0], q[:, 1], q[:, 2]
 
 
 def plot_inference_scaling(runs: pd.DataFrame, path: Path) -> Path:
     """The paper's scaling figure from the missions' telemetry: per model, the wall time per replan
     (belief queries and search, left) and the model update time per measurement (right) against
-    the number of measurements so far, binned mean +- std over all runs."""
+    the number of measurements so far, binned median with the interquartile range over all runs
+    (not mean +- std: wall times on a shared machine have rare outliers of seconds, which would
+    swamp the bins' means)."""
     runs = _finished(runs)
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), squeeze=False)
     for model, g in runs.groupby("model", sort=True):
@@ -176,14 +178,15 @@ def plot_inference_scaling(runs: pd.DataFrame, path: Path) -> Path:
         p, u = pd.concat(plans), pd.concat(updates)
         for ax, x, y in ((axes[0, 0], p["n_measurements"], 1e3 * p["plan_wall_s"]),
                          (axes[0, 1], u["n_measurements"], 1e3 * u["update_s_per_measurement"])):
-            c, mean, sd = _binned(np.asarray(x, float), np.asarray(y, float))
-            ax.errorbar(c, mean, yerr=sd, color=_color(model), marker="o", ms=3, capsize=2, label=label(model))
+            c, lo, med, hi = _binned(np.asarray(x, float), np.asarray(y, float))
+            ax.errorbar(c, med, yerr=[med - lo, hi - med], color=_color(model), marker="o", ms=3, capsize=2, label=label(model))
     axes[0, 0].set(title="planning wall time per replan", xlabel="measurements so far", ylabel="time [ms]")
     axes[0, 1].set(title="model update time per measurement", xlabel="measurements so far", ylabel="time [ms]")
     for ax in axes[0]:
         ax.grid(True, alpha=0.3)
+        ax.set_ylim(bottom=0.0)
         ax.legend(loc="upper left", fontsize=8)
-    fig.suptitle("from the missions' telemetry (metrics.parquet): binned mean +- std over all runs", fontsize=9)
+    fig.suptitle("from the missions' telemetry (metrics.parquet): binned median and interquartile range over all runs", fontsize=9)
     fig.tight_layout()
     return _save(fig, path)
 

@@ -179,6 +179,18 @@ def test_paired_differences_pair_on_seed():
     assert fg["mean"] == pytest.approx(base.mean() + 2.0) and fg["ci_low"] < fg["mean"] < fg["ci_high"]
 
 
+def test_planning_time_slope_ignores_a_paused_replan():
+    """A replan that took 5 s of wall time (the process paused) leaves the per-run slope of
+    planning time against measurements at its true 2 ms per measurement; least squares would not."""
+    n = np.arange(1, 201, dtype=float) * 10.0  # measurements at each replan
+    plan_s = 1e-3 + 2e-3 * n  # [s]: 2 ms per measurement
+    plan_s[-3] += 5.0
+    m = pd.DataFrame({"n_measurements": n, "planner_time_s": np.cumsum(plan_s)})
+    r = report_data._plan_scaling(m)
+    assert r["plan_ms_per_1k_measurements"] == pytest.approx(2000.0, rel=1e-6)
+    assert abs(1e6 * np.polyfit(n, plan_s, 1)[0] - 2000.0) > 50.0  # the outlier does tilt least squares
+
+
 # ---- the report from a sweep folder ------------------------------------------------------------
 
 
@@ -197,7 +209,7 @@ def test_csv_rows_and_statistics_recompute_from_csv(tmp_path):
     assert r[cum_col(300)] == pytest.approx(v.loc[v["time_s"] <= 300, "snr_db"].sum())
     assert r["n_plans"] == (np.arange(len(m)) % 4 == 0).sum()
     ev = report_data.plan_events(m)
-    assert r["plan_ms_per_1k_measurements"] == pytest.approx(1e6 * np.polyfit(ev["n_measurements"], ev["plan_wall_s"], 1)[0])
+    assert r["plan_ms_per_1k_measurements"] == pytest.approx(1e6 * np.polyfit(ev["n_measurements"], ev["plan_wall_s"], 1)[0])  # exact line: any fit
     assert r["plan_ms_per_1k_measurements"] == pytest.approx(2000.0, rel=1e-6)  # gp: 2 ms per measurement, by construction
 
     res = make_report(root, csv=tmp_path / "out" / "t.csv", maps=False)
