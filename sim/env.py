@@ -25,6 +25,7 @@ from sim.arena.garage import GarageArena, check_start_pose
 from sim.layout import Layout
 from sim.sensors import Lidar
 from sim.task import EnvConfig, EpisodeStatus, SourceSeekingTask, check_whole_steps
+from sim.updater import ControlStepUpdater
 from sim.walker.config import RobotConfig
 from sim.walker.physics import SpotPhysics
 from sim.walker.spot import make_walker
@@ -50,6 +51,11 @@ class SeekingEnv(composer.Environment):
         self._physics = None  # composer's slot, filled once by _recompile_physics
         super().__init__(task, random_state=seed, strip_singleton_obs_buffer_dim=True,
                          recompile_mjcf_every_episode=False, legacy_step=False)
+
+    def _make_observation_updater(self):
+        # composer's updater, minus its per-substep schedule for observables read as their latest value
+        return ControlStepUpdater(self.task.observables, self.task.physics_steps_per_control_step,
+                                  strip_singleton_buffer_dim=True)
 
     def _recompile_physics(self):
         if self._physics is None:
