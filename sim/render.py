@@ -25,6 +25,9 @@ from sim import constants as C
 BACKENDS = ("egl", "osmesa")
 _CAMERAS = (C.walker_name(C.FOLLOW_CAMERA), C.TOPDOWN_CAMERA)  # follow panel, top-down panel
 _PACKAGES = {"egl": "libegl-mesa0 libgl1-mesa-dri", "osmesa": "libosmesa6"}
+_SLICES, _STACKS = 12, 8  # facets of the rendered spheres, capsules and cylinders (MuJoCo's default: 28, 16)
+# libx264: "veryfast" encodes these frames in ~40 % of the default preset's CPU time at the same file size
+_ENCODER_PARAMS = ["-preset", "veryfast"]
 _PROBE = (
     "import mujoco, sys; "
     "ctx = mujoco.GLContext(16, 16); ctx.make_current(); "
@@ -73,25 +76,34 @@ def select_gl_backend(preferred: str | None = None) -> str:
 
 
 def _activate(backend: str) -> None:
+    """Make ``backend`` MuJoCo's GL backend; raises ``RenderUnavailable`` where PyOpenGL is bound to another."""
     os.environ["MUJOCO_GL"] = backend
     os.environ["PYOPENGL_PLATFORM"] = backend
     if "mujoco" not in sys.modules:
         return  # mujoco will read MUJOCO_GL when imported
+    # mujoco.Renderer makes its context from gl_context.GLContext, which mujoco bound on import
+    # to the backend then named by MUJOCO_GL (gl_context._MUJOCO_GL).
     from mujoco.rendering.classic import gl_context
 
-    if getattr(gl_context, "_MUJOCO_GL", None) == backend:
+    if gl_context._MUJOCO_GL == backend:
         return
-    platform = getattr(sys.modules.get("OpenGL.platform"), "PLATFORM", None)
-    if platform is not None and backend not in type(platform).__name__.lower():
-        raise RenderUnavailable(
-            f"PyOpenGL is already initialised for another platform; call select_gl_backend({backend!r}) "
-            "before anything imports OpenGL (or set MUJOCO_GL before starting Python)"
-        )
-    if backend == "egl":
-        from mujoco.egl import GLContext
-    else:
-        from mujoco.osmesa import GLContext
-    # mujoco.Renderer looks the class up on this module when it is constructed.
+    if "OpenGL.platform" in sys.modules:  # PyOpenGL binds its platform once, on import
+        from OpenGL.platform import PLATFORM
+        from OpenGL.platform.osmesa import OSMesaPlatform
+
+        # OSMesa needs PyOpenGL's OSMesa platform; EGL any other (PyOpenGL 4's LinuxPlatform serves EGL and GLX)
+        if isinstance(PLATFORM, OSMesaPlatform) != (backend == "osmesa"):
+            raise RenderUnavailable(
+                f"PyOpenGL is already initialised for {type(PLATFORM).__name__}; call "
+                f"select_gl_backend({backend!r}) before anything imports OpenGL (or set MUJOCO_GL before starting Python)"
+            )
+    try:
+        if backend == "egl":
+            from mujoco.egl import GLContext
+        else:
+            from mujoco.osmesa import GLContext
+    except ImportError as err:  # the library loads in the probe's interpreter but not here
+        raise RenderUnavailable(f"MuJoCo's {backend} backend does not load in this process: {err}") from err
     gl_context.GLContext = GLContext
     gl_context._MUJOCO_GL = backend
 
@@ -185,29 +197,44 @@ class MapOverlay:
                 raise ValueError(f"MapOverlay: {what} positions {np.shape(xy)} do not match {len(v)} values (need [n, 2] and [n])")
         if not self.vmax > self.vmin:
             raise ValueError(f"MapOverlay: vmax ({self.vmax}) must exceed vmin ({self.vmin})")
+        if not 0.0 <= self.heat_alpha <= 1.0:
+            raise ValueError(f"MapOverlay: heat_alpha must be in [0, 1], got {self.heat_alpha}")
 
 
 @functools.lru_cache(maxsize=4)
 def _lut(cmap: str) -> np.ndarray:
-    """A colour map as 256 RGB rows # [256, 3] float."""
+    """A colour map as 256 RGB rows # [256, 3] uint8."""
     from matplotlib import colormaps
 
-    return colormaps[cmap](np.linspace(0.0, 1.0, 256))[:, :3]
+    return _rgb8(colormaps[cmap](np.linspace(0.0, 1.0, 256))[:, :3])
+
+
+def _rgb8(rgb: np.ndarray) -> np.ndarray:
+    """Colours in [0, 1] # [..., 3] as uint8 (rounded)."""
+    return np.rint(np.clip(np.asarray(rgb, float), 0.0, 1.0) * 255.0).astype(np.uint8)
 
 
 class _OrthoView:
-    """Pixel <-> world mapping of an orthographic camera looking straight down (fixed in the world)."""
+    """Pixel <-> world mapping of an orthographic camera looking straight down (fixed in the world):
+    the camera at ``pos_m`` [2], its right and up axes ``ax_x``, ``ax_y`` [2] in world xy,
+    ``px_per_m`` pixels per metre, an image of ``width`` x ``height`` px."""
 
-    def __init__(self, model, data, cam_id: int, width: int, height: int):
-        self.pos = np.array(data.cam_xpos[cam_id])  # [3]
-        mat = np.array(data.cam_xmat[cam_id]).reshape(3, 3)
-        self.ax_x, self.ax_y = mat[:2, 0], mat[:2, 1]  # camera right and up, world xy
-        self.px_per_m = height / float(model.cam_fovy[cam_id])  # orthographic: fovy is the visible height [m]
+    def __init__(self, pos_m, ax_x, ax_y, px_per_m: float, width: int, height: int):
+        self.pos = np.asarray(pos_m, float)[:2]  # [2]
+        self.ax_x, self.ax_y = np.asarray(ax_x, float), np.asarray(ax_y, float)  # [2], [2]
+        self.px_per_m = float(px_per_m)
         self.width, self.height = width, height
+
+    @classmethod
+    def of_camera(cls, model, data, cam_id: int, width: int, height: int) -> _OrthoView:
+        """The view of camera ``cam_id`` of a ``mujoco.MjModel`` / ``MjData`` rendered at ``width`` x ``height``."""
+        mat = np.array(data.cam_xmat[cam_id]).reshape(3, 3)
+        # orthographic: fovy is the visible height [m]
+        return cls(data.cam_xpos[cam_id][:2], mat[:2, 0], mat[:2, 1], height / float(model.cam_fovy[cam_id]), width, height)
 
     def to_px(self, xy_m: np.ndarray) -> np.ndarray:
         """Continuous (col, row) image coordinates # [n, 2] of world points # [n, 2] (pixel i spans [i, i + 1))."""
-        d = np.asarray(xy_m, float) - self.pos[:2]
+        d = np.asarray(xy_m, float) - self.pos
         u, v = d @ self.ax_x, d @ self.ax_y
         return np.column_stack([self.width / 2 + u * self.px_per_m, self.height / 2 - v * self.px_per_m])
 
@@ -215,12 +242,13 @@ class _OrthoView:
         """World xy # [n, 2] of pixel centres (``cols``, ``rows`` [n])."""
         u = (cols + 0.5 - self.width / 2) / self.px_per_m
         v = (self.height / 2 - rows - 0.5) / self.px_per_m
-        return self.pos[:2] + np.outer(u, self.ax_x) + np.outer(v, self.ax_y)
+        return self.pos + np.outer(u, self.ax_x) + np.outer(v, self.ax_y)
 
 
 def _colour(values: np.ndarray, ov: MapOverlay) -> np.ndarray:
-    k = np.clip((values - ov.vmin) / (ov.vmax - ov.vmin) * 255.0, 0, 255).astype(np.intp)
-    return _lut(ov.cmap)[k] * 255.0  # [n, 3]
+    """uint8 RGB # [n, 3] of ``values`` [n], binned as matplotlib does: [vmin, vmax] in 256 equal bins."""
+    k = np.clip(np.floor((values - ov.vmin) / (ov.vmax - ov.vmin) * 256.0), 0, 255).astype(np.intp)
+    return _lut(ov.cmap)[k]
 
 
 def _stamp(img: np.ndarray, px: np.ndarray, rgb: np.ndarray, radius: int) -> None:
@@ -234,26 +262,54 @@ def _stamp(img: np.ndarray, px: np.ndarray, rgb: np.ndarray, radius: int) -> Non
             img[rr[ok], cc[ok]] = rgb[ok]
 
 
-def composite_map_overlay(img: np.ndarray, view: _OrthoView, ov: MapOverlay) -> None:
-    """Draw ``ov`` into the top-down image # [H, W, 3] uint8 in place."""
+def _lattice(nodes_m: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """(spacing [m], origin [2] (a lattice point), cell indices [n, 2]) of nodes on a world-aligned square lattice.
+
+    The spacing is the median nearest-neighbour distance and the origin the circular mean of the
+    nodes' phases, so a few nodes moved off the lattice (snapped into passages) still land in their cells."""
     from scipy.spatial import cKDTree
 
+    cell_m = float(np.median(cKDTree(nodes_m).query(nodes_m, k=2)[0][:, 1]))
+    if not cell_m > 0:
+        raise ValueError("MapOverlay: heat map nodes coincide (no lattice spacing)")
+    phase = np.angle(np.exp(2j * np.pi * nodes_m / cell_m).sum(axis=0))  # [2]
+    origin = phase * cell_m / (2 * np.pi)
+    return cell_m, origin, np.floor((nodes_m - origin) / cell_m + 0.5).astype(np.intp)
+
+
+def _composite_heat(img: np.ndarray, view: _OrthoView, ov: MapOverlay) -> None:
+    """Blend the heat map into ``img``: a pixel takes the colour of the lattice cell that holds its centre."""
     ok = np.isfinite(ov.heat_values)
-    if ok.sum() >= 2:
-        nodes, vals = np.asarray(ov.heat_xy_m, float)[ok], np.asarray(ov.heat_values, float)[ok]
-        tree = cKDTree(nodes)
-        cell_m = float(np.median(tree.query(nodes, k=2)[0][:, 1]))  # lattice spacing
-        lo = np.floor(view.to_px(nodes - cell_m).min(axis=0)).astype(int)
-        hi = np.ceil(view.to_px(nodes + cell_m).max(axis=0)).astype(int)
-        c0, c1 = max(min(lo[0], hi[0]), 0), min(max(lo[0], hi[0]), view.width)
-        r0, r1 = max(min(lo[1], hi[1]), 0), min(max(lo[1], hi[1]), view.height)
-        if c1 > c0 and r1 > r0:
-            rows, cols = np.mgrid[r0:r1, c0:c1]
-            dist, idx = tree.query(view.to_world(cols.ravel(), rows.ravel()), distance_upper_bound=0.75 * cell_m)
-            hit = np.isfinite(dist)
-            patch = img[r0:r1, c0:c1].reshape(-1, 3).astype(np.float32)
-            patch[hit] = (1 - ov.heat_alpha) * patch[hit] + ov.heat_alpha * _colour(vals[idx[hit]], ov)
-            img[r0:r1, c0:c1] = patch.reshape(r1 - r0, c1 - c0, 3).astype(np.uint8)
+    if ok.sum() < 2:
+        return
+    nodes, vals = np.asarray(ov.heat_xy_m, float)[ok], np.asarray(ov.heat_values, float)[ok]
+    cell_m, origin, ij = _lattice(nodes)
+    lo = ij.min(axis=0) - 1  # a border of empty cells: indices clipped into it draw nothing
+    node_of_cell = np.full(tuple(ij.max(axis=0) - lo + 2), -1, np.intp)  # [nx, ny]; -1: no node
+    node_of_cell[ij[:, 0] - lo[0], ij[:, 1] - lo[1]] = np.arange(len(nodes))
+    corners = origin + (np.array([[0, 0], [0, 1], [1, 0], [1, 1]]) * node_of_cell.shape + lo - 0.5) * cell_m  # [4, 2]
+    px = view.to_px(corners)
+    c0, r0 = np.maximum(np.floor(px.min(axis=0)).astype(int), 0)
+    c1, r1 = np.minimum(np.ceil(px.max(axis=0)).astype(int), (view.width, view.height))
+    if c1 <= c0 or r1 <= r0:
+        return
+    # cell coordinates of the pixel centres are affine in (col, row): q = base + col * dq_dcol + row * dq_drow
+    base = (view.to_world(np.array([c0]), np.array([r0]))[0] - origin) / cell_m + 0.5 - lo  # [2]
+    dq_dcol, dq_drow = view.ax_x / (view.px_per_m * cell_m), -view.ax_y / (view.px_per_m * cell_m)  # [2], [2]
+    cols, rows = np.arange(c1 - c0)[None, :], np.arange(r1 - r0)[:, None]
+    kx, ky = (np.clip(np.floor(base[i] + cols * dq_dcol[i] + rows * dq_drow[i]).astype(np.intp), 0, node_of_cell.shape[i] - 1)
+              for i in (0, 1))  # [h, w] each
+    node = node_of_cell[kx, ky]  # [h, w]
+    hit = node >= 0
+    patch = img[r0:r1, c0:c1]  # a view: the blend writes into img
+    colour = _colour(vals, ov).astype(np.float32)  # [n, 3]
+    patch[hit] = ((1 - ov.heat_alpha) * patch[hit] + ov.heat_alpha * colour[node[hit]] + 0.5).astype(np.uint8)  # rounded
+
+
+def composite_map_overlay(img: np.ndarray, view: _OrthoView, ov: MapOverlay) -> None:
+    """Draw ``ov`` into the top-down image # [H, W, 3] uint8 in place: the heat map blended with
+    ``heat_alpha``, then the paths, then the dots (opaque)."""
+    _composite_heat(img, view, ov)
     for xy, rgb in ov.paths:
         xy = np.asarray(xy, float).reshape(-1, 2)
         if len(xy) < 2:
@@ -262,7 +318,7 @@ def composite_map_overlay(img: np.ndarray, view: _OrthoView, ov: MapOverlay) -> 
         seg = np.linalg.norm(np.diff(px, axis=0), axis=1)
         pts = [np.linspace(a, b, max(int(n * 2), 2)) for a, b, n in zip(px[:-1], px[1:], seg, strict=True)]  # 0.5 px steps
         dense = np.concatenate(pts)
-        _stamp(img, dense, np.tile(np.asarray(rgb, float) * 255.0, (len(dense), 1)), ov.line_width_px // 2)
+        _stamp(img, dense, np.tile(_rgb8(rgb), (len(dense), 1)), ov.line_width_px // 2)
     ok = np.isfinite(ov.dots_values)
     if ok.any():
         _stamp(img, view.to_px(np.asarray(ov.dots_xy_m, float)[ok]), _colour(np.asarray(ov.dots_values, float)[ok], ov), ov.dot_radius_px)
@@ -296,10 +352,13 @@ class FrameRenderer:
         self.width, self.height = width, height
         if os.environ.get("MUJOCO_GL", "").lower() not in BACKENDS:
             select_gl_backend()  # the entry point did not choose: pick one now, before the first context
-        # The GL context takes its multisampling from the model when it is made: 4x MSAA (MuJoCo's
-        # default) made a frame ~2.5x slower on a CPU rasteriser (Mesa llvmpipe); the model is restored.
-        saved_samples = model.vis.quality.offsamples
-        model.vis.quality.offsamples = int(multisamples)
+        # The GL context takes its multisampling and the tessellation of its spheres, capsules and
+        # cylinders from the model when it is made: 4x MSAA (MuJoCo's default) made a frame ~2.5x
+        # slower on a CPU rasteriser (Mesa llvmpipe), and the default 28 x 16 facets per sphere made
+        # the 100 trail spheres cost a third of the follow panel. The model is restored.
+        quality = model.vis.quality
+        saved = quality.offsamples, quality.numslices, quality.numstacks
+        quality.offsamples, quality.numslices, quality.numstacks = int(multisamples), _SLICES, _STACKS
         try:
             self._renderer = mujoco.Renderer(model, height, width, max_geom=model.ngeom * 4 + max_markers + 1000)
         except Exception as err:  # GL libraries missing or broken
@@ -308,7 +367,7 @@ class FrameRenderer:
                 f"Install {_PACKAGES['egl']} (EGL) or {_PACKAGES['osmesa']} (OSMesa)."
             ) from err
         finally:
-            model.vis.quality.offsamples = saved_samples
+            quality.offsamples, quality.numslices, quality.numstacks = saved
         self._cams: list = []
         for name in cameras:
             cid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name)
@@ -348,21 +407,21 @@ class FrameRenderer:
         scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False  # shadows cost most on CPU (Mesa)
         scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
         _add_markers(scene, markers)
-        return self._renderer.render().copy()
+        return self._renderer.render()  # a new array each call
 
     def _render_map(self, data, markers: Sequence[Marker], overlay: MapOverlay | None) -> np.ndarray:
         import mujoco
 
         if self._background is None:
             self._background = self._render_scene(data, self._map_cam, (), int(mujoco.mjtCatBit.mjCAT_STATIC))
-            self._view = _OrthoView(self._model, data, self._map_cam, self.width, self.height)
+            self._view = _OrthoView.of_camera(self._model, data, self._map_cam, self.width, self.height)
         img = self._background.copy()
         view = self._view
         if overlay is not None:
             composite_map_overlay(img, view, overlay)
         if markers:
             px = view.to_px(np.array([m.position_m[:2] for m in markers]))  # [m, 2]
-            rgb = np.array([m.rgba[:3] for m in markers]) * 255.0
+            rgb = _rgb8([m.rgba[:3] for m in markers])
             radius = np.array([float(np.max(m.size_m)) for m in markers]) * view.px_per_m
             radius_px = np.maximum(np.round(radius), 1).astype(int)
             for r in np.unique(radius_px):
@@ -370,7 +429,7 @@ class FrameRenderer:
         xy, mat = np.array(data.xpos[self._root][:2]), np.array(data.xmat[self._root]).reshape(3, 3)
         heading = mat[:2, 0] / max(float(np.linalg.norm(mat[:2, 0])), 1e-9)
         body = view.to_px(xy[None] + np.linspace(-0.45, 0.45, 12)[:, None] * heading)  # the torso's length
-        _stamp(img, body, np.full((len(body), 3), 255.0), max(2, int(round(0.15 * view.px_per_m))))
+        _stamp(img, body, np.full((len(body), 3), 255, np.uint8), max(2, int(round(0.15 * view.px_per_m))))
         nose = view.to_px(xy[None] + np.linspace(0.0, 0.6, 8)[:, None] * heading)
         _stamp(img, nose, np.zeros((len(nose), 3)), 1)
         return img
@@ -405,7 +464,7 @@ class VideoRecorder:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._physics = physics
         self._frames = FrameRenderer(physics.model.ptr, width, height, cameras)
-        self._writer = imageio.get_writer(str(self.path), fps=fps, codec="libx264", quality=7,
+        self._writer = imageio.get_writer(str(self.path), fps=fps, codec="libx264", quality=7, output_params=_ENCODER_PARAMS,
                                           macro_block_size=2, ffmpeg_log_level="error")
         self.frames = 0
 

@@ -57,7 +57,7 @@ from sim.render import MapOverlay, _OrthoView
 cam = fr._map_cam
 ref = fr._render_scene(env.physics.data.ptr, cam, [Marker((3.0, 6.0, 0.5), (1.0, 0.0, 0.0, 1.0), 0.4)])
 rows, cols = np.nonzero(reddish(ref))
-view = _OrthoView(env.physics.model.ptr, env.physics.data.ptr, cam, 64, 48)
+view = _OrthoView.of_camera(env.physics.model.ptr, env.physics.data.ptr, cam, 64, 48)
 # a heat map over the east half, all at vmax (yellow in viridis), and one dot at vmin (purple)
 g = np.arange(6.5, 12.0, 0.5)
 lattice = np.stack(np.meshgrid(g, np.arange(0.5, 9.0, 0.5)), axis=-1).reshape(-1, 2)
