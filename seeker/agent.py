@@ -32,6 +32,7 @@ from seeker.world.belief import WorldBelief, WorldConfig
 from seeker.world.footprint import Footprint
 
 TELEMETRY_GLOBAL_NODES = 400  # global-node dots in the telemetry (video overlay): beyond that, every k-th
+_BLOCK_CHECK_M = np.arange(0.0, 4.0, 0.5)  # [8] arc lengths ahead of the progress the blocked check samples [m]
 
 
 class SeekerConfig(BaseModel):
@@ -222,7 +223,7 @@ class Seeker:
         p = self.follower.path
         if self.active is None or len(p) < 2:
             return False
-        pts = self.follower.points_at(self.follower.progress_m + np.arange(0.0, 4.0, 0.5))  # [8, 2]
+        pts = self.follower.points_at(self.follower.progress_m + _BLOCK_CHECK_M)  # [8, 2]
         pts = np.vstack([xy[None], pts])
         clear = self.world.grid.segment_clear(pts[:-1], pts[1:], skip_start_m=0.0)
         # the robot itself may stand in the margin: ignore the first robot radius
@@ -320,9 +321,9 @@ class Seeker:
     def _emit(self, cmd: np.ndarray) -> np.ndarray:
         lim = self.limits
         out = np.array([
-            np.clip(cmd[0], -lim.backward_m_s, lim.forward_m_s),
-            np.clip(cmd[1], -lim.lateral_m_s, lim.lateral_m_s),
-            np.clip(cmd[2], -lim.yaw_rad_s, lim.yaw_rad_s),
+            min(max(float(cmd[0]), -lim.backward_m_s), lim.forward_m_s),
+            min(max(float(cmd[1]), -lim.lateral_m_s), lim.lateral_m_s),
+            min(max(float(cmd[2]), -lim.yaw_rad_s), lim.yaw_rad_s),
         ])
         self._last_cmd = out
         return out

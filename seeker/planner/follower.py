@@ -6,6 +6,7 @@ stops turning, steps away, or stops and flags the plan as blocked."""
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -74,10 +75,15 @@ class PathFollower:
         # the checked motion: the hold, then the slowest stop from the limits
         self._horizon_s = config.safety_hold_s + max(max(lim.forward_m_s, lim.backward_m_s, lim.lateral_m_s) / config.base_accel_m_s2,
                                                      lim.yaw_rad_s / config.base_yaw_accel_rad_s2)
-        self.path = np.zeros((0, 2))
-        self._progress_s = 0.0
-        self._cum = np.zeros(1)
+        # the checked motion's sampling does not change: step midpoints and, per midpoint, the
+        # most each velocity component can have ramped towards the command / braked since the hold
+        self._dt_s = self._horizon_s / config.safety_samples
+        t = (np.arange(config.safety_samples) + 0.5) * self._dt_s  # [K]
+        self._ramp_limit = self._accel * np.minimum(t, config.safety_hold_s)[:, None]  # [K, 3]
+        self._brake = self._accel * np.maximum(t - config.safety_hold_s, 0.0)[:, None]  # [K, 3]
+        self._returns: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None  # see _returns_about_centre
         self.desired_speed_mps = 0.0
+        self.set_path(np.zeros((0, 2)))
 
     def set_path(self, waypoints_m: np.ndarray) -> None:
         w = np.atleast_2d(np.asarray(waypoints_m, dtype=float))
@@ -94,6 +100,14 @@ class PathFollower:
         self.path = w
         self._cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(w, axis=0), axis=1))]) if len(w) else np.zeros(1)
         self._progress_s = 0.0
+        # per segment, fixed for the path (the projection and the look-ahead run every step)
+        a, ab = w[:-1], np.diff(w, axis=0)  # [k-1, 2]
+        self._seg_x, self._seg_y, self._seg_dx, self._seg_dy = a[:, 0], a[:, 1], ab[:, 0], ab[:, 1]
+        self._seg_len2 = np.maximum(self._seg_dx * self._seg_dx + self._seg_dy * self._seg_dy, 1e-12)
+        self._seg_s0, self._seg_len = self._cum[:-1], np.sqrt(self._seg_len2)
+        # the same as plain floats, for the handful of points looked up per step
+        self._cum_list = self._cum.tolist()
+        self._seg_lists = (a[:, 0].tolist(), a[:, 1].tolist(), ab[:, 0].tolist(), ab[:, 1].tolist(), np.diff(self._cum).tolist())
 
     def _drop_spikes(self, w: np.ndarray) -> np.ndarray:
         """Drop inner waypoints # [k, 2] where the path doubles back (turns by more than
@@ -124,25 +138,28 @@ class PathFollower:
     def points_at(self, s_m: np.ndarray) -> np.ndarray:
         """Path points at arc lengths ``s_m`` # [N] (clipped to the path) -> [N, 2]; needs a path of
         at least two waypoints."""
-        s = np.minimum(np.maximum(np.asarray(s_m, dtype=float), 0.0), self._cum[-1])
-        k = np.clip(np.searchsorted(self._cum, s, side="right") - 1, 0, len(self.path) - 2)
-        seg = self.path[k + 1] - self.path[k]  # [N, 2]
-        length = self._cum[k + 1] - self._cum[k]
-        frac = np.where(length > 0, (s - self._cum[k]) / np.where(length > 0, length, 1.0), 0.0)
-        return self.path[k] + seg * frac[:, None]
+        return np.array([self._point_at(s) for s in np.asarray(s_m, dtype=float).reshape(-1).tolist()]).reshape(-1, 2)
+
+    def _point_at(self, s: float) -> tuple[float, float]:
+        """The path point at arc length ``s`` [m] (clipped to the path), in plain floats."""
+        cum = self._cum_list
+        s = min(max(s, 0.0), cum[-1])
+        k = min(max(bisect_right(cum, s) - 1, 0), len(cum) - 2)
+        x, y, dx, dy, length = (c[k] for c in self._seg_lists)
+        frac = (s - cum[k]) / length if length > 0 else 0.0
+        return x + dx * frac, y + dy * frac
 
     def _project(self, xy: np.ndarray) -> float:
         """Arc length of the closest point on the path, never moving backwards by more than 0.5 m."""
-        a, b = self.path[:-1], self.path[1:]
-        ab = b - a
-        L2 = np.maximum(np.sum(ab * ab, axis=1), 1e-12)
-        u = np.clip(np.sum((xy - a) * ab, axis=1) / L2, 0, 1)
-        d = np.linalg.norm(a + ab * u[:, None] - xy, axis=1)
-        s = self._cum[:-1] + u * np.sqrt(L2)
+        x, y = float(xy[0]), float(xy[1])
+        u = np.minimum(np.maximum(((x - self._seg_x) * self._seg_dx + (y - self._seg_y) * self._seg_dy) / self._seg_len2, 0.0), 1.0)
+        ex, ey = self._seg_x + self._seg_dx * u - x, self._seg_y + self._seg_dy * u - y
+        d = np.sqrt(ex * ex + ey * ey)
+        s = self._seg_s0 + u * self._seg_len
         # only consider the path ahead of the current progress (avoid jumping to a later loop)
         ok = (s >= self._progress_s - 0.5) & (s <= self._progress_s + 3.0)
-        if not np.any(ok):
-            ok = np.ones_like(ok)
+        if not ok.any():
+            ok[:] = True
         i = int(np.argmin(np.where(ok, d, np.inf)))
         return max(self._progress_s, float(s[i]))
 
@@ -180,28 +197,26 @@ class PathFollower:
             target = end
         else:
             self._progress_s = self._project(xy)
-            target = self.points_at(np.array([self._progress_s + cfg.lookahead_m]))[0]
-            if self._progress_s >= self._cum[-1] - 1e-6:
+            target = self._point_at(self._progress_s + cfg.lookahead_m)
+            if self._progress_s >= self._cum_list[-1] - 1e-6:
                 target = end
-        dvec = target - xy
         dist_end = np.linalg.norm(end - xy)
-        heading = math.atan2(dvec[1], dvec[0])
+        heading = math.atan2(target[1] - xy[1], target[0] - xy[0])
         err = float(_wrap(heading - yaw))
         speed = min(cfg.cruise_speed_mps, lim.forward_m_s)
         speed *= min(1.0, max(dist_end / cfg.slow_radius_m, 0.25))
         if abs(err) > cfg.turn_in_place_rad:
             speed *= 0.15  # mostly turn; a little translation keeps the legs stepping
         # translate towards the target in the body frame (holonomic), turn to face it
-        v = speed * np.array([math.cos(err), math.sin(err)])
-        v[0] = np.clip(v[0], -lim.backward_m_s, lim.forward_m_s)
-        v[1] = np.clip(v[1], -lim.lateral_m_s, lim.lateral_m_s)
+        v = np.array([min(max(speed * math.cos(err), -lim.backward_m_s), lim.forward_m_s),
+                      min(max(speed * math.sin(err), -lim.lateral_m_s), lim.lateral_m_s)])
         # a target behind: keep turning the way the turn started (the error's sign flips as it
         # passes 180 degrees; following it the robot jitters in place)
         if abs(err) <= cfg.turn_in_place_rad:
             self._turn_sign = 0.0
         elif self._turn_sign == 0.0:
             self._turn_sign = math.copysign(1.0, err)
-        wz = float(np.clip(cfg.yaw_gain * (self._turn_sign * abs(err) if self._turn_sign else err), -lim.yaw_rad_s, lim.yaw_rad_s))
+        wz = min(max(cfg.yaw_gain * (self._turn_sign * abs(err) if self._turn_sign else err), -lim.yaw_rad_s), lim.yaw_rad_s)
         self.desired_speed_mps = float(np.linalg.norm(v))  # before the safety check (stuck detection)
         cmd = self.safe_command(np.array([v[0], v[1], wz]), obstacles_body_m, either_way=self._turn_sign != 0.0)
         if self._turn_sign and cmd[2] * wz < 0:  # the other way was clear: go on that way
@@ -223,13 +238,14 @@ class PathFollower:
         self._stopped = False
         if returns_m is None or len(returns_m) == 0:
             return cmd
-        pts = returns_m + fp.lidar_offset_m  # [M, 2] about the box centre
+        pts, sq, c_start = self._returns_about_centre(returns_m)
         v_max = max(float(np.hypot(cmd[0], cmd[1])), float(np.hypot(current[0], current[1])), cfg.escape_speed_mps)
         reach = fp.circumradius_m + cfg.safety_margin_m + v_max * self._horizon_s
-        pts = pts[np.einsum("ij,ij->i", pts, pts) < reach * reach]  # only returns the box can reach
-        if len(pts) == 0:
+        near = sq < reach * reach  # only returns the box can reach
+        if not near.any():
             return cmd
-        c0 = float(fp.clearance(np.zeros((1, 3)), pts).min())
+        pts = pts[near]
+        c0 = float(c_start[near].min())
         lower, ahead = fp.motion_clearance(*self._motions(cmd[None], current), pts)
         if lower[0] >= cfg.safety_margin_m or ahead[0] >= c0 + 1e-3:
             return cmd
@@ -243,18 +259,24 @@ class PathFollower:
         best = int(np.argmax(lower))
         return cands[-1] if lower[-1] >= lower[best] - 1e-9 else cands[best]
 
+    def _returns_about_centre(self, returns_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(returns about the box centre # [M, 2], their squared distances # [M], the box's
+        clearance to each where it stands # [M]), kept while the same returns array comes back
+        (a scan lasts several control steps)."""
+        r = self._returns
+        if r is None or r[0] is not returns_m:
+            pts = returns_m + self.footprint.lidar_offset_m  # [M, 2]
+            r = self._returns = (returns_m, pts, np.einsum("ij,ij->i", pts, pts), self.footprint.clearance(np.zeros((1, 3)), pts)[0])
+        return r[1], r[2], r[3]
+
     def _motions(self, twists: np.ndarray, current: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Poses # [C, T, 3] (body frame now, the first the start) of the robot commanded each
         twist # [C, 3] for ``safety_hold_s``, then zero, each velocity component ramping at the
         base's acceleration from ``current`` [3] until it stops; and the most a box point moves
         between two samples # [C] [m]. Midpoint integration."""
-        cfg, accel = self.config, self._accel
-        dt = self._horizon_s / cfg.safety_samples
-        t = (np.arange(cfg.safety_samples) + 0.5) * dt  # [K] step midpoints
-        hold = cfg.safety_hold_s
-        ramp_up = np.clip(twists[:, None, :] - current, -accel * np.minimum(t, hold)[:, None], accel * np.minimum(t, hold)[:, None])
-        u = current + ramp_up  # [C, K, 3] velocity while the command is held
-        braked = np.maximum(np.abs(u) - accel * np.maximum(t - hold, 0.0)[:, None], 0.0)
+        dt = self._dt_s
+        u = current + np.clip(twists[:, None, :] - current, -self._ramp_limit, self._ramp_limit)  # [C, K, 3] velocity while the command is held
+        braked = np.maximum(np.abs(u) - self._brake, 0.0)
         u = np.sign(u) * braked  # ... then ramping down to zero
         dphi = u[..., 2] * dt  # [C, K]
         phi = np.concatenate([np.zeros((len(twists), 1)), np.cumsum(dphi, axis=1)], axis=1)  # [C, K+1]

@@ -71,6 +71,7 @@ class OccupancyMap:
         self._free_log_odds = np.float32(config.free_log_odds)  # compared with the f32 layer in f32, as numpy does
         self.n_scans = 0
         self.n_invalid_rays = 0
+        self._sample_fractions: dict[int, np.ndarray] = {}  # segment sample count -> its fractions (segment_clear)
 
     # ---- coordinates --------------------------------------------------------------------------
     def index(self, xy_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -78,6 +79,12 @@ class OccupancyMap:
         xy = np.atleast_2d(np.asarray(xy_m, dtype=float))
         ij = np.floor((xy - self.origin_m) / self.resolution_m).astype(np.int64)
         return ij[:, 1], ij[:, 0]
+
+    @property
+    def inflate_cells(self) -> int:
+        """Radius of the obstacle margin (``inflated``) in cells: every cell within
+        ``inflate_cells + 0.3`` cells of an occupied one is inflated."""
+        return self._inflate_cells
 
     def inside(self, iy: np.ndarray, ix: np.ndarray) -> np.ndarray:
         return (iy >= 0) & (iy < self.shape[0]) & (ix >= 0) & (ix < self.shape[1])
@@ -153,7 +160,10 @@ class OccupancyMap:
         if n_samples is None:
             d = b - a
             n_samples = int(math.ceil(np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]).max() / (0.5 * self.resolution_m))) + 1
-        u = np.linspace(0.0, 1.0, max(n_samples, 2))  # [S]
+        n_samples = max(n_samples, 2)
+        u = self._sample_fractions.get(n_samples)
+        if u is None:
+            u = self._sample_fractions[n_samples] = np.linspace(0.0, 1.0, n_samples)  # [S]
         return segments_clear(a, b, u, float(skip_start_m), self.origin_m, float(self.resolution_m), self.inflated,
                               self.observed, self.log_odds, self._free_log_odds, allow_unknown)
 
