@@ -225,7 +225,7 @@ def test_inflation_matches_dense_distance_transform():
 
     # dense reference: a cell is inflated iff an occupied cell centre lies within the radius
     dist = ndimage.distance_transform_edt(~g.occupied) * g.resolution_m
-    ref = dist <= (g._inflate_cells + 0.3) * g.resolution_m
+    ref = dist <= (g.inflate_cells + 0.3) * g.resolution_m
     np.testing.assert_array_equal(g.inflated, ref)
 
 

@@ -93,7 +93,7 @@ def _scans(seed: int, n: int):
 
 
 def _inflated_reference(g: OccupancyMap) -> np.ndarray:
-    disc_r = (g._inflate_cells + 0.3) * g.resolution_m
+    disc_r = (g.inflate_cells + 0.3) * g.resolution_m
     return ndimage.distance_transform_edt(~g.occupied) * g.resolution_m <= disc_r
 
 

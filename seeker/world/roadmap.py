@@ -56,7 +56,6 @@ class GlobalRoadmap:
         self.frontier = np.zeros(self.cshape, dtype=bool)
         self.edge_time = np.full(self.cshape + (8,), np.inf)  # travel time to each of 8 neighbours [s]
         self.blocked = np.zeros(self.cshape, dtype=bool)  # marked unreachable by the agent
-        self.version = 0
         # fine offsets inside a coarse cell sorted by distance to its centre (representative choice)
         oy, ox = np.mgrid[0 : self.k, 0 : self.k]
         d = (oy + 0.5 - self.k / 2) ** 2 + (ox + 0.5 - self.k / 2) ** 2
@@ -64,12 +63,8 @@ class GlobalRoadmap:
         self._offs = np.stack([oy.ravel()[order], ox.ravel()[order]], axis=1)  # [k*k, 2]
         self._offs_flat = self._offs[:, 0] * self.k + self._offs[:, 1]
         self._ok = np.zeros(grid.shape, dtype=bool)  # known-traversable cells as of the last update
-        self._occ = np.zeros(grid.shape, dtype=bool)  # occupied cells as of the last update
-        # per coarse cell: the version at which its known-traversable or occupied cells last
-        # changed (a refined segment depends on nothing else), and the refined segments so far
-        self._stamp = np.zeros(self.cshape, dtype=np.int64)
-        self._synced_scans = grid.n_scans
-        self._segments: dict[tuple[bytes, bytes], tuple[int, np.ndarray | None]] = {}
+        # refined segments so far: (a, b) -> (the cells the refinement read, its path)
+        self._segments: dict[tuple[bytes, bytes], tuple[tuple[np.ndarray, np.ndarray], np.ndarray | None]] = {}
         # every edge samples its segment as densely as the longest possible one (two diagonal
         # coarse cells apart), so an edge's value does not depend on which edges share its batch
         self._edge_samples = int(math.ceil(math.hypot(2 * self.k - 1, 2 * self.k - 1) * 2)) + 1
@@ -82,7 +77,7 @@ class GlobalRoadmap:
         if window is None:
             return
         g, k = self.grid, self.k
-        m = g._inflate_cells + 1
+        m = g.inflate_cells + 1
         iy0, iy1, ix0, ix1 = window
         cy0, cy1 = max((iy0 - m) // k, 0), min((iy1 + m - 1) // k + 1, self.cshape[0])
         cx0, cx1 = max((ix0 - m) // k, 0), min((ix1 + m - 1) // k + 1, self.cshape[1])
@@ -90,19 +85,12 @@ class GlobalRoadmap:
         ok = g.known_traversable((fy0, fy1, fx0, fx1))
         diff = ok != self._ok[fy0:fy1, fx0:fx1]
         self._ok[fy0:fy1, fx0:fx1] = ok
-        occ = g.occupied[fy0:fy1, fx0:fx1]
-        diff_occ = occ != self._occ[fy0:fy1, fx0:fx1]
-        self._occ[fy0:fy1, fx0:fx1] = occ
         pad = ((0, (cy1 - cy0) * k - ok.shape[0]), (0, (cx1 - cx0) * k - ok.shape[1]))
         if pad[0][1] or pad[1][1]:  # the window ends at the grid's edge inside a coarse cell
-            ok, diff, diff_occ = np.pad(ok, pad), np.pad(diff, pad), np.pad(diff_occ, pad)
+            ok, diff = np.pad(ok, pad), np.pad(diff, pad)
         self._update_nodes(cy0, cy1, cx0, cx1, ok)
         changed = diff.reshape(cy1 - cy0, k, cx1 - cx0, k).any(axis=(1, 3))  # [cy, cx]
         self._update_edges(np.argwhere(changed) + (cy0, cx0))
-        self.version += 1
-        self._synced_scans = g.n_scans
-        changed |= diff_occ.reshape(cy1 - cy0, k, cx1 - cx0, k).any(axis=(1, 3))
-        self._stamp[cy0:cy1, cx0:cx1][changed] = self.version
 
     def _update_nodes(self, cy0, cy1, cx0, cx1, ok: np.ndarray) -> None:
         """Nodes and frontier flags of coarse cells [cy0, cy1) x [cx0, cx1); ``ok`` is their
@@ -186,35 +174,38 @@ class GlobalRoadmap:
         la, lb = lab[e, ay - y0, ax - x0], lab[e, by - y0, bx - x0]
         return (la > 0) & (la == lb)
 
-    def _window(self, a_xy: np.ndarray, b_xy: np.ndarray):
-        """Fine-cell window covering the coarse cells of a and b: (iy0, ix0, passable mask)."""
+    def _segment_cells(self, a_xy: np.ndarray, b_xy: np.ndarray):
+        """What a refined segment a -> b reads of the grid: (iy0, ix0 of its fine-cell window (the
+        coarse cells of a and b), a's and b's cell in it, the window's known-traversable mask # [h, w],
+        the occupied cells of the window grown by ``_clearance_cells`` # [h', w'])."""
         g, k = self.grid, self.k
-        (ay,), (ax,) = g.index(a_xy[None])
-        (by,), (bx,) = g.index(b_xy[None])
+        (ay, by), (ax, bx) = g.index(np.stack([a_xy, b_xy]))
         y0 = (min(ay, by) // k) * k
         x0 = (min(ax, bx) // k) * k
         y1 = min((max(ay, by) // k + 1) * k, g.shape[0])
         x1 = min((max(ax, bx) // k + 1) * k, g.shape[1])
-        return y0, x0, g.known_traversable((y0, y1, x0, x1)), (ay - y0, ax - x0), (by - y0, bx - x0)
+        m = self._clearance_cells()
+        occ = g.occupied[max(y0 - m, 0) : min(y1 + m, g.shape[0]), max(x0 - m, 0) : min(x1 + m, g.shape[1])]
+        return y0, x0, (ay - y0, ax - x0), (by - y0, bx - x0), g.known_traversable((y0, y1, x0, x1)), occ
 
     def _clearance_cells(self) -> int:
         """Fine cells beyond a segment's window whose obstacles its clearance sees."""
         return max(1, int(math.ceil(self.config.preferred_clearance_m / self.grid.resolution_m)) + 1)
 
-    def _window_path(self, a_xy: np.ndarray, b_xy: np.ndarray) -> np.ndarray | None:
-        """Shortest 8-connected fine-cell path a -> b inside their window # [m, 2], or None. It
-        prefers cells with ``preferred_clearance_m`` to the nearest obstacle (door centres, not
-        jambs: the body is longer than the inflation radius) and falls back to the plain
-        traversable cells where that does not connect; simplified by line of sight in that mask."""
-        y0, x0, ok, sa, sb = self._window(a_xy, b_xy)
+    def _window_path(self, y0: int, x0: int, sa, sb, ok: np.ndarray, occ: np.ndarray) -> np.ndarray | None:
+        """Shortest 8-connected fine-cell path from cell ``sa`` to ``sb`` of the window at (y0, x0)
+        with known-traversable mask ``ok`` and occupied cells ``occ`` (``_segment_cells``) # [m, 2]
+        world positions, or None. It prefers cells with ``preferred_clearance_m`` to the nearest
+        obstacle (door centres, not jambs: the body is longer than the inflation radius) and falls
+        back to the plain traversable cells where that does not connect; simplified by line of
+        sight in that mask."""
         if not (ok[sa] and ok[sb]):
             return None
         g = self.grid
         m = self._clearance_cells()
-        Y0, X0 = max(y0 - m, 0), max(x0 - m, 0)
-        Y1, X1 = min(y0 + ok.shape[0] + m, g.shape[0]), min(x0 + ok.shape[1] + m, g.shape[1])
-        dist = ndimage.distance_transform_edt(~g.occupied[Y0:Y1, X0:X1]) * g.resolution_m
-        dist = dist[y0 - Y0 : y0 - Y0 + ok.shape[0], x0 - X0 : x0 - X0 + ok.shape[1]]
+        dist = ndimage.distance_transform_edt(~occ) * g.resolution_m
+        oy, ox = y0 - max(y0 - m, 0), x0 - max(x0 - m, 0)
+        dist = dist[oy : oy + ok.shape[0], ox : ox + ok.shape[1]]
         cells = _cheapest(ok, dist, sa, sb, self.config.preferred_clearance_m)
         if cells is None:
             return None
@@ -245,25 +236,17 @@ class GlobalRoadmap:
         return np.asarray(out)
 
     def _refined_segment(self, a_xy: np.ndarray, b_xy: np.ndarray) -> np.ndarray | None:
-        """``_window_path(a, b)``, remembered until a cell it depends on changes (the segments
-        between roadmap nodes recur from replan to replan). Only while the roadmap is in step
-        with the grid: after scans not yet synced, a segment is computed afresh and not kept."""
-        if self.grid.n_scans != self._synced_scans:
-            return self._window_path(a_xy, b_xy)
+        """``_window_path`` for the segment a -> b, remembered with the cells it read and reused
+        while they are unchanged (the segments between roadmap nodes recur from replan to replan)."""
+        y0, x0, sa, sb, ok, occ = self._segment_cells(a_xy, b_xy)
         key = (a_xy.tobytes(), b_xy.tobytes())
-        (ay, by), (ax, bx) = self.grid.index(np.stack([a_xy, b_xy]))
-        # the window is the two coarse cells' span, its clearance looks m fine cells further
-        grow = -(-self._clearance_cells() // self.k)
-        k = self.k
-        region = self._stamp[max(min(ay, by) // k - grow, 0) : max(ay, by) // k + grow + 1,
-                             max(min(ax, bx) // k - grow, 0) : max(ax, bx) // k + grow + 1]
         hit = self._segments.get(key)
-        if hit is not None and region.max() <= hit[0]:
+        if hit is not None and np.array_equal(hit[0][0], ok) and np.array_equal(hit[0][1], occ):
             return hit[1]
-        path = self._window_path(a_xy, b_xy)
+        path = self._window_path(y0, x0, sa, sb, ok, occ)
         if len(self._segments) >= _SEGMENT_CACHE_SIZE:
             self._segments.clear()
-        self._segments[key] = (self.version, path)
+        self._segments[key] = ((ok, occ.copy()), path)
         return path
 
     # ---- queries --------------------------------------------------------------------------------
