@@ -2,8 +2,9 @@
 
 ``SourceSeekingTask`` owns the episode: it puts the walker at the start pose and reseeds the
 sensors from the environment's random state (``initialize_episode``), checks and clips the
-velocity command (``before_step``), runs the base controller at its own rate
-(``before_substep``, every ``walker.control_period_s``), counts collisions and detects falls and
+velocity command (``before_step``), runs the base controller at its own rate (every
+``walker.control_period_s``, inside the physics step: ``SpotPhysics.run_every``), counts collisions
+and detects falls and
 the time limit (``after_step``), and reports reward, discount and termination. The sensors are
 observables (``sim.observables``) updated by composer at their own rates.
 
@@ -15,8 +16,10 @@ the robot gets up (``sim.walker.recovery``), commands being ignored meanwhile, a
 ``recovered`` events and ``stats["falls"]`` / ``stats["recoveries"]`` record it. The time limit
 ends it with status ``time_limit`` (discount 1: a truncation).
 Composer's substep (``physics_timestep``) is ``mj_steps_per_substep`` MuJoCo steps: the longest run
-that divides the control period, the base controller's period and the sensor periods (legged
-5 x 2 ms, planar 2 x 5 ms), so the per-substep hooks run only where something can be due.
+that divides the control period and the sensor periods (at the default rates the whole control
+step: legged 25 x 2 ms, planar 10 x 5 ms), so composer's per-substep work runs only where an
+observable can be due; the base controller (50 Hz) does not divide the 20 Hz control step and
+ticks inside the substep, as a robot's low-level loop does.
 """
 
 from __future__ import annotations
@@ -148,13 +151,13 @@ class SourceSeekingTask(composer.Task):
         ctrl = _whole_steps(walker.control_period_s, dt)
         lidar = _whole_steps(1.0 / config.lidar.rate_hz, dt)
         snr = _whole_steps(1.0 / config.snr_rate_hz, dt)
-        # Composer calls its hooks and observables once per substep; nothing of ours happens
-        # between the events of the base controller, the control step and the sensors, so a
-        # substep is the longest run of MuJoCo steps that divides all their periods.
-        self.mj_steps_per_substep = math.gcd(control, ctrl, lidar, snr)
+        # Composer calls its hooks and observables once per substep; the sensors are sampled
+        # only at the ends of their periods, so a substep is the longest run of MuJoCo steps that
+        # divides the control and sensor periods. The base controller ticks within it.
+        self.mj_steps_per_substep = math.gcd(control, lidar, snr)
         self._substep_s = self.mj_steps_per_substep * dt
         self._control_s = control * dt
-        self._ctrl_substeps = ctrl // self.mj_steps_per_substep
+        self._ctrl_steps = ctrl
         self.sensors = SensorSuite(
             config.lidar, config.pose_sensor, snr_sensor,
             lidar_steps=lidar // self.mj_steps_per_substep, snr_steps=snr // self.mj_steps_per_substep,
@@ -217,8 +220,6 @@ class SourceSeekingTask(composer.Task):
         self._walker.reset_controller(physics)
         self.sensors.reset(random_state)
         self._episode += 1
-        self._k = 0  # composer substeps this episode
-        self._next_ctrl = 0
         self._command = np.zeros(3)
         self._touching: set[int] = set()
         self._recovering = False
@@ -231,6 +232,7 @@ class SourceSeekingTask(composer.Task):
         }
         self._last_xy = np.asarray(self.start_pose[:2], dtype=float)
         self._update_transmitter_stats(physics)
+        physics.run_every(self._ctrl_steps, self._control_tick)  # the first tick before the first step
 
     def before_step(self, physics: SpotPhysics, action, random_state) -> None:
         """Check and clip the command; raises ValueError (nothing changed) for a bad one."""
@@ -240,12 +242,6 @@ class SourceSeekingTask(composer.Task):
             self._stats["clipped_actions"] += 1
         self._command = clipped
         self.sensors.start_step()
-
-    def before_substep(self, physics: SpotPhysics, action, random_state) -> None:
-        # Per physics step: keep it to a counter unless the base controller is due.
-        if self._k >= self._next_ctrl:
-            self._control_tick(physics)
-        self._k += 1
 
     def after_step(self, physics: SpotPhysics, random_state) -> None:
         physics.forward()  # observation quantities consistent with qpos at the step's end
@@ -292,7 +288,6 @@ class SourceSeekingTask(composer.Task):
             self._recovery_tick(physics)
         else:
             self._walker.apply_action(physics, self._command)
-        self._next_ctrl += self._ctrl_substeps
 
     def _end(self, physics: SpotPhysics, status: EpisodeStatus) -> None:
         self.status = status

@@ -113,8 +113,9 @@ def test_rates_and_controller_period():
     env = _env(control_rate_hz=20.0, snr_rate_hz=5.0)
     walker = env.task.walker
     calls = walker.apply_action = _Recorder(walker.apply_action)
-    # 10 Hz: composer substeps of 2 MuJoCo steps (10 ms, the common period of 20, 50, 100 and 200 ms)
-    assert env.task.mj_steps_per_substep == 2 and env.task.observables[C.OBS_LIDAR_RANGES].update_interval == 10
+    # composer substeps of 10 MuJoCo steps (50 ms, the common period of 50, 100 and 200 ms); the
+    # controller's 20 ms ticks run inside them
+    assert env.task.mj_steps_per_substep == 10 and env.task.observables[C.OBS_LIDAR_RANGES].update_interval == 2
     ts = env.reset()
     assert ts.observation[C.OBS_LIDAR_FRESH] and ts.observation[C.OBS_SNR_FRESH]
     lidar_fresh, snr_fresh, snr, ranges = [], [], [], []
@@ -139,13 +140,13 @@ def test_rates_and_controller_period():
 
 
 def test_lidar_updates_at_10_hz_on_the_legged_step():
-    """At 500 Hz physics and 20 Hz control, composer updates the lidar every 10 substeps of 5
+    """At 500 Hz physics and 20 Hz control, composer updates the lidar every 2 substeps of 25
     MuJoCo steps (0.1 s): a fresh scan (the noise-free ranges of that moment) every second step,
     held in between."""
     env = _env(RobotConfig(base="legged"), lidar=LidarConfig(horizontal_resolution_deg=4.0, noise_std_m=0.0))
     task = env.task
-    assert task.mj_steps_per_substep == 5 and task.physics_steps_per_control_step == 5
-    assert task.observables[C.OBS_LIDAR_RANGES].update_interval == 10
+    assert task.mj_steps_per_substep == 25 and task.physics_steps_per_control_step == 1
+    assert task.observables[C.OBS_LIDAR_RANGES].update_interval == 2
     last = env.reset().observation[C.OBS_LIDAR_RANGES]
     lidar = env.task.sensors.lidar
     fresh = []

@@ -12,6 +12,7 @@ only, used for base velocities and commands).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
@@ -38,6 +39,8 @@ class SpotPhysics(mjcf.Physics):
         super()._reload_from_data(data)
         self._index_robot()
         self._steps_per_call = 1
+        self._hook: Callable[[SpotPhysics], None] | None = None
+        self._hook_period = self._hook_phase = 0  # MuJoCo steps between calls / since the last one
 
     def batch_steps(self, n: int) -> None:
         """Make each ``step(nstep)`` advance ``n * nstep`` MuJoCo steps, under one invalid-state check
@@ -46,10 +49,32 @@ class SpotPhysics(mjcf.Physics):
             raise ValueError(f"batch_steps: n must be an int >= 1, got {n!r}")
         self._steps_per_call = n
 
+    def run_every(self, period_steps: int, hook: Callable[[SpotPhysics], None]) -> None:
+        """Call ``hook(self)`` every ``period_steps`` MuJoCo steps inside ``step``, the first time
+        before the next step (a base controller's loop); counting starts now. Raises ValueError for
+        period_steps < 1 or a legacy-step physics."""
+        if not (isinstance(period_steps, int) and period_steps >= 1):
+            raise ValueError(f"run_every: period_steps must be an int >= 1, got {period_steps!r}")
+        if self.legacy_step:
+            raise ValueError("run_every: needs legacy_step=False (plain mj_step calls)")
+        self._hook, self._hook_period, self._hook_phase = hook, period_steps, 0
+
     def step(self, nstep: int = 1) -> None:
-        """Advance ``nstep`` calls' worth of MuJoCo steps (see ``batch_steps``); raises
-        ``PhysicsError`` when MuJoCo flags a bad state meanwhile."""
-        super().step(nstep * self._steps_per_call)
+        """Advance ``nstep`` calls' worth of MuJoCo steps (see ``batch_steps``), calling the
+        ``run_every`` hook on its period; raises ``PhysicsError`` when MuJoCo flags a bad state meanwhile."""
+        n = nstep * self._steps_per_call
+        if self._hook is None:
+            super().step(n)
+            return
+        m, d, period = self.model.ptr, self._d, self._hook_period
+        with self.check_invalid_state():
+            while n > 0:
+                if self._hook_phase == 0:
+                    self._hook(self)
+                k = min(n, period - self._hook_phase)
+                mujoco.mj_step(m, d, k)
+                self._hook_phase = (self._hook_phase + k) % period
+                n -= k
 
     def _index_robot(self) -> None:
         m = self.model.ptr
