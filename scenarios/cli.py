@@ -12,7 +12,6 @@ import math
 import os
 import sys
 import time
-from enum import StrEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -38,11 +37,6 @@ app.command()(report)
 app.command()(bench)
 
 
-class Base(StrEnum):
-    legged = "legged"
-    planar = "planar"
-
-
 def _quiet_libraries() -> None:
     # Worker processes (spawned pool, Ray) import mujoco while unpickling their task, before any
     # code of ours runs there: the environment variable reaches them, a filter set here would not.
@@ -64,7 +58,7 @@ def run(
     planner: Annotated[str | None, typer.Option(help="planner, seeker.planner (default: the scenario's)")] = None,
     seed: Annotated[int | None, typer.Option(help="run seed (default: the scenario's)")] = None,
     set_: Annotated[list[str] | None, typer.Option("--set", help="dotted override KEY=VALUE, repeatable (e.g. radio.shadowing.sigma_db=6)")] = None,
-    base: Annotated[Base | None, typer.Option(help="robot base (default: the scenario's)")] = None,
+    base: Annotated[str | None, typer.Option(help="robot base, robot.base: legged or planar (default: the scenario's)")] = None,
     out: Annotated[Path | None, typer.Option(help="run folder (default: runs/<scenario>-<model>-s<seed>-<time>)")] = None,
     overwrite: Annotated[bool, typer.Option("--overwrite", help="replace an earlier run folder at --out")] = False,
     video: Annotated[bool, typer.Option("--video", help="write video.mp4 (offscreen GL)")] = False,
@@ -77,7 +71,7 @@ def run(
     from scenarios.run_spec import run_overrides
     from scenarios.summary import MISSION_STATUSES
 
-    overrides = run_overrides(model=model, planner=planner, seed=seed, base=base.value if base else None)
+    overrides = run_overrides(model=model, planner=planner, seed=seed, base=base)
     sc = load_scenario(scenario, overrides + list(set_ or []))
     check_scenario(sc)
     if video:

@@ -3,7 +3,6 @@ folder of run folders."""
 
 from __future__ import annotations
 
-from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
 
@@ -20,15 +19,10 @@ from scenarios.cli_common import (
 )
 
 
-class Executor(StrEnum):
-    local = "local"
-    ray = "ray"
-
-
 @guarded
 def sweep(
     sweep_file: Annotated[str, typer.Argument(help="sweep YAML (path, or a name under scenarios/sweeps)")],
-    executor: Annotated[Executor | None, typer.Option(help="local process pool or Ray tasks (default: the sweep's, else local)")] = None,
+    executor: Annotated[str | None, typer.Option(help="local (a process pool) or ray (Ray tasks) (default: the sweep's, else local)")] = None,
     address: Annotated[str | None, typer.Option(help="Ray cluster address HOST:PORT (default: a local Ray instance)")] = None,
     workers: Annotated[int | None, typer.Option(min=1, help="parallel runs (default: the sweep's, else the CPU count)")] = None,
     resume: Annotated[bool, typer.Option("--resume", help="finish a sweep folder: skip completed runs")] = False,
@@ -52,7 +46,7 @@ def _sweep_with_progress(sweep_file, executor, address, workers, resume, out, qu
     from scenarios.summary import RunStatus
 
     if quiet:
-        res = run_sweep(sweep_file, out, executor.value if executor else None, workers, address, resume)
+        res = run_sweep(sweep_file, out, executor, workers, address, resume)
     else:
         from rich.progress import (
             BarColumn,
@@ -70,7 +64,7 @@ def _sweep_with_progress(sweep_file, executor, address, workers, resume, out, qu
                 colour = "red" if result["status"] == RunStatus.error else "green"
                 bar.update(task, completed=done, total=total, description=f"[{colour}]{result['run_id']}: {result['status']}")
 
-            res = run_sweep(sweep_file, out, executor.value if executor else None, workers, address, resume, progress=progress)
+            res = run_sweep(sweep_file, out, executor, workers, address, resume, progress=progress)
     return res
 
 

@@ -18,8 +18,8 @@ import os
 import socket
 import time
 from collections.abc import Callable, Sequence
+from enum import StrEnum
 from pathlib import Path
-from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
@@ -31,11 +31,19 @@ from scenarios.summary import DONE_STATUSES, RunStatus
 from scenarios.sweep_exec import execute_run, run_local, run_ray
 from seeker.belief.config import ModelName
 from seeker.planner.planners import PlannerName
+from sim.walker.config import Base
 
 __all__ = ["execute_run", "run_status"]  # re-exported: one place to find a sweep's parts
 
 RUNS_DIR = "runs"
 RESULT_FILE = "sweep_result.json"
+
+
+class Executor(StrEnum):
+    """Where a sweep's runs execute."""
+
+    local = "local"  # a process pool on this machine
+    ray = "ray"  # Ray tasks (a local Ray instance or a cluster)
 
 
 class SweepError(ValueError):
@@ -61,13 +69,13 @@ class SweepConfig(BaseModel):
     models: list[ModelName | None] = Field([None], description="belief models (seeker.model); null = the scenario's")
     planners: list[PlannerName | None] = Field([None], description="planners (seeker.planner); null = the scenario's")
     seeds: list[int] = Field([0], min_length=1, description="run seeds (the scenario's top-level seed); an int N means 0..N-1")
-    base: Literal["legged", "planar"] | None = Field(None, description="robot base for every run; null = the scenario's")
+    base: Base | None = Field(None, description="robot base for every run; null = the scenario's")
     overrides: list[list[str]] = Field([[]], min_length=1, description="override sets, one grid axis (each a list of key=value)")
     set: list[str] = Field([], description="overrides applied to every run (key=value)")
     video: bool = Field(False, description="write video.mp4 in every run folder")
     rerun: bool = Field(False, description="write recording.rrd in every run folder")
     workers: int | None = Field(None, ge=1, description="default number of parallel runs (CLI --workers wins)")
-    executor: Literal["local", "ray"] | None = Field(None, description="default executor (CLI --executor wins); null = local")
+    executor: Executor | None = Field(None, description="default executor (CLI --executor wins); null = local")
 
     @field_validator("seeds", mode="before")
     @classmethod
@@ -190,7 +198,7 @@ def check_ray_address(address: str, timeout_s: float = 3.0) -> None:
 def run_sweep(
     sweep_path: str | Path,
     out_dir: str | Path | None = None,
-    executor: Literal["local", "ray"] | None = None,
+    executor: Executor | str | None = None,
     workers: int | None = None,
     address: str | None = None,
     resume: bool = False,
@@ -204,10 +212,11 @@ def run_sweep(
     sweep, path = load_sweep(sweep_path)
     # absolute: Ray workers (maybe on other nodes, on a shared filesystem) write the run folders
     out = (Path(out_dir) if out_dir is not None else Path("runs") / sweep.name).resolve()
-    executor = executor or sweep.executor or "local"
-    if executor not in ("local", "ray"):
-        raise SweepError(f"--executor {executor!r}: use local or ray")
-    if executor == "ray":
+    chosen = executor or sweep.executor or Executor.local
+    if chosen not in tuple(Executor):
+        raise SweepError(f"--executor {chosen!r}: use {' or '.join(Executor)}")
+    executor = Executor(chosen)
+    if executor == Executor.ray:
         try:
             import ray  # noqa: F401 - only whether it is installed
         except ImportError:
@@ -229,7 +238,7 @@ def run_sweep(
         try:
             if len(todo) > 1 and n_workers > 1:
                 warm_maps(todo)
-            if executor == "local":
+            if executor == Executor.local:
                 run_local(todo, n_workers, _done)
             else:
                 run_ray(todo, n_workers, address, _done)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Literal
+from enum import StrEnum
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -12,6 +12,13 @@ from sim.walker.gait import GaitConfig
 
 SPOT_MAX_SPEED_M_S = 1.6  # Boston Dynamics spec sheet
 LEGGED_TIMESTEP_S = 0.002  # physics step the trot's foot contacts are stable at [s]
+
+
+class Base(StrEnum):
+    """The walker's base (``robot.base``)."""
+
+    legged = "legged"  # free joint and trot gait
+    planar = "planar"  # x/y/yaw joints on velocity actuators
 
 
 def check_velocity_command(command, name: str = "command") -> tuple[np.ndarray, tuple[float, float, float]]:
@@ -67,9 +74,7 @@ class PlanarConfig(_Frozen):
 class RobotConfig(_Frozen):
     """Everything about the walker a scenario can set."""
 
-    base: Literal["legged", "planar"] = Field(
-        "legged", description="legged: free joint and trot gait; planar: x/y/yaw joints on velocity actuators"
-    )
+    base: Base = Field(Base.legged, description="legged: free joint and trot gait; planar: x/y/yaw joints on velocity actuators")
     limits: VelocityLimits = Field(default_factory=VelocityLimits, description="body-frame command limits")
     gait: GaitConfig = Field(default_factory=GaitConfig, description="trot gait parameters (legged base)")
     planar: PlanarConfig = Field(default_factory=PlanarConfig, description="planar base actuator gains")
