@@ -305,3 +305,24 @@ def _door_crosses_truth(a, b, step=0.02):
     n = max(2, int(np.linalg.norm(b - a) / step) + 1)
     pts = a + (b - a) * np.linspace(0, 1, n)[:, None]
     return bool(np.any(DOOR_TRUTH.is_occupied(pts)))
+
+
+def test_lattice_components_match_scipy():
+    """The lattice's union-find labels partition random graphs (isolated nodes, self-loops and
+    repeated edges included) as scipy's connected components do; each label is its component's
+    smallest node."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from seeker.world.lattice import _components
+
+    rng = np.random.default_rng(4)
+    for n in (1, 2, 30, 225):
+        for density in (0.2, 1.0, 3.0):
+            e = rng.integers(0, n, (int(density * n) + 1, 2))
+            lab = _components(n, e)
+            _, ref = connected_components(csr_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)), directed=False)
+            # the same partition: labels map one to one
+            assert len(set(zip(lab.tolist(), ref.tolist(), strict=True))) == len(set(ref.tolist())) == len(set(lab.tolist()))
+            for c in set(lab.tolist()):
+                assert c == np.flatnonzero(lab == c).min()

@@ -16,6 +16,7 @@ from scipy.sparse import csr_matrix
 from seeker.world import GridConfig, WorldBelief, WorldConfig
 from seeker.world.grid import OccupancyMap
 from seeker.world.roadmap import _DETOUR, _NEIGH8, GlobalRoadmap, _csr
+from seeker.world.scan_kernel import simplify_cells
 from sim.geometry import occupancy_grid
 from sim.layout import Layout
 
@@ -149,6 +150,43 @@ def test_segment_check_matches_the_numpy_reference(allow_unknown, skip_start_m, 
     ref = _segment_clear_reference(g, a, b, allow_unknown, skip_start_m, n_samples)
     np.testing.assert_array_equal(got, ref)
     assert 40 < ref.sum() < 360  # both outcomes are exercised
+
+
+def _simplify_reference(mask, cells):
+    """The numpy line-of-sight simplification the compiled one replaced."""
+    def line_in_mask(a, b):
+        n = int(max(abs(b[0] - a[0]), abs(b[1] - a[1])) * 2) + 2
+        ys = np.rint(np.linspace(a[0], b[0], n)).astype(int)
+        xs = np.rint(np.linspace(a[1], b[1], n)).astype(int)
+        return bool(np.all(mask[ys, xs]))
+
+    out, i = [cells[0]], 0
+    while i < len(cells) - 1:
+        j = len(cells) - 1
+        while j > i + 1 and not line_in_mask(cells[i], cells[j]):
+            j -= 1
+        out.append(cells[j])
+        i = j
+    return np.asarray(out)
+
+
+def test_cell_path_simplification_matches_the_numpy_reference():
+    """Random walks through random masks (half-way rounding included: odd and even offsets) keep
+    the cells the numpy formulation keeps."""
+    rng = np.random.default_rng(3)
+    kept = []
+    for trial in range(300):
+        h, w = rng.integers(3, 30, 2)
+        mask = rng.random((h, w)) < rng.uniform(0.5, 0.95)
+        cells = [rng.integers(0, (h, w))]
+        for _ in range(rng.integers(0, 40)):
+            cells.append(np.clip(cells[-1] + rng.integers(-1, 2, 2), 0, (h - 1, w - 1)))
+        cells = np.asarray(cells, dtype=np.int64)
+        mask[cells[:, 0], cells[:, 1]] = True  # the path runs through the mask, as a refined one does
+        got = cells[simplify_cells(mask, cells)]
+        np.testing.assert_array_equal(got, _simplify_reference(mask, cells), err_msg=f"trial {trial}")
+        kept.append(len(got) / len(cells))
+    assert min(kept) < 0.3 and max(kept) == 1.0  # long lines of sight and none
 
 
 def test_direct_csr_equals_scipys_coo_conversion():

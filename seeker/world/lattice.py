@@ -6,12 +6,12 @@ nodes in an obstacle margin snapped into doorways where that joins lattice parts
 
 from __future__ import annotations
 
+import functools
 import math
 
+import numba
 import numpy as np
 from scipy import ndimage
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
 
 from seeker.belief.base import LocalRoadmap
 from seeker.world.grid import OccupancyMap
@@ -33,6 +33,25 @@ def build_local_roadmap(grid: OccupancyMap, robot_xy_m: np.ndarray, config: Road
     pos = np.stack([gx.ravel(), gy.ravel()], axis=1)  # [rows*cols, 2] row-major
     p_occ = grid.occupancy_probability_at(pos, half_width_m=0.25 * s)
     trav = grid.traversable_at(pos)
+    e_all, nbr = _lattice_pairs(rows, cols)
+    e = e_all[trav[e_all[:, 0]] & trav[e_all[:, 1]]]
+    if len(e):
+        e = e[grid.segment_clear(pos[e[:, 0]], pos[e[:, 1]], allow_unknown=True)]
+    if config.snap_radius_frac > 0:
+        lattice_pos = pos
+        pos, e = _snap_passages(grid, pos, trav, e, e_all, nbr, config.snap_radius_frac * s)
+        moved = np.flatnonzero(np.any(pos != lattice_pos, axis=1))
+        if len(moved):  # the occupancy of a node depends on its position only
+            p_occ[moved] = grid.occupancy_probability_at(pos[moved], half_width_m=0.25 * s)
+    return LocalRoadmap(positions_m=pos, p_occ=np.clip(p_occ, 0.0, 1.0), edges=e.astype(np.int64).reshape(-1, 2), center_m=c, shape=(rows, cols))
+
+
+@functools.cache
+def _lattice_pairs(rows: int, cols: int) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+    """The 8-neighbour pairs of a row-major ``rows`` x ``cols`` lattice, each once # [p, 2] (by
+    direction (0, 1), (1, 0), (1, 1), (1, -1), row-major within each), and per node its
+    neighbours # [<= 8] in the order they appear in the pairs' first then second column.
+    Read-only (shared by every lattice of that shape)."""
     idx = np.arange(rows * cols).reshape(rows, cols)
     pairs = []
     for dy, dx in [(0, 1), (1, 0), (1, 1), (1, -1)]:  # dy >= 0: each undirected pair once
@@ -41,35 +60,56 @@ def build_local_roadmap(grid: OccupancyMap, robot_xy_m: np.ndarray, config: Road
         a, b = idx[0 : rows - dy, xa], idx[dy:rows, xb]
         pairs.append(np.stack([a.ravel(), b.ravel()], axis=1))
     e = np.concatenate(pairs)
-    e_all = e
-    e = e[trav[e[:, 0]] & trav[e[:, 1]]]
-    if len(e):
-        e = e[grid.segment_clear(pos[e[:, 0]], pos[e[:, 1]], allow_unknown=True)]
-    if config.snap_radius_frac > 0:
-        pos, e = _snap_passages(grid, pos, trav, e, e_all, config.snap_radius_frac * s)
-        p_occ = grid.occupancy_probability_at(pos, half_width_m=0.25 * s)
-    return LocalRoadmap(positions_m=pos, p_occ=np.clip(p_occ, 0.0, 1.0), edges=e.astype(np.int64).reshape(-1, 2), center_m=c, shape=(rows, cols))
+    src, dst = np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]])
+    order = np.argsort(src, kind="stable")
+    bounds = np.searchsorted(src[order], np.arange(rows * cols + 1))
+    nbr = tuple(dst[order][bounds[i] : bounds[i + 1]] for i in range(rows * cols))
+    e.flags.writeable = False
+    for a in nbr:
+        a.flags.writeable = False
+    return e, nbr
+
+
+@numba.njit(cache=True, nogil=True)
+def _components(n, edges):  # pragma: no cover - compiled
+    """Connected-component label per node # [n] of the undirected ``edges`` # [e, 2] (union-find;
+    a component's label is its smallest node)."""
+    root = np.arange(n)
+    for k in range(len(edges)):
+        a, b = edges[k, 0], edges[k, 1]
+        while root[a] != a:
+            a = root[a]
+        while root[b] != b:
+            b = root[b]
+        if a < b:
+            root[b] = a
+        elif b < a:
+            root[a] = b
+    for i in range(n):  # roots are smaller than their members: one pass in index order resolves all
+        root[i] = root[root[i]]
+    return root
 
 
 def _snap_passages(grid: OccupancyMap, pos: np.ndarray, trav: np.ndarray, e: np.ndarray, e_all: np.ndarray,
-                   radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+                   nbr: tuple[np.ndarray, ...], radius_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Doorway-aware lattice: a lattice node inside an obstacle margin is moved (within
     ``radius_m``) to the free cell of most clearance near it, but only where that joins lattice
     parts that are not connected otherwise (a 1.2 m door between two lattice columns has no node
     of the world-aligned lattice in its free gap, so the local policy could never pass it; next to
-    a plain wall nothing moves). Returns (positions [n, 2], edges [e, 2])."""
+    a plain wall nothing moves). ``nbr``: each node's lattice neighbours (``_lattice_pairs``).
+    Returns (positions [n, 2], edges [e, 2])."""
     n = len(pos)
     blocked = np.nonzero(~trav)[0]
     if len(blocked) == 0 or len(e) == 0:
         return pos, e
-    ncomp, lab = connected_components(csr_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)), directed=False)
+    lab = _components(n, e)
     # lattice neighbours of each blocked node (from the full 8-neighbour pair list)
     src = np.concatenate([e_all[:, 0], e_all[:, 1]])
     dst = np.concatenate([e_all[:, 1], e_all[:, 0]])
     # only blocked nodes whose traversable neighbours lie in two or more components can join
     # anything (joining merges components, so the loop below never needs more)
     to_trav = ~trav[src] & trav[dst]
-    lab_lo, lab_hi = np.full(n, ncomp), np.full(n, -1)
+    lab_lo, lab_hi = np.full(n, n), np.full(n, -1)
     np.minimum.at(lab_lo, src[to_trav], lab[dst[to_trav]])
     np.maximum.at(lab_hi, src[to_trav], lab[dst[to_trav]])
     blocked = blocked[lab_hi[blocked] > lab_lo[blocked]]
@@ -102,7 +142,7 @@ def _snap_passages(grid: OccupancyMap, pos: np.ndarray, trav: np.ndarray, e: np.
     blocked, best = blocked[keep], best[keep]
     if len(blocked) == 0:
         return pos, e
-    nbs = [nb[trav[nb]] for nb in (dst[src == i] for i in blocked)]
+    nbs = [nb[trav[nb]] for nb in (nbr[i] for i in blocked.tolist())]
     links = _links_clear(grid, best, pos, nbs)
     pos = pos.copy()
     new_edges = []

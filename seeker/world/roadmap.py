@@ -19,6 +19,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from seeker.world.grid import OccupancyMap
+from seeker.world.scan_kernel import simplify_cells
 
 _NEIGH8 = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]  # (dy, dx); 7 - d reverses d
 _NEIGH8_ARR = np.array(_NEIGH8)  # [8, 2]
@@ -214,7 +215,7 @@ class GlobalRoadmap:
         inner = d_path[2:-2] if len(d_path) > 4 else d_path
         floor = min(self.config.preferred_clearance_m, float(inner.min()) if len(inner) else 0.0)
         mask = ok & ((dist >= floor - 1e-9) | _disc_around(ok.shape, (sa, sb), m))
-        cells = _simplify_cells(mask, cells)
+        cells = cells[simplify_cells(mask, cells)]
         return g.cell_center(cells[:, 0] + y0, cells[:, 1] + x0)
 
     def refine_path(self, waypoints_m: np.ndarray, max_segments: int = 8) -> np.ndarray:
@@ -285,17 +286,10 @@ class GlobalRoadmap:
         lin[ok] = np.arange(n)
         pos = self.node_xy[ok]
         times = self.edge_time[ok]  # [N, 8]
-        rows, cols, w = [], [], []
-        for d, (dy, dx) in enumerate(_NEIGH8):
-            t = times[:, d]
-            good = np.isfinite(t)
-            src = np.nonzero(good)[0]
-            ty, tx = cidx[good, 0] + dy, cidx[good, 1] + dx
-            dst = lin[ty, tx]
-            keep = dst >= 0
-            rows.append(src[keep])
-            cols.append(dst[keep])
-            w.append(t[good][keep])
+        src, d = np.nonzero(np.isfinite(times))  # every finite edge, both directions
+        dst = lin[cidx[src, 0] + _NEIGH8_ARR[d, 0], cidx[src, 1] + _NEIGH8_ARR[d, 1]]
+        keep = dst >= 0
+        rows, cols, w = [src[keep]], [dst[keep]], [times[src[keep], d[keep]]]
         fr = self.frontier[ok] & ~self.blocked[ok]
         if start_xy_m is not None:
             s = np.asarray(start_xy_m, dtype=float)[:2]
@@ -364,26 +358,6 @@ def _cheapest(ok: np.ndarray, dist: np.ndarray, sa, sb, pref_m: float) -> np.nda
         return None
     yy, xx = np.nonzero(ok)  # row-major, as idx numbers the cells
     return np.stack([yy[path], xx[path]], axis=1)
-
-
-def _line_in_mask(mask: np.ndarray, a, b) -> bool:
-    n = int(max(abs(b[0] - a[0]), abs(b[1] - a[1])) * 2) + 2
-    ys = np.rint(np.linspace(a[0], b[0], n)).astype(int)
-    xs = np.rint(np.linspace(a[1], b[1], n)).astype(int)
-    return bool(np.all(mask[ys, xs]))
-
-
-def _simplify_cells(mask: np.ndarray, cells: np.ndarray) -> np.ndarray:
-    """Greedy line-of-sight simplification of a cell path, staying inside ``mask``."""
-    out = [cells[0]]
-    i = 0
-    while i < len(cells) - 1:
-        j = len(cells) - 1
-        while j > i + 1 and not _line_in_mask(mask, cells[i], cells[j]):
-            j -= 1
-        out.append(cells[j])
-        i = j
-    return np.asarray(out)
 
 
 def extract_path(pred: np.ndarray, source: int, target: int) -> list[int]:

@@ -1,5 +1,6 @@
 """The occupancy grid's compiled loops (numba): a scan's integration (ray traversal, log-odds
-update and the derived layers of the cells whose occupancy flipped) and segment checks.
+update and the derived layers of the cells whose occupancy flipped), segment checks, and the
+line-of-sight simplification of fine-cell paths.
 
 Why compiled: a 360-ray scan visits ~20,000-30,000 half-cell samples; numpy needs a dozen
 passes over them and over the touched window (about 0.8 ms per scan on a 2-core machine), the
@@ -144,3 +145,32 @@ def segments_clear(a_xy, b_xy, u, skip_start_m, origin_xy, res, inflated, observ
                 out[i] = False
                 break
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def simplify_cells(mask, cells):  # pragma: no cover - compiled
+    """Greedy line-of-sight simplification of a cell path ``cells`` # [m, 2] (iy, ix) inside the
+    boolean ``mask``: from each kept cell, the farthest later one whose straight line stays in the
+    mask. A line a -> b is sampled at 2 max(|dy|, |dx|) + 2 points rounded to cells as
+    ``numpy.rint(numpy.linspace(a, b, n))`` rounds them, operation for operation. Returns the
+    indices of the kept cells # [k]."""
+    keep = [0]
+    i = 0
+    last = len(cells) - 1
+    while i < last:
+        j = last
+        while j > i + 1 and not _line_in_mask(mask, cells[i, 0], cells[i, 1], cells[j, 0], cells[j, 1]):
+            j -= 1
+        keep.append(j)
+        i = j
+    return np.array(keep, dtype=np.int64)
+
+
+@numba.njit(cache=True, nogil=True)
+def _line_in_mask(mask, ay, ax, by, bx):  # pragma: no cover - compiled
+    n = max(abs(by - ay), abs(bx - ax)) * 2 + 2
+    step_y, step_x = (by - ay) / (n - 1), (bx - ax) / (n - 1)  # linspace's step
+    for t in range(n - 1):
+        if not mask[int(np.rint(t * step_y + ay)), int(np.rint(t * step_x + ax))]:
+            return False
+    return mask[by, bx]  # linspace's last sample is the end itself
