@@ -147,27 +147,25 @@ def unanchored(n: int, edges: np.ndarray, unary_idx: np.ndarray) -> np.ndarray:
 
 class _LowRank(ABC):
     """Hypotheticals as an exact low-rank (Woodbury) update of a solved local posterior
-    (``mean``, ``var`` [n]), from covariance columns solved once per local graph and kept
-    (planner paths reuse the nodes near the robot). Subclasses solve the columns."""
+    (``mean``, ``var`` [n]), from the covariance solved once per local graph, at its first
+    hypothetical (every planner query conditions on some; all columns in one solve cost about
+    what a few batches of them did). Subclasses solve the columns."""
 
     mean: np.ndarray
     var: np.ndarray
 
     def _init_columns(self, n: int) -> None:
-        self._cov_rows = np.empty((n, n))  # row i = Sigma[i, :] (symmetric); valid where _have[i]
-        self._have = np.zeros(n, dtype=bool)
+        self._n = n
+        self._cov_rows: np.ndarray | None = None  # row i = Sigma[i, :] (symmetric), once solved
 
     @abstractmethod
     def _solve_columns(self, need: np.ndarray) -> np.ndarray:
         """Sigma[:, need] [n, len(need)]."""
 
     def rows(self, idx: np.ndarray) -> np.ndarray:
-        """Posterior covariance rows Sigma[idx, :] (# idx [...] -> [..., n]); the columns not yet
-        solved are solved together, once."""
-        need = np.unique(idx[~self._have[idx]])
-        if len(need):
-            self._cov_rows[need] = self._solve_columns(need).T
-            self._have[need] = True
+        """Posterior covariance rows Sigma[idx, :] (# idx [...] -> [..., n])."""
+        if self._cov_rows is None:
+            self._cov_rows = np.ascontiguousarray(self._solve_columns(np.arange(self._n)).T)
         return self._cov_rows[idx]
 
     def condition(self, idx: np.ndarray, vals: np.ndarray, noise_var: np.ndarray):
