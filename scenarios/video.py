@@ -24,9 +24,9 @@ MIN_COLOUR_SPAN_DB = 3.0  # the overlay's colour scale spans at least this [dB]
 
 
 def map_overlay(tel: dict, snr_range_db: tuple[float, float]):
-    """The top-down panel's ``sim.render.MapOverlay`` from a telemetry dict (missing parts are left
+    """The top-down panel's ``sim.map_overlay.MapOverlay`` from a telemetry dict (missing parts are left
     out); colours span the frame's posterior means, ``snr_range_db`` when it has none."""
-    from sim.render import MapOverlay
+    from sim.map_overlay import MapOverlay
 
     empty = np.zeros((0, 2))
     paths = []

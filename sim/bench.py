@@ -9,13 +9,15 @@ lidar and pose sensor at their rates, garage scene, at the base's ``physics_time
 the limits, flat floor) and the run sizes; the legged base adds ``recovery`` (self-righting from
 random falls), the planar base ``real_time_factor_at_legged_timestep``; ``video_ms_per_frame``
 (median wall time of one ``--video`` frame, both panels with the belief overlay, offscreen GL;
-``video_cpu_ms_per_frame`` its CPU time, less sensitive to other load).
+``video_cpu_ms_per_frame`` its CPU time, less sensitive to other load; ``video_encoder_cpu_ms_per_frame``
+the H.264 encoder's mean CPU time per frame, in its own process).
 Wall-clock figures depend on the machine's load.
 """
 
 from __future__ import annotations
 
 import math
+import resource
 import time
 
 import mujoco
@@ -177,6 +179,7 @@ def _video_cost(scene_seed: int, frames: int, width: int = 480, height: int = 36
     markers = snr_markers(trail, rng.uniform(-10, 40, n), vmin_db=-10, vmax_db=40, size_m=0.08)
     n_sub = int(round(ctl.control_period_s / physics.model.opt.timestep))
     wall, cpu = [], []
+    encoder0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     with tempfile.TemporaryDirectory() as tmp, VideoRecorder(physics, f"{tmp}/bench.mp4", width=width, height=height) as rec:
         for k in range(frames + 2):
             for _ in range(5):  # 0.1 s of walking between frames
@@ -187,11 +190,15 @@ def _video_cost(scene_seed: int, frames: int, width: int = 480, height: int = 36
             if k >= 2:  # the first frames pay for GL and encoder start-up
                 wall.append(time.perf_counter() - t0)
                 cpu.append(time.process_time() - c0)
+    encoder1 = resource.getrusage(resource.RUSAGE_CHILDREN)  # the ffmpeg encoder, reaped when the recorder closed
+    encoder_s = encoder1.ru_utime + encoder1.ru_stime - encoder0.ru_utime - encoder0.ru_stime
     # CPU time (all threads of this process, the rasteriser's included) is what the frame costs
-    # whatever else runs on the machine; wall time is what a run waits.
+    # whatever else runs on the machine; wall time is what a run waits. The encoder runs beside it
+    # in its own process (start-up included in its mean).
     return {"video_ms_per_frame": 1e3 * float(np.median(wall)), "video_ms_per_frame_max": 1e3 * float(np.max(wall)),
-            "video_cpu_ms_per_frame": 1e3 * float(np.median(cpu)), "video_frames": frames, "video_frame_px": [height, 2 * width],
-            "video_gl_backend": backend}
+            "video_cpu_ms_per_frame": 1e3 * float(np.median(cpu)),
+            "video_encoder_cpu_ms_per_frame": 1e3 * encoder_s / (frames + 2), "video_frames": frames,
+            "video_frame_px": [height, 2 * width], "video_gl_backend": backend}
 
 
 def run_sim_bench(

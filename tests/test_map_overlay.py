@@ -1,4 +1,4 @@
-"""The top-down panel's belief overlay (``sim.render.composite_map_overlay``), without GL: a small
+"""The top-down panel's belief overlay (``sim.map_overlay.composite_map_overlay``), without GL: a small
 case worked out by hand, pixel by pixel, and a rotated view against a dense nearest-node reference."""
 
 from __future__ import annotations
@@ -8,13 +8,13 @@ import pytest
 from matplotlib import colormaps
 from matplotlib.colors import Normalize
 
-from sim.render import MapOverlay, _OrthoView, composite_map_overlay
+from sim.map_overlay import MapOverlay, OrthoView, composite_map_overlay
 
 
 def test_small_case_by_hand():
     # 8 x 6 px, 2 px per metre, centred on (2, 1.5): pixel (row r, col c) has its centre at
     # x = (c + 0.5) / 2, y = (5.5 - r) / 2, so a 1 m lattice cell is 2 x 2 px.
-    view = _OrthoView((2.0, 1.5), (1.0, 0.0), (0.0, 1.0), 2.0, 8, 6)
+    view = OrthoView((2.0, 1.5), (1.0, 0.0), (0.0, 1.0), 2.0, 8, 6)
     img = np.full((6, 8, 3), 100, np.uint8)
     ov = MapOverlay(
         # cells (0, 0), (1, 0), (0, 1) (NaN: not drawn) and (2, 1) from a node snapped 0.1 m off the lattice
@@ -40,7 +40,7 @@ def test_rotated_view_matches_nearest_node():
     rng = np.random.default_rng(4)
     # camera right = world +y, camera up = world -x; 40 x 30 px at 4 px/m around (5, 4)
     pos, ax_x, ax_y, ppm, w, h = np.array([5.0, 4.0]), np.array([0.0, 1.0]), np.array([-1.0, 0.0]), 4.0, 40, 30
-    view = _OrthoView(pos, ax_x, ax_y, ppm, w, h)
+    view = OrthoView(pos, ax_x, ax_y, ppm, w, h)
     i, j = np.meshgrid(np.arange(15), np.arange(12), indexing="ij")
     nodes = np.array([2.13, 1.07]) + 0.5 * np.column_stack([i.ravel(), j.ravel()])  # [180, 2], beyond the image in x
     values = rng.uniform(-10.0, 40.0, len(nodes))
@@ -64,7 +64,7 @@ def test_rotated_view_matches_nearest_node():
 
 
 def test_off_image_and_degenerate_overlays_draw_nothing():
-    view = _OrthoView((0.0, 0.0), (1.0, 0.0), (0.0, 1.0), 2.0, 8, 6)
+    view = OrthoView((0.0, 0.0), (1.0, 0.0), (0.0, 1.0), 2.0, 8, 6)
     img = np.full((6, 8, 3), 7, np.uint8)
     far = np.array([[50.0, 50.0], [50.5, 50.0]])
     composite_map_overlay(img, view, MapOverlay(heat_xy_m=far, heat_values=np.ones(2), dots_xy_m=far, dots_values=np.ones(2)))
@@ -72,6 +72,10 @@ def test_off_image_and_degenerate_overlays_draw_nothing():
     np.testing.assert_array_equal(img, 7)
 
 
-def test_overlay_checks_alpha():
+def test_overlay_checks_its_fields():
+    with pytest.raises(ValueError, match=r"heat positions \(3, 2\) do not match 2 values"):
+        MapOverlay(heat_xy_m=np.zeros((3, 2)), heat_values=np.zeros(2))
+    with pytest.raises(ValueError, match="vmax"):
+        MapOverlay(vmin=5.0, vmax=5.0)
     with pytest.raises(ValueError, match="heat_alpha"):
         MapOverlay(heat_alpha=1.5)

@@ -53,11 +53,11 @@ def reddish(img):
     img = img.astype(int)
     return (img[..., 0] > 150) & (img[..., 1] < 60) & (img[..., 2] < 60)
 # MuJoCo's own projection of a 3-D marker through the orthographic camera against the map's mapping
-from sim.render import MapOverlay, _OrthoView
+from sim.map_overlay import MapOverlay, OrthoView
 cam = fr._map_cam
 ref = fr._render_scene(env.physics.data.ptr, cam, [Marker((3.0, 6.0, 0.5), (1.0, 0.0, 0.0, 1.0), 0.4)])
 rows, cols = np.nonzero(reddish(ref))
-view = _OrthoView.of_camera(env.physics.model.ptr, env.physics.data.ptr, cam, 64, 48)
+view = OrthoView.of_camera(env.physics.model.ptr, env.physics.data.ptr, cam, 64, 48)
 # a heat map over the east half, all at vmax (yellow in viridis), and one dot at vmin (purple)
 g = np.arange(6.5, 12.0, 0.5)
 lattice = np.stack(np.meshgrid(g, np.arange(0.5, 9.0, 0.5)), axis=-1).reshape(-1, 2)
@@ -169,13 +169,6 @@ def test_snr_markers_colour_order_and_nan():
     assert sum(mk[1].rgba[:2]) > sum(mk[0].rgba[:2])
     with pytest.raises(ValueError, match="snr_db"):
         render.snr_markers(pts, np.zeros(2))
-
-
-def test_map_overlay_checks_shapes():
-    with pytest.raises(ValueError, match=r"heat positions \(3, 2\) do not match 2 values"):
-        render.MapOverlay(heat_xy_m=np.zeros((3, 2)), heat_values=np.zeros(2))
-    with pytest.raises(ValueError, match="vmax"):
-        render.MapOverlay(vmin=5.0, vmax=5.0)
 
 
 def test_map_overlay_from_telemetry():
