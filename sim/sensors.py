@@ -14,6 +14,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from sim import constants as C
+from sim.raycast import StaticRayCaster
 
 
 class _Config(BaseModel):
@@ -109,7 +110,8 @@ class LidarScan(tuple):
 
 class Lidar:
     """Casts ``config.n_rays`` rays with ``mujoco.mj_multiRay`` from the lidar site, ignoring the
-    robot's own geoms (every body under ``exclude_root_body``).
+    robot's own geoms (every body under ``exclude_root_body``). Where every geom the rays test is
+    static (the garage), ``sim.raycast.StaticRayCaster`` casts them instead, with MuJoCo's results.
 
     ``true_ranges`` is the noise-free scan; ``corrupt`` adds the noise and dropouts (a composer
     corruptor: ``corrupt(value, random_state=...)``) and keeps the scan's hit mask as ``last_hit``.
@@ -153,6 +155,7 @@ class Lidar:
             self._geomgroup = np.zeros(mujoco.mjNGROUP, dtype=np.uint8)
             self._geomgroup[list(config.geom_groups)] = 1
         self.last_hit = np.zeros(n, dtype=bool)  # [n] hit mask of the last corrupted scan
+        self._caster = StaticRayCaster.for_model(model, self._geomgroup, root)
 
     @property
     def n_rays(self) -> int:
@@ -172,6 +175,9 @@ class Lidar:
         """Noise-free distance along each ray to the first non-robot geom, ``inf`` when none # [n]."""
         origin, rot = self.site_frame(data)
         world_dirs = np.ascontiguousarray(self.directions @ rot.T)  # [n, 3]
+        if self._caster is not None:  # only static geoms in the rays' way: no re-casts past the robot
+            self._caster.cast(origin, world_dirs, self.config.max_range_m, self._geomid, self._dist)
+            return np.where(self._geomid >= 0, self._dist, np.inf)
         n = self.n_rays
         mujoco.mj_multiRay(
             self._model, data, origin, world_dirs.reshape(-1), self._geomgroup, True, self._root,
