@@ -16,7 +16,7 @@ from scipy.sparse import csr_matrix
 from seeker.world import GridConfig, WorldBelief, WorldConfig
 from seeker.world.grid import OccupancyMap
 from seeker.world.roadmap import _DETOUR, _NEIGH8, GlobalRoadmap, _csr
-from seeker.world.scan_kernel import simplify_cells
+from seeker.world.scan_kernel import simplify_cells, windows_connected
 from sim.geometry import occupancy_grid
 from sim.layout import Layout
 
@@ -187,6 +187,26 @@ def test_cell_path_simplification_matches_the_numpy_reference():
         np.testing.assert_array_equal(got, _simplify_reference(mask, cells), err_msg=f"trial {trial}")
         kept.append(len(got) / len(cells))
     assert min(kept) < 0.3 and max(kept) == 1.0  # long lines of sight and none
+
+
+def test_window_connectivity_matches_a_labelling():
+    """Random windows of a random mask: two cells are connected inside their window exactly
+    when an 8-connected labelling of the window gives both the same nonzero label."""
+    rng = np.random.default_rng(7)
+    ok = rng.random((60, 60)) < 0.6
+    n = 2000
+    y0, x0 = rng.integers(0, 50, n), rng.integers(0, 50, n)
+    y1, x1 = np.minimum(y0 + rng.integers(1, 21, n), 60), np.minimum(x0 + rng.integers(1, 21, n), 60)
+    a = np.stack([rng.integers(y0, y1), rng.integers(x0, x1)], axis=1)
+    b = np.stack([rng.integers(y0, y1), rng.integers(x0, x1)], axis=1)
+    got = windows_connected(ok, a, b, np.stack([y0, y1, x0, x1], axis=1))
+    ref = np.zeros(n, dtype=bool)
+    for e in range(n):
+        lab, _ = ndimage.label(ok[y0[e] : y1[e], x0[e] : x1[e]], structure=np.ones((3, 3)))
+        la, lb = lab[a[e, 0] - y0[e], a[e, 1] - x0[e]], lab[b[e, 0] - y0[e], b[e, 1] - x0[e]]
+        ref[e] = la > 0 and la == lb
+    np.testing.assert_array_equal(got, ref)
+    assert 100 < ref.sum() < n - 100  # both outcomes, windows cut through components
 
 
 def test_direct_csr_equals_scipys_coo_conversion():

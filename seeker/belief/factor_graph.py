@@ -48,7 +48,7 @@ class _Local:
     solver: BandedSolve | GtsamSolve
     tree: cKDTree  # over the graph nodes
     full_tree: cKDTree  # over every roadmap node
-    nearest: dict = field(default_factory=dict)  # point bytes -> nearest graph node (``_nearest_node``)
+    nearest: dict = field(default_factory=dict)  # point bytes -> nearest graph node (``_nearest_node``), the roadmap's nodes from the start
 
 
 class FactorGraphModel:
@@ -135,7 +135,11 @@ class FactorGraphModel:
         lf, tree = assemble(c, rm, self._global.positions_m[gi], g_mean, g_var)
         solver = make_solver(c, lf)
         full_tree = tree if lf.full_map is None else cKDTree(rm.positions_m)
-        self._local = _Local(lf, solver, tree, full_tree)
+        # planners condition on the roadmap's own nodes: their nearest graph nodes in one query
+        pts = np.ascontiguousarray(rm.positions_m, dtype=float)
+        raw = pts.tobytes()
+        nearest = dict(zip((raw[16 * i : 16 * i + 16] for i in range(len(pts))), tree.query(pts)[1].tolist(), strict=True))
+        self._local = _Local(lf, solver, tree, full_tree, nearest)
         self._cache[b""] = self._finish(solver.mean, solver.var)
         self._stats.local_solves += 1
         self._stats.solves += 1

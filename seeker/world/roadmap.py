@@ -19,7 +19,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from seeker.world.grid import OccupancyMap
-from seeker.world.scan_kernel import simplify_cells
+from seeker.world.scan_kernel import simplify_cells, windows_connected
 
 _NEIGH8 = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]  # (dy, dx); 7 - d reverses d
 _NEIGH8_ARR = np.array(_NEIGH8)  # [8, 2]
@@ -154,26 +154,13 @@ class GlobalRoadmap:
 
     def _windows_connected(self, a_xy: np.ndarray, b_xy: np.ndarray) -> np.ndarray:
         """Per pair of neighbouring nodes (# [E, 2] each): are they 8-connected through
-        known-traversable cells inside the fine window of their coarse cells? All windows are
-        stacked (separated by empty rows) and labelled in one call."""
+        known-traversable cells inside the fine window of their coarse cells?"""
         g, k = self.grid, self.k
         ay, ax = g.index(a_xy)
         by, bx = g.index(b_xy)
-        y0, x0 = (np.minimum(ay, by) // k) * k, (np.minimum(ax, bx) // k) * k  # [E]
-        y1 = np.minimum((np.maximum(ay, by) // k + 1) * k, g.shape[0])
-        x1 = np.minimum((np.maximum(ax, bx) // k + 1) * k, g.shape[1])
-        span = 2 * k
-        yy = y0[:, None] + np.arange(span + 1)  # [E, 2k+1]: the last row separates windows
-        xx = x0[:, None] + np.arange(span)  # [E, 2k]
-        vy = (yy < y1[:, None]) & (np.arange(span + 1) < span)
-        vx = xx < x1[:, None]
-        win = self._ok[np.minimum(yy, g.shape[0] - 1)[:, :, None], np.minimum(xx, g.shape[1] - 1)[:, None, :]]
-        win &= vy[:, :, None] & vx[:, None, :]  # [E, 2k+1, 2k]
-        lab, _ = ndimage.label(win.reshape(-1, span), structure=np.ones((3, 3), dtype=bool))
-        lab = lab.reshape(win.shape)
-        e = np.arange(len(ay))
-        la, lb = lab[e, ay - y0, ax - x0], lab[e, by - y0, bx - x0]
-        return (la > 0) & (la == lb)
+        windows = np.stack([(np.minimum(ay, by) // k) * k, np.minimum((np.maximum(ay, by) // k + 1) * k, g.shape[0]),
+                            (np.minimum(ax, bx) // k) * k, np.minimum((np.maximum(ax, bx) // k + 1) * k, g.shape[1])], axis=1)  # [E, 4]
+        return windows_connected(self._ok, np.stack([ay, ax], axis=1), np.stack([by, bx], axis=1), windows)
 
     def _segment_cells(self, a_xy: np.ndarray, b_xy: np.ndarray):
         """What a refined segment a -> b reads of the grid: (iy0, ix0 of its fine-cell window (the

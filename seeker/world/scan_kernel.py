@@ -1,6 +1,6 @@
 """The occupancy grid's compiled loops (numba): a scan's integration (ray traversal, log-odds
-update and the derived layers of the cells whose occupancy flipped), segment checks, and the
-line-of-sight simplification of fine-cell paths.
+update and the derived layers of the cells whose occupancy flipped), segment checks, window
+connectivity, and the line-of-sight simplification of fine-cell paths.
 
 Why compiled: a 360-ray scan visits ~20,000-30,000 half-cell samples; numpy needs a dozen
 passes over them and over the touched window (about 0.8 ms per scan on a 2-core machine), the
@@ -174,3 +174,34 @@ def _line_in_mask(mask, ay, ax, by, bx):  # pragma: no cover - compiled
         if not mask[int(np.rint(t * step_y + ay)), int(np.rint(t * step_x + ax))]:
             return False
     return mask[by, bx]  # linspace's last sample is the end itself
+
+
+@numba.njit(cache=True, nogil=True)
+def windows_connected(ok, a_cells, b_cells, windows):  # pragma: no cover - compiled
+    """Per pair e: are cells ``a_cells[e]`` and ``b_cells[e]`` (iy, ix) 8-connected through
+    ``ok`` cells inside the half-open window ``windows[e]`` (iy0, iy1, ix0, ix1)? (Flood fill from
+    a; False when a or b is not ``ok``.) Returns bool [E]."""
+    out = np.zeros(len(a_cells), dtype=np.bool_)
+    for e in range(len(a_cells)):
+        y0, y1, x0, x1 = windows[e, 0], windows[e, 1], windows[e, 2], windows[e, 3]
+        ay, ax, by, bx = a_cells[e, 0], a_cells[e, 1], b_cells[e, 0], b_cells[e, 1]
+        if not (ok[ay, ax] and ok[by, bx]):
+            continue
+        h, w = y1 - y0, x1 - x0
+        seen = np.zeros((h, w), dtype=np.bool_)
+        stack = np.empty(h * w, dtype=np.int64)
+        seen[ay - y0, ax - x0] = True
+        stack[0] = (ay - y0) * w + (ax - x0)
+        top = 1
+        while top > 0 and not seen[by - y0, bx - x0]:
+            top -= 1
+            cy, cx = divmod(stack[top], w)
+            for dy in range(-1, 2):
+                for dx in range(-1, 2):
+                    ny, nx = cy + dy, cx + dx
+                    if 0 <= ny < h and 0 <= nx < w and not seen[ny, nx] and ok[y0 + ny, x0 + nx]:
+                        seen[ny, nx] = True
+                        stack[top] = ny * w + nx
+                        top += 1
+        out[e] = seen[by - y0, bx - x0]
+    return out
