@@ -56,12 +56,13 @@ def map_overlay(tel: dict, snr_range_db: tuple[float, float]):
 
 
 class RunVideo:
-    """Offscreen mp4 of a run (``sim.render.VideoRecorder``): follow and top-down panels."""
+    """Offscreen mp4 of a run: follow and top-down panels, rendered and encoded beside the run
+    (``sim.video_worker.BackgroundVideo``)."""
 
     def __init__(self, env, path: Path, snr_range_db: tuple[float, float] = (-10.0, 40.0), fps: float = 20.0):
-        from sim.render import VideoRecorder
+        from sim.video_worker import BackgroundVideo
 
-        self._rec = VideoRecorder(env.physics, path, fps=fps)
+        self._rec = BackgroundVideo(env.physics, path, fps=fps)
         self._range = (float(snr_range_db[0]), float(snr_range_db[1]))
         self._next_t = 0.0
         self._pts: list[tuple[float, float, float]] = []

@@ -140,7 +140,7 @@ def snr_markers(
     hi = float(np.max(snr[ok])) if vmax_db is None else float(vmax_db)
     scale = (snr[ok] - lo) / (hi - lo) if hi > lo else np.full(ok.sum(), 0.5)
     colours = colormaps[cmap](np.clip(scale, 0.0, 1.0))  # [M, 4]
-    return [Marker(tuple(p), tuple(float(c) for c in col), size_m) for p, col in zip(pts[ok], colours, strict=True)]
+    return [Marker(tuple(p), tuple(col), size_m) for p, col in zip(pts[ok].tolist(), colours.tolist(), strict=True)]
 
 
 def _add_markers(scene, markers: Iterable[Marker]) -> int:
@@ -289,8 +289,24 @@ class FrameRenderer:
         self._renderer.close()
 
 
+def open_mp4(path: str | Path, fps: float):
+    """An imageio writer of an H.264 mp4 at ``path`` (parent folders made); ``append_data(frame)``
+    takes [H, W, 3] uint8. Raises ``ValueError`` for a path not ending in .mp4 or a bad ``fps``."""
+    import imageio.v2 as imageio
+
+    if not fps > 0:
+        raise ValueError(f"fps must be positive, got {fps!r}")
+    path = Path(path)
+    if path.suffix.lower() != ".mp4":
+        raise ValueError(f"video path must end in .mp4, got {path}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return imageio.get_writer(str(path), fps=fps, codec="libx264", quality=7, output_params=_ENCODER_PARAMS,
+                              macro_block_size=2, ffmpeg_log_level="error")
+
+
 class VideoRecorder:
-    """Collects frames of a physics run into an mp4 (H.264 through imageio-ffmpeg).
+    """Collects frames of a physics run into an mp4 (H.264 through imageio-ffmpeg), rendering each
+    in the calling process (``sim.video_worker.BackgroundVideo`` renders beside it).
 
     Usage: ``rec = VideoRecorder(physics, "run.mp4", fps=20)``; ``rec.capture(markers)`` per frame;
     ``rec.close()`` writes the file.
@@ -298,18 +314,14 @@ class VideoRecorder:
 
     def __init__(self, physics, path: str | Path, fps: float = 20.0, width: int = 480, height: int = 360,
                  cameras: Sequence[str] = _CAMERAS):
-        import imageio.v2 as imageio
-
-        if not fps > 0:
-            raise ValueError(f"fps must be positive, got {fps!r}")
         self.path = Path(path)
-        if self.path.suffix.lower() != ".mp4":
-            raise ValueError(f"video path must end in .mp4, got {self.path}")
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         self._physics = physics
-        self._frames = FrameRenderer(physics.model.ptr, width, height, cameras)
-        self._writer = imageio.get_writer(str(self.path), fps=fps, codec="libx264", quality=7, output_params=_ENCODER_PARAMS,
-                                          macro_block_size=2, ffmpeg_log_level="error")
+        self._writer = open_mp4(self.path, fps)
+        try:
+            self._frames = FrameRenderer(physics.model.ptr, width, height, cameras)
+        except Exception:
+            self._writer.close()
+            raise
         self.frames = 0
 
     def capture(self, markers: Sequence[Marker] = (), overlay: MapOverlay | None = None) -> np.ndarray:
