@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -316,28 +317,38 @@ def _csr(rows: np.ndarray, cols: np.ndarray, data: np.ndarray, n: int) -> csr_ma
     return csr_matrix((data[order], cols[order].astype(np.int32), indptr), shape=(n, n))
 
 
+@functools.cache
+def _window_pairs(h: int, w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The 8-neighbour cell pairs of an h x w window, each once: flat indices (a # [P], b # [P])
+    by direction (0, 1), (1, 0), (1, 1), (1, -1), row-major within each, and half the step length
+    # [P]. Read-only (shared by every window of that shape)."""
+    cells = np.arange(h * w).reshape(h, w)
+    a, b, half = [], [], []
+    for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        a.append(cells[max(0, -dy) : h - max(0, dy), max(0, -dx) : w - max(0, dx)].ravel())
+        b.append(cells[max(0, dy) : h - max(0, -dy), max(0, dx) : w - max(0, -dx)].ravel())
+        half.append(np.full(len(a[-1]), math.hypot(dy, dx) * 0.5))
+    out = (np.concatenate(a), np.concatenate(b), np.concatenate(half))
+    for x in out:
+        x.flags.writeable = False
+    return out
+
+
 def _cheapest(ok: np.ndarray, dist: np.ndarray, sa, sb, pref_m: float) -> np.ndarray | None:
     """Cheapest 8-connected path in ``ok``: step length x (1 + 3 * clearance deficit / pref)."""
     h, w = ok.shape
     if not (ok[sa] and ok[sb]):
         return None
-    idx = -np.ones((h, w), dtype=np.int64)
-    idx[ok] = np.arange(int(ok.sum()))
-    pen = 1.0 + 3.0 * np.clip(pref_m - dist, 0.0, None) / max(pref_m, 1e-6)
-    rows, cols, wts = [], [], []
-    for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
-        a = ok[max(0, -dy) : h - max(0, dy), max(0, -dx) : w - max(0, dx)]
-        b = ok[max(0, dy) : h - max(0, -dy), max(0, dx) : w - max(0, -dx)]
-        both = a & b
-        ia = idx[max(0, -dy) : h - max(0, dy), max(0, -dx) : w - max(0, dx)][both]
-        ib = idx[max(0, dy) : h - max(0, -dy), max(0, dx) : w - max(0, -dx)][both]
-        pa = pen[max(0, -dy) : h - max(0, dy), max(0, -dx) : w - max(0, dx)][both]
-        pb = pen[max(0, dy) : h - max(0, -dy), max(0, dx) : w - max(0, -dx)][both]
-        rows.append(ia)
-        cols.append(ib)
-        wts.append(math.hypot(dy, dx) * 0.5 * (pa + pb))
     n = int(ok.sum())
-    mat = _csr(np.concatenate(rows), np.concatenate(cols), np.concatenate(wts), n)
+    flat_ok = ok.ravel()
+    idx = -np.ones(h * w, dtype=np.int64)
+    idx[flat_ok] = np.arange(n)
+    pen = (1.0 + 3.0 * np.clip(pref_m - dist, 0.0, None) / max(pref_m, 1e-6)).ravel()
+    a, b, half_step = _window_pairs(h, w)
+    both = flat_ok[a] & flat_ok[b]
+    a, b = a[both], b[both]
+    mat = _csr(idx[a], idx[b], half_step[both] * (pen[a] + pen[b]), n)
+    idx = idx.reshape(h, w)
     s, t = int(idx[sa]), int(idx[sb])
     _, pred = dijkstra(mat, directed=False, indices=s, return_predecessors=True)
     path = extract_path(pred, s, t)
