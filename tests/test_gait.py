@@ -231,3 +231,31 @@ def test_random_commands_no_fall():
             ctl.apply(ph, cmd)
             ph.step(10)
             assert not ph.fallen(cfg.fall_min_height_m, cfg.fall_max_tilt_rad), f"seed {seed} fell at {ph.data.time:.1f} s"
+
+
+def test_compiled_tick_is_the_python_tick(model, monkeypatch):
+    """The numba tick against the same source run by Python (``py_func``), bit for bit over
+    random commands, stops and body states: compiling changes no arithmetic."""
+    import sim.walker.gait as gait_module
+    from sim.walker import trot_kernel
+
+    geom = LegGeometry.from_model(model)
+    compiled, python = TrotGait(GaitConfig(), geom), TrotGait(GaitConfig(), geom)
+    rng = np.random.default_rng(4)
+    for k in range(400):
+        if k % 25 == 0:
+            cmd = np.zeros(3) if k % 100 == 75 else rng.uniform([-0.5, -0.4, -0.8], [1.0, 0.4, 0.8])
+        v = cmd + rng.normal(0.0, 0.05, 3)
+        rp = tuple(rng.normal(0.0, 0.05, 2))
+        up = np.array([-rp[1], rp[0], 1.0]) / np.linalg.norm([-rp[1], rp[0], 1.0])
+        a = compiled.update(0.02, cmd, v, rp, up).copy()
+        with monkeypatch.context() as mp:
+            mp.setattr(gait_module, "trot_update", trot_kernel.trot_update.py_func)
+            b = python.update(0.02, cmd, v, rp, up).copy()
+        np.testing.assert_array_equal(a, b)
+        assert compiled.running == python.running
+        np.testing.assert_array_equal(compiled.ramped_command, python.ramped_command)
+    feet = rng.uniform([-0.3, -0.4, -0.6], [0.5, 0.4, -0.2], size=(200, 3))
+    for f in feet:
+        args = (geom.thigh_m, geom.shank_m, *geom.hip_offset_m[0], geom.lateral_m[0], *f)
+        assert trot_kernel.ik_leg(*args) == trot_kernel.ik_leg.py_func(*args)

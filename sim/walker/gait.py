@@ -3,8 +3,7 @@
 No learned weights. The gait works in the torso frame (x forward, y left, z up) and produces
 12 joint position targets (order ``constants.JOINTS``) for the model's position actuators.
 Gait state is kept per leg (order ``constants.LEGS``) and updated, with the IK and Jacobian,
-in scalar math on Python floats, which for four legs beats numpy's
-per-call overhead (the controller costs ~0.05 ms per 50 Hz tick here).
+by the compiled tick of ``sim.walker.trot_kernel``.
 
 Leg model (per leg, in the hip frame: origin at the hx joint, axes of the torso):
 ``p = Rx(q_hx) @ (x', d, z')`` with ``x' = -l1 sin(q_hy) - l2 sin(q_hy + q_kn)``,
@@ -14,7 +13,6 @@ joint (+ for left legs). ``q_hy > 0`` swings the thigh back, ``q_kn < 0`` bends 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import mujoco
@@ -22,6 +20,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from sim import constants as C
+from sim.walker import trot_kernel as K
+from sim.walker.trot_kernel import ik_leg, jacobian_leg, trot_update
 
 GRAVITY_M_S2 = 9.81
 
@@ -151,47 +151,17 @@ def leg_ik(geom: LegGeometry, foot_m: np.ndarray) -> tuple[np.ndarray, np.ndarra
     second return value [4] bool flags them) rather than producing NaN.
     """
     l1, l2 = geom.thigh_m, geom.shank_m
-    rows = [_ik_leg(l1, l2, h, d, f)
+    rows = [ik_leg(l1, l2, *h, d, *f)
             for h, d, f in zip(geom.hip_offset_m.tolist(), geom.lateral_m.tolist(), np.asarray(foot_m).tolist(), strict=True)]
     return np.array([r[:3] for r in rows]), np.array([r[3] for r in rows], dtype=bool)
 
 
-def _ik_leg(l1: float, l2: float, hip, d: float, foot) -> tuple[float, float, float, bool]:
-    # Scalar math on Python floats: for 4 legs, numpy's per-call overhead costs more than the arithmetic.
-    px, py, pz = foot[0] - hip[0], foot[1] - hip[1], foot[2] - hip[2]
-    zp2 = py * py + pz * pz - d * d
-    clamped = zp2 < 1e-6
-    zp = -math.sqrt(max(zp2, 1e-6))
-    q1 = math.atan2(pz, py) - math.atan2(zp, d)
-    q1 = (q1 + math.pi) % (2 * math.pi) - math.pi
-    c3 = (px * px + zp * zp - l1 * l1 - l2 * l2) / (2 * l1 * l2)
-    if c3 < -1.0 or c3 > 1.0:
-        clamped = True
-        c3 = min(1.0, max(-1.0, c3))
-    q3 = -math.acos(c3)
-    q2 = math.atan2(-px, -zp) - math.atan2(l2 * math.sin(q3), l1 + l2 * math.cos(q3))
-    return q1, q2, q3, clamped
-
-
 def leg_jacobian(geom: LegGeometry, q: np.ndarray) -> np.ndarray:
     """d(foot position, torso frame)/d(hx, hy, kn): [4, 3 (xyz), 3 (joints)]."""
-    l1, l2 = geom.thigh_m, geom.shank_m
-    return np.array([_jacobian_leg(l1, l2, d, *qq)
-                     for d, qq in zip(geom.lateral_m.tolist(), np.asarray(q).tolist(), strict=True)])
-
-
-def _jacobian_leg(l1: float, l2: float, d: float, q1: float, q2: float, q3: float) -> list[list[float]]:
-    s2, c2 = math.sin(q2), math.cos(q2)
-    s23, c23 = math.sin(q2 + q3), math.cos(q2 + q3)
-    xp = -l1 * s2 - l2 * s23
-    zp = -l1 * c2 - l2 * c23
-    c1, s1 = math.cos(q1), math.sin(q1)
-    py = d * c1 - zp * s1
-    pz = d * s1 + zp * c1
-    a3, b3 = -l2 * c23, l2 * s23
-    # d/dq1 = (0, -pz, py); d/dq2 of (x', z') = (z', -x') and d/dq3 = (a3, b3), each rotated by
-    # Rx(q1): (a, 0, b) -> (a, -b s1, b c1). Rows x, y, z; columns hx, hy, kn.
-    return [[0.0, zp, a3], [-pz, xp * s1, -b3 * s1], [py, -xp * c1, b3 * c1]]
+    out = np.empty((4, 3, 3))
+    for i, (d, qq) in enumerate(zip(geom.lateral_m.tolist(), np.asarray(q, dtype=float).tolist(), strict=True)):
+        jacobian_leg(geom.thigh_m, geom.shank_m, d, *qq, out[i])
+    return out
 
 
 # Diagonal pairs (fl, hr) and (fr, hl) half a cycle apart.
@@ -216,11 +186,21 @@ class TrotGait:
         self._nominal[:, 2] = g.foot_radius_m - config.standing_height_m
         self._targets = np.zeros(12)
         self._accel = np.array([config.linear_accel_m_s2, config.linear_accel_m_s2, config.yaw_accel_rad_s2])
-        self._nominal_list = [tuple(r) for r in self._nominal.tolist()]
-        self._hip_list = g.hip_offset_m.tolist()
-        self._lateral_list = g.lateral_m.tolist()
-        self._kp_list = g.kp.reshape(4, 3).tolist()
-        self._phase_offset = _LEG_PHASE_OFFSET.tolist()
+        self._hip = np.ascontiguousarray(g.hip_offset_m, dtype=float)  # [4, 3]
+        self._lateral = np.ascontiguousarray(g.lateral_m, dtype=float)  # [4]
+        self._kp = np.ascontiguousarray(g.kp.reshape(4, 3), dtype=float)  # [4, 3]
+        par = np.zeros(K.N_PAR)
+        for i, v in ((K.P_TAU, config.velocity_filter_tau_s), (K.P_MAX_ERR, config.max_velocity_error_m_s),
+                     (K.P_STOP, config.stop_speed_m_s), (K.P_PERIOD, config.period_s),
+                     (K.P_VI_GAIN, config.velocity_integral_gain), (K.P_VI_MAX, config.velocity_integral_max_m_s),
+                     (K.P_WI_MAX, config.yaw_integral_max_rad_s), (K.P_WI_GAIN, config.yaw_integral_gain),
+                     (K.P_DUTY, config.duty), (K.P_REACH, config.swing_reach_fraction), (K.P_KR, config.raibert_gain_s),
+                     (K.P_KRY, config.raibert_yaw_gain_s), (K.P_MAX_OFF, config.max_step_offset_m),
+                     (K.P_CLEAR, config.clearance_m), (K.P_ATT, config.attitude_gain), (K.P_L1, g.thigh_m),
+                     (K.P_L2, g.shank_m), (K.P_MASS, g.total_mass_kg), (K.P_GRAVITY, GRAVITY_M_S2),
+                     (K.P_GRAVITY_FF, float(config.gravity_feedforward))):
+            par[i] = v
+        self._par = par
         self.reset()
 
     @property
@@ -230,22 +210,18 @@ class TrotGait:
 
     def reset(self) -> None:
         """Stand: all feet at the nominal pose, gait stopped, ramps and filters at zero."""
-        self._feet_list = list(self._nominal_list)  # current foot targets [4] of (x, y, z), torso frame
-        self._lift_list = list(self._nominal_list)  # foot target at lift-off, per leg
-        self._stance_list = [True] * 4
-        self._phase = 0.0
-        self._running = False
+        self._feet = self._nominal.copy()  # [4, 3] current foot targets, torso frame
+        self._lift = self._nominal.copy()  # [4, 3] foot target at lift-off, per leg
+        self._stance = np.ones(4, dtype=np.bool_)
         self._cmd = np.zeros(3)  # ramped command (vx, vy, yaw rate)
         self._v_filt = np.zeros(2)
-        self._filter_init = False
-        self._w_filt = 0.0
-        self._w_int = 0.0  # integral yaw-rate correction [rad/s]
         self._v_int = np.zeros(2)  # integral velocity correction [m/s]
+        self._s = np.zeros(K.N_STATE)  # yaw-rate filter and integral, phase, running, filter started
 
     @property
     def running(self) -> bool:
         """True while the legs are stepping."""
-        return self._running
+        return bool(self._s[K.S_RUNNING])
 
     @property
     def ramped_command(self) -> np.ndarray:
@@ -260,118 +236,17 @@ class TrotGait:
         roll_pitch_rad: np.ndarray,  # [2]
         gravity_body: np.ndarray,  # [3] unit "up" vector in the torso frame
     ) -> np.ndarray:
-        """Advance the gait by ``dt_s`` and return the 12 joint targets [rad] (internal buffer)."""
-        cfg = self.config
-        # Command ramps: bounded accelerations keep the body from pitching on steps.
-        a = self._accel * dt_s
-        # np.minimum/np.maximum: the same values as np.clip at a third of its call overhead.
-        self._cmd += np.minimum(np.maximum(command - self._cmd, -a), a)
-        # Measured velocity, low-passed: the trot's own oscillation would otherwise drive placement.
-        if not self._filter_init:
-            self._v_filt[:] = velocity_m_s[:2]
-            self._w_filt = float(velocity_m_s[2])
-            self._filter_init = True
-        alpha = dt_s / (cfg.velocity_filter_tau_s + dt_s)
-        self._v_filt += alpha * (velocity_m_s[:2] - self._v_filt)
-        self._w_filt += alpha * (float(velocity_m_s[2]) - self._w_filt)
-        v_filt = self._v_filt
-        # Stall guard: a body held back (a wall) must not make the gait push ever harder. It only
-        # shrinks the command toward zero (never past it, never above the operator's command).
-        e = cfg.max_velocity_error_m_s
-        c2 = self._cmd[:2]
-        np.minimum(np.maximum(c2, np.minimum(v_filt - e, 0.0), out=c2), np.maximum(v_filt + e, 0.0), out=c2)
-        vx, vy, wz = self._cmd.tolist()
+        """Advance the gait by ``dt_s`` and return the 12 joint targets [rad] (internal buffer).
 
-        eps = cfg.stop_speed_m_s
-        cx, cy, cw = command.tolist()
-        moving = max(abs(vx), abs(vy), abs(wz), abs(cx), abs(cy), abs(cw)) > eps
-        if moving:
-            self._running = True
-        if self._running:
-            new_phase = self._phase + dt_s / cfg.period_s
-            # Stop only at a half-cycle boundary, where one pair has just landed.
-            if not moving and math.floor(new_phase * 2.0) != math.floor(self._phase * 2.0):
-                self._phase = math.floor(new_phase * 2.0) / 2.0 % 1.0
-                self._running = False
-            else:
-                self._phase = new_phase % 1.0
-        if self._running and cfg.velocity_integral_gain > 0.0:
-            # Cancels the small steady speed bias of the trot; clamped so it cannot wind up.
-            self._v_int += cfg.velocity_integral_gain * dt_s * (self._cmd[:2] - v_filt)
-            vm = cfg.velocity_integral_max_m_s
-            np.minimum(np.maximum(self._v_int, -vm, out=self._v_int), vm, out=self._v_int)
-            w_max = cfg.yaw_integral_max_rad_s
-            self._w_int = min(w_max, max(-w_max, self._w_int + cfg.yaw_integral_gain * dt_s * (wz - self._w_filt)))
-        elif not self._running:
-            self._v_int[:] = 0.0
-            self._w_int = 0.0
-        wz_st = wz + self._w_int  # stance-foot rotation rate
-        v_st = self._cmd[:2] + self._v_int  # [2] stance-foot speed
-
-        # Per leg in scalar math (four legs: numpy's per-call overhead would cost more than the arithmetic).
-        half_t = 0.5 * cfg.duty * cfg.period_s
-        duty, swing_len, reach = cfg.duty, 1.0 - cfg.duty, cfg.swing_reach_fraction
-        kr, kry, max_off, clear = cfg.raibert_gain_s, cfg.raibert_yaw_gain_s, cfg.max_step_offset_m, cfg.clearance_m
-        vsx, vsy = v_st.tolist()
-        vfx, vfy = v_filt.tolist()
-        cmx, cmy = self._cmd[:2].tolist()
-        w_dt, w_half = wz_st * dt_s, wz * half_t
-        w_err = kry * (self._w_filt - wz)
-        running = self._running
-        phase = self._phase
-        roll, pitch = float(roll_pitch_rad[0]), float(roll_pitch_rad[1])
-        att = cfg.attitude_gain
-        l1, l2 = self.geom.thigh_m, self.geom.shank_m
-        feet = self._feet_list
-        lift = self._lift_list
-        prev_stance = self._stance_list
-        stance = [True] * 4
-        qs, js = [], []
-        for i in range(4):
-            fx, fy, fz = feet[i]
-            nx, ny, nz = self._nominal_list[i]
-            # Stance feet slide backward in the torso frame at v + omega x r.
-            sx, sy = fx - (vsx * dt_s + -fy * w_dt), fy - (vsy * dt_s + fx * w_dt)
-            if running:
-                lp = (phase + self._phase_offset[i]) % 1.0
-                st = lp < duty
-                if prev_stance[i] and not st:
-                    lift[i] = (fx, fy, fz)
-                # Raibert landing point: nominal + (v + omega x r) T_stance / 2 + k (v_meas - v_cmd).
-                # The velocity error is taken at each hip, so yaw-rate errors move the feet too.
-                px, py = -ny, nx  # omega x r at the nominal foot, per unit rate
-                ox = vsx * half_t + px * w_half + kr * (vfx - cmx) + px * w_err
-                oy = vsy * half_t + py * w_half + kr * (vfy - cmy) + py * w_err
-                k = min(1.0, max_off / max(math.sqrt(ox * ox + oy * oy), 1e-9))
-                lx, ly = nx + ox * k, ny + oy * k
-                sw = (lp - duty) / swing_len  # swing progress (negative in stance)
-                if st:
-                    fx, fy, fz = sx, sy, nz
-                else:
-                    w = 0.5 - 0.5 * math.cos(math.pi * min(max(sw / reach, 0.0), 1.0))
-                    x0, y0, _ = lift[i]
-                    fx, fy = x0 + (lx - x0) * w, y0 + (ly - y0) * w
-                    fz = nz + clear * (0.5 - 0.5 * math.cos(2.0 * math.pi * sw))
-                stance[i] = st
-            else:
-                fx, fy, fz = sx, sy, nz
-            feet[i] = (fx, fy, fz)
-            # Leg-length correction for roll and pitch (body frame, keeps the restoring stiffness).
-            target = (fx, fy, fz + att * (roll * fy - pitch * fx))
-            q1, q2, q3, _ = _ik_leg(l1, l2, self._hip_list[i], self._lateral_list[i], target)
-            qs.append([q1, q2, q3])
-            js.append(_jacobian_leg(l1, l2, self._lateral_list[i], q1, q2, q3))
-        self._stance_list = stance
-        if cfg.gravity_feedforward:
-            # Shared by the scheduled stance legs (gating it on measured contact fell within seconds).
-            n_stance = sum(stance)
-            if n_stance:
-                gx, gy, gz = (gravity_body * (self.geom.total_mass_kg * GRAVITY_M_S2 / n_stance)).tolist()
-                for i in range(4):
-                    if stance[i]:
-                        jx, jy, jz = js[i]
-                        kp = self._kp_list[i]
-                        for j in range(3):
-                            qs[i][j] += -(gx * jx[j] + gy * jy[j] + gz * jz[j]) / kp[j]  # -J^T f / kp
-        self._targets[:] = [v for row in qs for v in row]
+        Per tick: command ramps (bounded accelerations keep the body from pitching on steps), a
+        low-pass of the measured velocity, a stall guard (the ramped command stays near the
+        measured velocity, toward zero), the phase (stopping only at a half-cycle boundary),
+        clamped velocity and yaw-rate integrals, stance feet sliding at v + omega x r, Raibert
+        landing points with 1-cos swings, IK with a roll/pitch leg-length correction and gravity
+        feed-forward -J^T f / kp on the stance legs (``sim.walker.trot_kernel.trot_update``).
+        """
+        trot_update(self._par, self._accel, self._nominal, self._hip, self._lateral, self._kp, _LEG_PHASE_OFFSET,
+                    self._cmd, self._v_filt, self._v_int, self._s, self._feet, self._lift, self._stance,
+                    float(dt_s), command, velocity_m_s, float(roll_pitch_rad[0]), float(roll_pitch_rad[1]),
+                    gravity_body, self._targets)
         return self._targets
