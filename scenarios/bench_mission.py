@@ -7,7 +7,8 @@ same span). Per base it reports the loop's real-time factor, the replan wall tim
 time per 20 Hz control step of each stage (``env`` = ``env.step``; the seeker's stages from its own
 timing record, ``Seeker.timer``), and the physics-only real-time factor of the same scene: the
 same commands replayed into a fresh environment, measured in the same run, so the ratio of the
-two holds on a loaded machine.
+two holds on a loaded machine. The replans' process CPU time is reported next to their wall time:
+other jobs on the machine inflate the wall time, much less the CPU time.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ QUICK_BUDGET_S = 60.0
 
 
 def _percentiles_ms(samples_s: list[float]) -> dict:
-    """{median, p95, n} of wall-time samples, in ms (None when there are none)."""
+    """{median, p95, n} of time samples, in ms (None when there are none)."""
     if not samples_s:
         return {"median": None, "p95": None, "n": 0}
     a = np.asarray(samples_s) * 1e3
@@ -46,7 +47,7 @@ def _closed_loop(base: str, budget_s: float) -> tuple[dict, list[np.ndarray]]:
     ts = env.reset()
     agent.reset(ts.observation)
     t_start = float(ts.observation["time_s"])
-    commands, replans_s = [], []
+    commands, replans_s, replans_cpu_s = [], [], []
     env_s, plans = 0.0, agent.counters["plans"]
     t0 = time.perf_counter()
     while True:
@@ -54,6 +55,7 @@ def _closed_loop(base: str, budget_s: float) -> tuple[dict, list[np.ndarray]]:
         if agent.counters["plans"] != plans:
             plans = agent.counters["plans"]
             replans_s.append(agent.last_plan_wall_s)
+            replans_cpu_s.append(agent.last_plan_cpu_s)
         commands.append(cmd)
         te = time.perf_counter()
         ts = env.step(cmd)
@@ -73,6 +75,7 @@ def _closed_loop(base: str, budget_s: float) -> tuple[dict, list[np.ndarray]]:
         "n_steps": n,
         "real_time_factor": sim_s / wall_s,
         "replan_ms": _percentiles_ms(replans_s),
+        "replan_cpu_ms": _percentiles_ms(replans_cpu_s),
         "roadmap_update_ms": _percentiles_ms(agent.timer.samples_s["roadmap"]),
         "occupancy_ms_per_scan": _percentiles_ms(agent.timer.samples_s["occupancy"]),
         "per_step_ms": {"env": env_s / n * 1e3, **{k: stage_s[k] / n * 1e3 for k in STAGES}},

@@ -35,6 +35,7 @@ def test_mission_bench_reports_every_figure():
     assert set(r["per_step_ms"]) == {"env", *STAGES}
     assert all(v >= 0 for v in r["per_step_ms"].values()) and r["per_step_ms"]["occupancy"] > 0
     assert r["replan_ms"]["n"] >= 1 and r["replan_ms"]["p95"] >= r["replan_ms"]["median"] > 0
+    assert r["replan_cpu_ms"]["n"] == r["replan_ms"]["n"] and r["replan_cpu_ms"]["median"] > 0
     assert r["occupancy_ms_per_scan"]["n"] == 41  # lidar at 10 Hz, and the scan at reset
     assert r["status"] in ("reached", "not reached", "fallen")
     assert r["real_time_factor"] > 0 and r["physics_real_time_factor"] > 0
