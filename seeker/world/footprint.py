@@ -39,17 +39,14 @@ class FootprintConfig(BaseModel):
     plan_collision_risk: float = Field(0.25, ge=0, le=1, description="failure probability a plan gets per segment or turn whose sweep overlaps an occupied cell (1: such plans are never preferred); a preference only: the follower keeps the body clear")
 
 
-def box_corners(poses: np.ndarray, half_length_m: float | np.ndarray, half_width_m: float | np.ndarray) -> np.ndarray:
-    """Corners of the box at ``poses`` # [P, 3] (x, y, yaw) -> [P, 4, 2], counter-clockwise; the
-    half sizes are one for all poses or one per pose # [P]."""
+def box_corners(poses: np.ndarray, half_length_m: float, half_width_m: float) -> np.ndarray:
+    """Corners of the box at ``poses`` # [P, 3] (x, y, yaw) -> [P, 4, 2], counter-clockwise."""
     p = np.atleast_2d(np.asarray(poses, dtype=float))
-    hl = np.broadcast_to(np.asarray(half_length_m, dtype=float), (len(p),))[:, None]  # [P, 1]
-    hw = np.broadcast_to(np.asarray(half_width_m, dtype=float), (len(p),))[:, None]
-    lx = hl * np.array([1.0, -1.0, -1.0, 1.0])  # [P, 4] corner offsets in the body frame
-    ly = hw * np.array([1.0, 1.0, -1.0, -1.0])
+    local = np.array([[half_length_m, half_width_m], [-half_length_m, half_width_m],
+                      [-half_length_m, -half_width_m], [half_length_m, -half_width_m]])  # [4, 2]
     c, s = np.cos(p[:, 2])[:, None], np.sin(p[:, 2])[:, None]
-    x = p[:, None, 0] + c * lx - s * ly
-    y = p[:, None, 1] + s * lx + c * ly
+    x = p[:, None, 0] + c * local[:, 0] - s * local[:, 1]
+    y = p[:, None, 1] + s * local[:, 0] + c * local[:, 1]
     return np.stack([x, y], axis=-1)
 
 
@@ -164,40 +161,33 @@ class Footprint:
         arc = np.concatenate([[0.0], np.cumsum(lens)])
         end = cfg.plan_check_length_m
         m = cfg.plan_margin_m
-        boxes, turning = [], []
+        boxes, turns = [], []
         for i in range(len(seg)):
             a, b = max(arc[i], skip_m), min(arc[i + 1], end)
             if b > a:
                 mid = w[i] + seg[i] / lens[i] * (0.5 * (a + b) - arc[i])
                 boxes.append((float(mid[0]), float(mid[1]), float(heading[i]), (b - a) + 2 * (self.half_length_m + m), 2 * (self.half_width_m + m)))
             if i > 0 and skip_m <= arc[i] <= end and abs(math.remainder(heading[i] - heading[i - 1], 2 * math.pi)) > 1e-6:
-                turning.append(i)
-        return boxes, self._turn_pieces(w[turning], heading[np.array(turning, dtype=int) - 1], heading[turning])
+                turns.append(self._turn_pieces(w[i], heading[i - 1], heading[i]))
+        return boxes, turns
 
-    def _turn_pieces(self, xy: np.ndarray, yaw_from: np.ndarray, yaw_to: np.ndarray) -> list[np.ndarray]:
-        """Per turn in place at ``xy[t]`` (# [T, 2]) from heading ``yaw_from[t]`` to ``yaw_to[t]``
-        (the shorter way), convex pieces # [n_t, 8, 2] covering the box turning; all turns'
-        poses computed at once."""
-        if len(xy) == 0:
-            return []
-        cfg = self.config
-        delta = [math.remainder(b - a, 2 * math.pi) for a, b in zip(yaw_from.tolist(), yaw_to.tolist(), strict=True)]
-        n = [max(1, math.ceil(abs(d) / cfg.plan_turn_step_rad)) for d in delta]
-        step = [d / k for d, k in zip(delta, n, strict=True)]
+    def _turn_pieces(self, xy: np.ndarray, yaw_from: float, yaw_to: float) -> np.ndarray:
+        """Convex pieces # [n, 8, 2] covering the box turning in place at ``xy`` from one heading
+        to the other (the shorter way)."""
+        delta = math.remainder(yaw_to - yaw_from, 2 * math.pi)
+        n = max(1, math.ceil(abs(delta) / self.config.plan_turn_step_rad))
+        step = delta / n
         # a corner's arc leaves the chord between its end positions by at most R (1 - cos(step / 2))
-        grow = [cfg.plan_margin_m + (self.circumradius_m + cfg.plan_margin_m) * (1 - math.cos(0.5 * st)) for st in step]
-        per_pose = np.repeat(np.arange(len(n)), np.array(n) + 1)  # [P] the turn of each pose
-        k = np.concatenate([np.arange(j + 1) for j in n]).astype(float)  # [P] pose number within its turn
-        yaws = np.asarray(yaw_from)[per_pose] + np.asarray(step)[per_pose] * k
-        grown = np.asarray(grow)[per_pose]
-        corners = box_corners(np.column_stack([xy[per_pose], yaws]), self.half_length_m + grown, self.half_width_m + grown)  # [P, 4, 2]
-        first = np.flatnonzero(per_pose[1:] == per_pose[:-1])  # [sum n] a pose followed by one of its turn
-        pairs = np.concatenate([corners[first], corners[first + 1]], axis=1)  # [sum n, 8, 2]
+        grow = self.config.plan_margin_m + (self.circumradius_m + self.config.plan_margin_m) * (1 - math.cos(0.5 * step))
+        yaws = yaw_from + step * np.arange(n + 1)
+        poses = np.column_stack([np.repeat(xy[None], n + 1, 0), yaws])
+        corners = box_corners(poses, self.half_length_m + grow, self.half_width_m + grow)  # [n+1, 4, 2]
         # both boxes' corners lie on one circle around xy, so all eight are hull vertices: sorted by
         # angle they are the hull, counter-clockwise
-        d = pairs - xy[per_pose[first]][:, None, :]
+        pairs = np.concatenate([corners[:-1], corners[1:]], axis=1)  # [n, 8, 2]
+        d = pairs - xy
         order = np.argsort(np.arctan2(d[..., 1], d[..., 0]), axis=1)
-        return np.split(np.take_along_axis(pairs, order[..., None], axis=1), np.cumsum(n)[:-1])
+        return np.take_along_axis(pairs, order[..., None], axis=1)
 
     def path_collisions(self, grid: OccupancyMap, waypoints_m: np.ndarray, skip_m: float | None = None) -> int:
         """Number of segments and turns of the sweep (``sweep``) along the polyline # [k, 2] that
