@@ -118,6 +118,7 @@ class BackgroundVideo:
         answer = self._proc.stdout.readline().decode().strip()
         if answer == _READY:
             self._ready = True
+            self._proc.stdout.close()  # the worker answers once
             return
         self._proc.wait()
         kind, _, message = answer.removeprefix("error ").partition(": ")
@@ -167,6 +168,7 @@ def main() -> int:
             print(f"error {type(err).__name__}: {err}", file=stream, flush=True)
         return 1
     print(_READY, file=reply, flush=True)
+    os.dup2(sys.stderr.fileno(), sys.stdout.fileno())  # anything printed later goes with the errors, not into a pipe no one reads
     frames: queue.Queue = queue.Queue()
     orphaned = threading.Event()
     threading.Thread(target=_read_messages, args=(stdin, frames, orphaned), daemon=True).start()
