@@ -4,8 +4,9 @@
 ``{"physics_steps_per_s", "physics_real_time_factor", "scene", "legged": {...}, "planar": {...}}``
 where each base has ``real_time_factor`` (the composer environment, ``sim.env.make_env``: controller,
 lidar and pose sensor at their rates, garage scene, at the base's ``physics_timestep_s``),
-``raw_physics_real_time_factor`` (``mj_step`` alone, same scene) and ``closed_loop_over_raw``
-(each also as ``*_cpu``: per second of this process's CPU time, what other load changes least),
+``raw_physics_real_time_factor`` (``mj_step`` alone, the walker standing in the same scene, timed
+in slices alternating with the closed loop's) and ``closed_loop_over_raw`` (each also as
+``*_cpu``: per second of this process's CPU time, what other load changes least),
 ``tracking_error`` (fractions, flat floor), ``falls`` (random piecewise-constant commands within
 the limits, flat floor) and the run sizes; the legged base adds ``recovery`` (self-righting from
 random falls), the planar base ``real_time_factor_at_legged_timestep``; ``video_ms_per_frame``
@@ -45,33 +46,53 @@ def _garage_scene(seed: int) -> tuple[Layout, tuple[float, float, float], str]:
     return layout, pose, f"random_layout({seed})"
 
 
-def _raw_physics_speed(layout: Layout | None, pose, n_steps: int, config: RobotConfig) -> tuple[float, float, int]:
-    """mj_step calls per second of the walker standing in ``layout`` (None: the flat floor), per
-    second of wall time and of this process's CPU time, and ngeom."""
+def _raw_physics_speed(layout: Layout | None, pose, n_steps: int, config: RobotConfig) -> tuple[float, int]:
+    """mj_step calls per second of the walker standing in ``layout`` (None: the flat floor), and ngeom."""
     arena = None if layout is None else GarageArena(layout, config.default_timestep_s)
     physics = build_physics(arena, config, pose)
     m, d = physics.model.ptr, physics.data.ptr
     mujoco.mj_step(m, d, 10)  # warm up
-    t0, c0 = time.perf_counter(), time.process_time()
+    t0 = time.perf_counter()
     mujoco.mj_step(m, d, n_steps)
-    return n_steps / (time.perf_counter() - t0), n_steps / (time.process_time() - c0), int(m.ngeom)
+    return n_steps / (time.perf_counter() - t0), int(m.ngeom)
 
 
-def _closed_loop_rtf(config: RobotConfig, layout: Layout, pose, duration_s: float) -> tuple[float, float]:
-    """Real-time factor of the composer environment (controller, lidar, pose sensor, collisions)
-    driving slow circles in the scene, in wall time and in CPU time (less sensitive to other load)."""
+def _loop_and_raw_speed(config: RobotConfig, layout: Layout, pose, duration_s: float, raw_steps: int,
+                        slices: int = 10) -> dict:
+    """Real-time factors of the composer environment (controller, lidar, pose sensor, collisions)
+    driving slow circles in the scene and of ``mj_step`` alone on the walker standing in it, in
+    wall time and in CPU time (less sensitive to other load), and their ratios. The two are timed
+    in ``slices`` alternating slices, so both see the same load on the machine."""
+    dt = config.default_timestep_s
+    physics = build_physics(GarageArena(layout, dt), config, pose)
+    m, d = physics.model.ptr, physics.data.ptr
+    mujoco.mj_step(m, d, 10)  # warm up
     warm_up_s = 0.5  # compiled kernels load from numba's cache on their first call
     env = make_env(layout, config, EnvConfig(time_limit_s=duration_s + warm_up_s + 1.0), pose, seed=0)
     env.reset()
     cmd = np.array(_CIRCLE_COMMAND)
     for _ in range(int(round(warm_up_s / env.control_timestep_s))):
         env.step(cmd)
-    n = int(round(duration_s / env.control_timestep_s))
-    t_sim, t0, c0 = env.time_s, time.perf_counter(), time.process_time()
-    for _ in range(n):
-        env.step(cmd)
-    sim_s = env.time_s - t_sim
-    return sim_s / (time.perf_counter() - t0), sim_s / (time.process_time() - c0)
+    steps = max(1, int(round(duration_s / env.control_timestep_s)) // slices)
+    raw_per_slice = max(1, raw_steps // slices)
+    wall, cpu = np.zeros(2), np.zeros(2)  # [loop, raw]
+    sim_s = 0.0
+    for _ in range(slices):
+        t0, c0 = time.perf_counter(), time.process_time()
+        mujoco.mj_step(m, d, raw_per_slice)
+        wall[1] += time.perf_counter() - t0
+        cpu[1] += time.process_time() - c0
+        t_sim, t0, c0 = env.time_s, time.perf_counter(), time.process_time()
+        for _ in range(steps):
+            env.step(cmd)
+        wall[0] += time.perf_counter() - t0
+        cpu[0] += time.process_time() - c0
+        sim_s += env.time_s - t_sim
+    raw_s = raw_per_slice * slices * dt
+    rtf, rtf_cpu, raw, raw_cpu = sim_s / wall[0], sim_s / cpu[0], raw_s / wall[1], raw_s / cpu[1]
+    return {"real_time_factor": rtf, "real_time_factor_cpu": rtf_cpu,
+            "raw_physics_real_time_factor": raw, "raw_physics_real_time_factor_cpu": raw_cpu,
+            "closed_loop_over_raw": rtf / raw, "closed_loop_over_raw_cpu": rtf_cpu / raw_cpu}
 
 
 def _tracking(config: RobotConfig, duration_s: float) -> dict:
@@ -229,8 +250,8 @@ def run_sim_bench(
     t0 = time.perf_counter()
     layout, pose, scene = _garage_scene(scene_seed)
     legged = RobotConfig(base="legged")
-    steps_per_s, _, ngeom = _raw_physics_speed(layout, pose, raw_steps, legged)
-    flat_steps_per_s, _, _ = _raw_physics_speed(None, (0.0, 0.0, 0.0), raw_steps, legged)
+    steps_per_s, ngeom = _raw_physics_speed(layout, pose, raw_steps, legged)
+    flat_steps_per_s, _ = _raw_physics_speed(None, (0.0, 0.0, 0.0), raw_steps, legged)
     result = {
         "scene": scene,
         "scene_ngeom": ngeom,
@@ -241,16 +262,9 @@ def run_sim_bench(
     for base in ("legged", "planar"):
         config = RobotConfig(base=base)
         dt = config.default_timestep_s
-        raw, raw_cpu, _ = _raw_physics_speed(layout, pose, raw_steps, config)
-        rtf, rtf_cpu = _closed_loop_rtf(config, layout, pose, rtf_duration_s)
         result[base] = {
-            "real_time_factor": rtf,
-            "real_time_factor_cpu": rtf_cpu,
+            **_loop_and_raw_speed(config, layout, pose, rtf_duration_s, raw_steps),
             "physics_timestep_s": dt,
-            "raw_physics_real_time_factor": raw * dt,
-            "raw_physics_real_time_factor_cpu": raw_cpu * dt,
-            "closed_loop_over_raw": rtf / (raw * dt),
-            "closed_loop_over_raw_cpu": rtf_cpu / (raw_cpu * dt),
             "control_rate_hz": config.control_rate_hz,
             "tracking_error": _tracking(config, tracking_duration_s),
             **_falls(config, duration_s, seeds, hold_s),
@@ -259,7 +273,8 @@ def run_sim_bench(
             result[base]["recovery"] = _recovery(config, 4 if quick else 20)
         if dt != LEGGED_TIMESTEP_S:  # the same loop at the legged step, for comparison
             at_legged = config.model_copy(update={"planar": config.planar.model_copy(update={"timestep_s": LEGGED_TIMESTEP_S})})
-            result[base]["real_time_factor_at_legged_timestep"] = _closed_loop_rtf(at_legged, layout, pose, rtf_duration_s)[0]
+            result[base]["real_time_factor_at_legged_timestep"] = _loop_and_raw_speed(
+                at_legged, layout, pose, rtf_duration_s, raw_steps)["real_time_factor"]
     result.update(_video_cost(scene_seed, 10 if quick else 60))
     result["wall_s"] = time.perf_counter() - t0
     return result
