@@ -109,7 +109,7 @@ class GlobalRoadmap:
         has = ordered.any(axis=2)
         first = ordered.argmax(axis=2)
         oy, ox = self._offs[first, 0], self._offs[first, 1]
-        cyy, cxx = np.mgrid[cy0:cy1, cx0:cx1]
+        cyy, cxx = np.broadcast_arrays(np.arange(cy0, cy1)[:, None], np.arange(cx0, cx1)[None, :])  # [ny, nx] each
         xy = g.cell_center(cyy * k + oy, cxx * k + ox)
         xy[~has] = np.nan
         self.node_xy[cy0:cy1, cx0:cx1] = xy
@@ -301,7 +301,7 @@ class GlobalRoadmap:
 
 def _disc_around(shape, centres, r: int) -> np.ndarray:
     """Cells within r of any of the given (y, x) cells (start and goal may sit near walls)."""
-    yy, xx = np.mgrid[0 : shape[0], 0 : shape[1]]
+    yy, xx = np.arange(shape[0])[:, None], np.arange(shape[1])[None, :]
     out = np.zeros(shape, dtype=bool)
     for cy, cx in centres:
         out |= (yy - cy) ** 2 + (xx - cx) ** 2 <= r * r
