@@ -35,7 +35,10 @@ _ROOT = Path(__file__).resolve().parents[1]  # the folder holding the sim packag
 _READY = "ready"
 _CLOSE_WAIT_S = 60.0  # a closing worker may still have this long, plus _CLOSE_WAIT_PER_FRAME_S per frame sent
 _CLOSE_WAIT_PER_FRAME_S = 1.0
-_PIPE_BYTES = 1 << 20  # the pipe to the worker holds ~25 frames' states: the run does not wait on a busy worker
+_PIPE_BYTES = 1 << 20  # the pipe to the worker holds tens of frames' states: the run does not wait on a busy worker
+# frames the worker holds besides the pipe's: beyond them the run waits, so a closing (or
+# interrupted) run waits seconds, not minutes, for the frames still to render
+_QUEUE_FRAMES = 64
 
 
 class BackgroundVideo:
@@ -133,15 +136,19 @@ class BackgroundVideo:
 
 
 def _read_messages(stream, frames: queue.Queue, orphaned: threading.Event) -> None:
-    """Move the run's messages into ``frames`` (so the run never waits on a full pipe); at the end of
-    the input without the final ``None``, set ``orphaned``."""
+    """Move the run's messages into ``frames`` (so the run rarely waits on a full pipe); at the end
+    of the input without the final ``None``, or at a message cut short (a run interrupted while
+    sending), set ``orphaned``."""
     while True:
         try:
             message = pickle.load(stream)
         except EOFError:
+            message = None
             orphaned.set()
-            frames.put(None)
-            return
+        except Exception as err:  # noqa: BLE001 - a truncated message: stop as for a dead run
+            print(f"video worker: input cut short ({type(err).__name__}: {err}); closing the video", file=sys.stderr)
+            message = None
+            orphaned.set()
         frames.put(message)
         if message is None:
             return
@@ -169,7 +176,7 @@ def main() -> int:
         return 1
     print(_READY, file=reply, flush=True)
     os.dup2(sys.stderr.fileno(), sys.stdout.fileno())  # anything printed later goes with the errors, not into a pipe no one reads
-    frames: queue.Queue = queue.Queue()
+    frames: queue.Queue = queue.Queue(maxsize=_QUEUE_FRAMES)
     orphaned = threading.Event()
     threading.Thread(target=_read_messages, args=(stdin, frames, orphaned), daemon=True).start()
     data = mujoco.MjData(model)

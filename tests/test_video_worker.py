@@ -77,6 +77,22 @@ print(json.dumps({"worker_pid": rec._proc.pid}), flush=True)
 os._exit(0)  # the run dies without closing its video
 """
 
+_CUT_SHORT = """
+import pickle, subprocess
+setup = out + "/setup.pkl"
+with open(setup, "wb") as f:
+    pickle.dump((env.physics.model.ptr, out + "/video.mp4", 10.0, 64, 48), f)
+worker = subprocess.Popen([sys.executable, "-m", "sim.video_worker", setup], stdin=subprocess.PIPE,
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+ready = worker.stdout.readline().decode().strip()
+d = env.physics.data.ptr
+frame = pickle.dumps((np.array(d.qpos), np.array(d.mocap_pos), np.array(d.mocap_quat), (), None))
+worker.stdin.write(frame + frame[: len(frame) // 2])  # the second message cut short, then the end of input
+worker.stdin.close()
+rc = worker.wait(timeout=120)
+print(json.dumps({"ready": ready, "rc": rc, "stderr": worker.stderr.read().decode()[-500:], "setup_left": os.path.exists(setup)}))
+"""
+
 
 def _run(tmp_path: Path, body: str) -> dict:
     script = tmp_path / "script.py"
@@ -135,3 +151,12 @@ def test_worker_ends_with_a_dead_run(tmp_path):
     if (tmp_path / "video.mp4").exists():
         frames = _frames(tmp_path / "video.mp4")
         assert frames.shape[1:] == (48, 128, 3) and len(frames) <= 3
+
+
+@pytest.mark.render
+def test_worker_closes_the_video_on_a_message_cut_short(tmp_path):
+    info = _run(tmp_path, _CUT_SHORT)
+    assert info["ready"] == "ready" and info["rc"] == 0, info["stderr"]
+    assert not info["setup_left"]  # the worker removed its setup file
+    if (tmp_path / "video.mp4").exists():  # at most the whole first frame
+        assert len(_frames(tmp_path / "video.mp4")) <= 1
