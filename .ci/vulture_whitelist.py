@@ -47,12 +47,13 @@ _.task_observables
 _.after_compile
 _.initialize_episode
 _.before_step
-_.before_substep
 _.physics_timestep
 _.after_step
 _.get_reward
 _.get_discount
 _._recompile_physics
+_._make_observation_updater
+_.suppress_physics_errors  # dm_control Physics API, called by composer's observation updater
 _.legacy_step
 _._reset_next_step
 _.array_spec
