@@ -89,7 +89,7 @@ def _loop_and_raw_speed(config: RobotConfig, layout: Layout, pose, duration_s: f
         cpu[0] += time.process_time() - c0
         sim_s += env.time_s - t_sim
     raw_s = raw_per_slice * slices * dt
-    rtf, rtf_cpu, raw, raw_cpu = sim_s / wall[0], sim_s / cpu[0], raw_s / wall[1], raw_s / cpu[1]
+    rtf, rtf_cpu, raw, raw_cpu = (float(v) for v in (sim_s / wall[0], sim_s / cpu[0], raw_s / wall[1], raw_s / cpu[1]))
     return {"real_time_factor": rtf, "real_time_factor_cpu": rtf_cpu,
             "raw_physics_real_time_factor": raw, "raw_physics_real_time_factor_cpu": raw_cpu,
             "closed_loop_over_raw": rtf / raw, "closed_loop_over_raw_cpu": rtf_cpu / raw_cpu}
