@@ -45,8 +45,10 @@ class BackgroundVideo:
     """Records frames of ``physics`` into an mp4 at ``path`` through a worker process; the same
     interface as ``sim.render.VideoRecorder`` except that ``capture`` returns nothing.
 
+    A sender thread pickles the frames into the worker's pipe, so a signal (Ctrl-C) that interrupts
+    the run never cuts a message short and the run does not wait for the worker to start.
     Raises ``ValueError`` for a bad path or fps (at once), ``RenderUnavailable`` where the worker
-    cannot render and ``RuntimeError`` when it fails (at the next ``capture`` or at ``close``)."""
+    cannot render and ``RuntimeError`` when it fails (at a later ``capture`` or at ``close``)."""
 
     def __init__(self, physics, path: str | Path, fps: float = 20.0, width: int = 480, height: int = 360):
         self.path = Path(path)
@@ -68,15 +70,17 @@ class BackgroundVideo:
             fcntl.fcntl(self._proc.stdin.fileno(), fcntl.F_SETPIPE_SZ, _PIPE_BYTES)
         except OSError:  # above the system's pipe-max-size: the default pipe works, with more waiting
             pass
-        self._ready = False
+        self._outbox: queue.Queue = queue.Queue(maxsize=_QUEUE_FRAMES)
+        self._failure: Exception | None = None  # set by the sender thread when the worker fails
+        self._sender = threading.Thread(target=self._send_all, name="video-sender", daemon=True)
+        self._sender.start()
         self._closed = False
         self.frames = 0
 
     def capture(self, markers: Sequence[Marker] = (), overlay: MapOverlay | None = None) -> None:
-        """Send the current state with ``markers`` and ``overlay`` (``FrameRenderer.render``) as the next frame."""
-        self._wait_ready()
+        """Queue the current state with ``markers`` and ``overlay`` (``FrameRenderer.render``) as the next frame."""
         d = self._data
-        self._send((np.array(d.qpos), np.array(d.mocap_pos), np.array(d.mocap_quat), tuple(markers), overlay))
+        self._put((np.array(d.qpos), np.array(d.mocap_pos), np.array(d.mocap_quat), tuple(markers), overlay))
         self.frames += 1
 
     def close(self) -> Path:
@@ -84,18 +88,21 @@ class BackgroundVideo:
         if self._closed:
             return self.path
         self._closed = True
-        self._setup.unlink(missing_ok=True)  # the worker removes it once read; not where it failed first
         try:
-            self._send(None)
-            self._proc.stdin.close()
-        except RuntimeError:
-            pass  # the worker is gone: its exit status and message follow
+            self._put(None)
+        except (RenderUnavailable, RuntimeError):
+            pass  # the worker is gone: raised below
         try:
             rc = self._proc.wait(timeout=_CLOSE_WAIT_S + _CLOSE_WAIT_PER_FRAME_S * self.frames)
         except subprocess.TimeoutExpired:
             self._proc.kill()
             self._proc.wait()
             raise RuntimeError(f"the video worker did not finish {self.path} in time and was stopped") from None
+        finally:
+            self._sender.join(timeout=_CLOSE_WAIT_S)
+            self._setup.unlink(missing_ok=True)  # the worker removes it once read; not where it failed first
+        if self._failure is not None:
+            raise self._failure
         if rc != 0:
             raise RuntimeError(f"the video worker failed writing {self.path} (exit status {rc}): {self._worker_message()}")
         return self.path
@@ -106,22 +113,43 @@ class BackgroundVideo:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def _send(self, message) -> None:
+    def _put(self, message) -> None:
+        while True:  # never blocked for good on a full queue that a failed sender no longer empties
+            if self._failure is not None:
+                raise self._failure
+            try:
+                self._outbox.put(message, timeout=0.2)
+                return
+            except queue.Full:
+                continue
+
+    def _send_all(self) -> None:
+        """The sender thread: wait for the worker's answer, then pipe every queued message, the final ``None`` included."""
+        stdin = self._proc.stdin
         try:
-            pickle.dump(message, self._proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
-            self._proc.stdin.flush()
-        except (BrokenPipeError, OSError, ValueError):  # ValueError: stdin already closed
+            self._wait_ready()
+            while True:
+                message = self._outbox.get()
+                pickle.dump(message, stdin, protocol=pickle.HIGHEST_PROTOCOL)
+                stdin.flush()
+                if message is None:
+                    break
+        except (BrokenPipeError, OSError):
             self._proc.wait()
-            raise RuntimeError(f"the video worker for {self.path} exited (status {self._proc.returncode}): "
-                               f"{self._worker_message()}") from None
+            self._failure = RuntimeError(f"the video worker for {self.path} exited (status {self._proc.returncode}): "
+                                         f"{self._worker_message()}")
+        except (RenderUnavailable, RuntimeError) as err:
+            self._failure = err
+        finally:
+            try:
+                stdin.close()
+            except OSError:
+                pass  # a broken pipe: the worker is gone
 
     def _wait_ready(self) -> None:
-        if self._ready:
-            return
         answer = self._proc.stdout.readline().decode().strip()
+        self._proc.stdout.close()  # the worker answers once
         if answer == _READY:
-            self._ready = True
-            self._proc.stdout.close()  # the worker answers once
             return
         self._proc.wait()
         kind, _, message = answer.removeprefix("error ").partition(": ")

@@ -63,6 +63,7 @@ open(blocker, "w").close()
 rec = BackgroundVideo(env.physics, blocker + "/video.mp4", width=64, height=48)
 try:
     rec.capture()
+    rec.close()
 except RuntimeError as e:
     print(json.dumps({"error": str(e)})); sys.exit(0)
 print(json.dumps({"error": None}))
