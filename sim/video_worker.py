@@ -1,8 +1,8 @@
 """A run's video rendered beside the simulation, in a worker process: the run sends each frame's
 state (joint positions, mocap poses) and overlays, the worker recomputes the kinematics, renders
 and encodes (``sim.render.FrameRenderer``, ``sim.render.open_mp4``), so on two or more cores the
-run waits only for pickling a frame's state. The frames are the ones ``sim.render.VideoRecorder``
-renders in-process.
+run waits only for copying a frame's state into a queue. The frames are the ones
+``sim.render.VideoRecorder`` renders in-process.
 
 The worker (``python -m sim.video_worker SETUP``) reads the model and the video's settings from
 the pickle file SETUP (and removes it), then pickled messages on stdin: one state per frame, then
@@ -36,7 +36,7 @@ _READY = "ready"
 _CLOSE_WAIT_S = 60.0  # a closing worker may still have this long, plus _CLOSE_WAIT_PER_FRAME_S per frame sent
 _CLOSE_WAIT_PER_FRAME_S = 1.0
 _PIPE_BYTES = 1 << 20  # the pipe to the worker holds tens of frames' states: the run does not wait on a busy worker
-# frames the worker holds besides the pipe's: beyond them the run waits, so a closing (or
+# frames queued on each side of the pipe: beyond them the run waits, so a closing (or
 # interrupted) run waits seconds, not minutes, for the frames still to render
 _QUEUE_FRAMES = 64
 
