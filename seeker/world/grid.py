@@ -69,7 +69,6 @@ class OccupancyMap:
         self._log_odds_update = (np.float32(config.log_odds_miss), np.float32(config.log_odds_hit), np.float32(config.log_odds_clamp))
         self._occupied_log_odds = np.float32(config.occupied_log_odds)
         self._free_log_odds = np.float32(config.free_log_odds)  # compared with the f32 layer in f32, as numpy does
-        self.n_scans = 0
         self.n_invalid_rays = 0
         self._sample_fractions: dict[int, np.ndarray] = {}  # segment sample count -> its fractions (segment_clear)
 
@@ -123,7 +122,6 @@ class OccupancyMap:
         self.n_invalid_rays += invalid
         if n == 0:
             return None
-        self.n_scans += 1
         return iy0, iy1, ix0, ix1
 
     def occupied_bounds(self) -> tuple[int, int, int, int] | None:
