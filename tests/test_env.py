@@ -7,16 +7,19 @@ from __future__ import annotations
 import math
 
 import dm_env
+import mujoco
 import numpy as np
 import pytest
 from pydantic import ValidationError
 
 from sim import constants as C
-from sim.arena.garage import StartPoseError
+from sim.arena.garage import GarageArena, StartPoseError
 from sim.env import EnvConfig, EpisodeStatus, make_env
 from sim.layout import Footprint, Layout, PillarGrid
 from sim.sensors import ConstantSnr, LidarConfig, PoseSensorConfig
 from sim.walker.config import RobotConfig
+from sim.walker.controllers import make_controller
+from sim.world import build_physics
 
 STATUS_FALLEN, STATUS_RUNNING, STATUS_TIME_LIMIT = EpisodeStatus.FALLEN, EpisodeStatus.RUNNING, EpisodeStatus.TIME_LIMIT
 
@@ -211,6 +214,33 @@ def test_snr_is_sampled_at_the_antenna():
     assert ts.observation[C.OBS_SNR] == pytest.approx(expected, abs=1e-6)
     assert ts.reward == pytest.approx(expected, abs=1e-6)
     assert ts.observation[C.OBS_ANTENNA_HEIGHT] == pytest.approx(ant[2])
+
+
+@pytest.mark.parametrize("base", ["legged", "planar"])
+def test_controller_ticks_inside_the_substep_as_a_plain_loop(base):
+    """The env ticks the base controller inside its 50 ms substeps; a plain loop that applies the
+    command every controller period and steps MuJoCo one step at a time gives the same state, bit for bit."""
+    robot = RobotConfig(base=base)
+    env = _env(robot, snr=False)
+    assert env.task.mj_steps_per_substep * env.task.physics_steps_per_control_step > 1
+    physics = build_physics(GarageArena(ROOM, robot.default_timestep_s), robot, (4.0, 4.0, 0.0))
+    ctl = make_controller(robot)
+    ctl.reset(physics)
+    m, d = physics.model.ptr, physics.data.ptr
+    per_tick = int(round(robot.control_period_s / m.opt.timestep))
+    per_step = int(round(env.control_timestep_s / m.opt.timestep))
+    env.reset()
+    k = 0
+    for i in range(30):
+        cmd = np.array([0.5, 0.2 * math.sin(i / 3), 0.4])
+        env.step(cmd)
+        for _ in range(per_step):
+            if k % per_tick == 0:
+                ctl.apply(physics, cmd)
+            mujoco.mj_step(m, d)
+            k += 1
+    np.testing.assert_array_equal(env.physics.data.qpos, d.qpos)
+    np.testing.assert_array_equal(env.physics.data.qvel, d.qvel)
 
 
 def _run(env, n=20):
