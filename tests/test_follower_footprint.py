@@ -124,3 +124,39 @@ def test_motion_clearance_is_a_lower_bound_of_the_dense_motion():
             pose = pose + 1e-3 * np.array([c * twist[0] - s * twist[1], s * twist[0] + c * twist[1], twist[2]])
             dense = min(dense, float(fp.clearance(pose[None], pts).min()))
         assert lower[0] <= dense + 2e-3
+
+
+def _motions_reference(f: PathFollower, twists: np.ndarray, current: np.ndarray):
+    """The numpy formulation of the checked motions the compiled loops replaced."""
+    cfg = f.config
+    accel = np.array([cfg.base_accel_m_s2, cfg.base_accel_m_s2, cfg.base_yaw_accel_rad_s2])
+    dt = f._horizon_s / cfg.safety_samples
+    t = (np.arange(cfg.safety_samples) + 0.5) * dt
+    hold = cfg.safety_hold_s
+    ramp_up = np.clip(twists[:, None, :] - current, -accel * np.minimum(t, hold)[:, None], accel * np.minimum(t, hold)[:, None])
+    u = current + ramp_up
+    u = np.sign(u) * np.maximum(np.abs(u) - accel * np.maximum(t - hold, 0.0)[:, None], 0.0)
+    dphi = u[..., 2] * dt
+    phi = np.concatenate([np.zeros((len(twists), 1)), np.cumsum(dphi, axis=1)], axis=1)
+    mid = phi[:, :-1] + 0.5 * dphi
+    c, s = np.cos(mid), np.sin(mid)
+    dx, dy = (c * u[..., 0] - s * u[..., 1]) * dt, (s * u[..., 0] + c * u[..., 1]) * dt
+    zero = np.zeros((len(twists), 1))
+    poses = np.stack([np.concatenate([zero, np.cumsum(dx, axis=1)], axis=1), np.concatenate([zero, np.cumsum(dy, axis=1)], axis=1), phi], axis=-1)
+    step = dt * np.max(np.hypot(u[..., 0], u[..., 1]) + np.abs(u[..., 2]) * f.footprint.circumradius_m, axis=1)
+    return poses, step
+
+
+def test_checked_motions_match_the_numpy_reference():
+    """The compiled ramp, brake and midpoint integration give the numpy formulation's poses and
+    steps to the bit, for commands faster and slower than the current velocity, either sign,
+    zero components and the ramp's limits."""
+    f = PathFollower(FollowerConfig(), VelocityLimits())
+    rng = np.random.default_rng(5)
+    for trial in range(200):
+        twists = rng.uniform(-1.0, 1.0, (rng.integers(1, 25), 3)) * rng.integers(0, 2, 3)  # some components zero
+        current = rng.uniform(-1.0, 1.0, 3) * (trial % 3 != 0)
+        poses, step = f._motions(twists, current)
+        ref_poses, ref_step = _motions_reference(f, twists, current)
+        np.testing.assert_array_equal(poses, ref_poses, err_msg=f"trial {trial}")
+        np.testing.assert_array_equal(step, ref_step, err_msg=f"trial {trial}")

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from bisect import bisect_right
 
+import numba
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -52,6 +53,51 @@ _MIN_SPEED_MPS, _MIN_YAW_RATE_RAD_S = 0.05, 0.05  # slower fallback motions coun
 
 def _wrap(a):
     return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+@numba.njit(cache=True, nogil=True)
+def _motion_velocities(twists, current, ramp_limit, brake, dt):  # pragma: no cover - compiled
+    """``PathFollower._motions``' velocities: per twist c # [C, 3] and step midpoint k, the base's
+    velocity u[c, k] # [C, K, 3] (ramping from ``current`` towards the twist by at most
+    ``ramp_limit[k]``, then braking by ``brake[k]``), the heading at the steps phi # [C, K+1]
+    and at their midpoints # [C, K]; numpy's clip, sign and cumsum, operation for operation."""
+    n, k_steps = len(twists), len(ramp_limit)
+    u = np.empty((n, k_steps, 3))
+    phi = np.zeros((n, k_steps + 1))
+    mid = np.empty((n, k_steps))
+    for c in range(n):
+        for k in range(k_steps):
+            for j in range(3):
+                x = min(max(twists[c, j] - current[j], -ramp_limit[k, j]), ramp_limit[k, j])
+                v = current[j] + x
+                b = abs(v) - brake[k, j]
+                b = b if b >= 0.0 else 0.0
+                u[c, k, j] = (1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)) * b
+            dphi = u[c, k, 2] * dt
+            phi[c, k + 1] = dphi if k == 0 else phi[c, k] + dphi
+            mid[c, k] = phi[c, k] + 0.5 * dphi
+    return u, phi, mid
+
+
+@numba.njit(cache=True, nogil=True)
+def _motion_poses(u, phi, cos_mid, sin_mid, dt, circumradius):  # pragma: no cover - compiled
+    """The poses # [C, K+1, 3] of ``_motion_velocities``' motions by midpoint integration (the
+    midpoint headings' cosines and sines from numpy), and the most a box point moves between two
+    samples # [C]."""
+    n, k_steps = u.shape[0], u.shape[1]
+    poses = np.zeros((n, k_steps + 1, 3))
+    step = np.empty(n)
+    for c in range(n):
+        most = -np.inf
+        for k in range(k_steps):
+            dx = (cos_mid[c, k] * u[c, k, 0] - sin_mid[c, k] * u[c, k, 1]) * dt
+            dy = (sin_mid[c, k] * u[c, k, 0] + cos_mid[c, k] * u[c, k, 1]) * dt
+            poses[c, k + 1, 0] = dx if k == 0 else poses[c, k, 0] + dx
+            poses[c, k + 1, 1] = dy if k == 0 else poses[c, k, 1] + dy
+            poses[c, k + 1, 2] = phi[c, k + 1]
+            most = max(most, math.hypot(u[c, k, 0], u[c, k, 1]) + abs(u[c, k, 2]) * circumradius)
+        step[c] = dt * most
+    return poses, step
 
 
 class PathFollower:
@@ -274,21 +320,9 @@ class PathFollower:
         twist # [C, 3] for ``safety_hold_s``, then zero, each velocity component ramping at the
         base's acceleration from ``current`` [3] until it stops; and the most a box point moves
         between two samples # [C] [m]. Midpoint integration."""
-        dt = self._dt_s
-        u = current + np.clip(twists[:, None, :] - current, -self._ramp_limit, self._ramp_limit)  # [C, K, 3] velocity while the command is held
-        braked = np.maximum(np.abs(u) - self._brake, 0.0)
-        u = np.sign(u) * braked  # ... then ramping down to zero
-        dphi = u[..., 2] * dt  # [C, K]
-        phi = np.concatenate([np.zeros((len(twists), 1)), np.cumsum(dphi, axis=1)], axis=1)  # [C, K+1]
-        mid = phi[:, :-1] + 0.5 * dphi
-        c, s = np.cos(mid), np.sin(mid)
-        dx = (c * u[..., 0] - s * u[..., 1]) * dt
-        dy = (s * u[..., 0] + c * u[..., 1]) * dt
-        zero = np.zeros((len(twists), 1))
-        poses = np.stack([np.concatenate([zero, np.cumsum(dx, axis=1)], axis=1),
-                          np.concatenate([zero, np.cumsum(dy, axis=1)], axis=1), phi], axis=-1)
-        step = dt * np.max(np.hypot(u[..., 0], u[..., 1]) + np.abs(u[..., 2]) * self.footprint.circumradius_m, axis=1)
-        return poses, step
+        u, phi, mid = _motion_velocities(np.ascontiguousarray(twists, dtype=float), np.asarray(current, dtype=float),
+                                         self._ramp_limit, self._brake, self._dt_s)
+        return _motion_poses(u, phi, np.cos(mid), np.sin(mid), self._dt_s, self.footprint.circumradius_m)
 
     def _variants(self, cmd: np.ndarray, pts: np.ndarray, either_way: bool) -> np.ndarray:
         """Fallback twists for ``cmd`` # [C, 3] in order of preference: keep the turn with a slower,
