@@ -35,6 +35,17 @@ TELEMETRY_GLOBAL_NODES = 400  # global-node dots in the telemetry (video overlay
 _BLOCK_CHECK_M = np.arange(0.0, 4.0, 0.5)  # [8] arc lengths ahead of the progress the blocked check samples [m]
 
 
+
+def top_k_desc(v: np.ndarray, k: int) -> np.ndarray:
+    """Indices of the ``k`` largest of ``v`` [m], largest first, equal values by index: equal to
+    ``np.argsort(-v, kind="stable")[:k]`` in O(m) (a partition, then a sort of the few kept)."""
+    if k < len(v):
+        kth = -np.partition(-v, k - 1)[k - 1]  # the k-th largest value
+        keep = np.flatnonzero(v >= kth)  # [>= k] every value tied with it too, in index order
+    else:
+        keep = np.arange(len(v))
+    return keep[np.argsort(-v[keep], kind="stable")[:k]]
+
 class SeekerConfig(BaseModel):
     """Everything the seeker needs: signal model, planner, world belief, follower, SNR scale."""
 
@@ -154,9 +165,7 @@ class Seeker:
         """(max posterior mean over the ``incumbent_places`` best measured places, that place)."""
         if not self._meas.n:
             return -math.inf, None
-        v = self._meas_v
-        k = self.config.incumbent_places
-        idx = np.argsort(-v)[:k]
+        idx = top_k_desc(self._meas_v, self.config.incumbent_places)
         xy = self._meas_xy[idx]
         p = self.model.predict(xy)
         j = int(np.argmax(p.mean))

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from _standin import TinyGP, make_obs, step_kinematic
 
-from seeker.agent import Seeker, SeekerConfig
+from seeker.agent import Seeker, SeekerConfig, top_k_desc
 from seeker.planner import VelocityLimits
 from seeker.readings import OBSERVATION_KEYS, Readings, ReadingsError
 from sim import constants as C
@@ -163,3 +163,15 @@ def test_metrics_recorder_against_hand_computed_series():
     never.record(0.0, (0.0, 0.0), float("nan"), False)
     assert not never.reached and never.summary().time_to_source_s is None
     assert never.summary().max_snr_db is None
+
+
+@pytest.mark.parametrize("m, k", [(0, 5), (3, 5), (5, 5), (40, 1), (40, 7), (300, 20)])
+def test_top_k_desc_equals_a_stable_sort_with_ties(m, k):
+    """The incumbent's top k (a partition) equals a full stable descending sort, ties included:
+    values drawn from a few levels, so the k-th value is tied across the cut."""
+    rng = np.random.default_rng(m + k)
+    for _ in range(20):
+        v = rng.integers(0, 4, m).astype(float) - 0.5 * rng.integers(0, 2, m)  # [m] heavy ties
+        np.testing.assert_array_equal(top_k_desc(v, k), np.argsort(-v, kind="stable")[:k])
+    v = rng.normal(size=m)
+    np.testing.assert_array_equal(top_k_desc(v, k), np.argsort(-v)[:k])
