@@ -16,6 +16,7 @@ from seeker.belief import (
     SignalModel,
     make_model,
 )
+from seeker.belief._linalg import BlockTridiagonal
 
 TOL = 1e-8
 
@@ -584,3 +585,24 @@ def test_configs_are_frozen_and_strict():
     with pytest.raises(ValueError, match="unknown signal model"):
         make_model("kriging")
     assert make_model("fg", k_global=100).config.k_global == 100
+
+
+@pytest.mark.parametrize("m, b", [(1, 4), (2, 3), (5, 4), (15, 16)])
+def test_block_tridiagonal_covariance_equals_dense_inverse(m, b):
+    """The banded solver's whole covariance (a forward pass that skips the still-zero columns)
+    equals the dense inverse of the information matrix, and its diagonal the selected inversion's
+    variances."""
+    rng = np.random.default_rng(m * 100 + b)
+    lower = rng.normal(size=(m - 1, b, b))
+    diag = rng.normal(size=(m, b, b))
+    diag = diag @ diag.transpose(0, 2, 1) + 4.0 * b * np.eye(b)  # [m, b, b] SPD, diagonally dominant
+    dense = np.zeros((m * b, m * b))
+    for k in range(m):
+        dense[k * b : (k + 1) * b, k * b : (k + 1) * b] = diag[k]
+        if k + 1 < m:
+            dense[(k + 1) * b : (k + 2) * b, k * b : (k + 1) * b] = lower[k]
+            dense[k * b : (k + 1) * b, (k + 1) * b : (k + 2) * b] = lower[k].T
+    bt = BlockTridiagonal(diag, lower, rng.normal(size=m * b))
+    sigma = np.linalg.inv(dense)
+    np.testing.assert_allclose(bt.covariance(), sigma, rtol=1e-10, atol=1e-13)
+    np.testing.assert_allclose(bt.var, np.diag(sigma), rtol=1e-10, atol=1e-13)

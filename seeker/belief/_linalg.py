@@ -3,7 +3,7 @@
 * ``chain_smooth``: posterior marginals of a scalar Gauss-Markov chain (the global graph) from a
   forward Kalman filter, by a vectorised parallel-prefix RTS backward pass.
 * ``BlockTridiagonal``: block LDL^T of a banded SPD information matrix (the local graph), giving
-  the mean, every marginal variance (block selected inversion) and covariance columns.
+  the mean, every marginal variance (block selected inversion) and the whole covariance.
 """
 
 from __future__ import annotations
@@ -108,8 +108,27 @@ class BlockTridiagonal:
             x_next = xk
         return out
 
-    def columns(self, idx: np.ndarray) -> np.ndarray:
-        """Covariance columns ``Sigma[:, idx]`` [n, len(idx)]."""
-        e = np.zeros((self.n, len(idx)))
-        e[idx, np.arange(len(idx))] = 1.0
-        return self.solve(e)
+    def covariance(self) -> np.ndarray:
+        """The whole covariance ``Sigma = Lambda^-1`` [n, n]: ``solve`` of the identity, whose
+        forward pass skips the columns of later blocks (still zero there: half the work)."""
+        b = self.n // len(self.bounds)
+        prev = None
+        z = []  # z_k [b, (k+1) b]: the nonzero columns of block row k of L^-1
+        for k, (a0, a1) in enumerate(self.bounds):
+            zk = np.zeros((b, a1))
+            zk[:, a0:a1] = np.eye(b)
+            if prev is not None:
+                zk[:, :a0] -= self.gain[k - 1].T @ prev
+            z.append(zk)
+            prev = zk
+        out = np.empty((self.n, self.n))
+        x_next = None
+        for k in range(len(self.bounds) - 1, -1, -1):
+            a0, a1 = self.bounds[k]
+            xk = np.zeros((b, self.n))
+            xk[:, :a1] = self.sinv[k] @ z[k]
+            if x_next is not None:
+                xk -= self.gain[k] @ x_next
+            out[a0:a1] = xk
+            x_next = xk
+        return out

@@ -149,7 +149,7 @@ class _LowRank(ABC):
     """Hypotheticals as an exact low-rank (Woodbury) update of a solved local posterior
     (``mean``, ``var`` [n]), from the covariance solved once per local graph, at its first
     hypothetical (every planner query conditions on some; all columns in one solve cost about
-    what a few batches of them did). Subclasses solve the columns."""
+    what a few batches of them did). Subclasses give the covariance."""
 
     mean: np.ndarray
     var: np.ndarray
@@ -159,13 +159,13 @@ class _LowRank(ABC):
         self._cov_rows: np.ndarray | None = None  # row i = Sigma[i, :] (symmetric), once solved
 
     @abstractmethod
-    def _solve_columns(self, need: np.ndarray) -> np.ndarray:
-        """Sigma[:, need] [n, len(need)]."""
+    def _covariance(self) -> np.ndarray:
+        """Sigma [n, n] in graph order."""
 
     def rows(self, idx: np.ndarray) -> np.ndarray:
         """Posterior covariance rows Sigma[idx, :] (# idx [...] -> [..., n])."""
         if self._cov_rows is None:
-            self._cov_rows = np.ascontiguousarray(self._solve_columns(np.arange(self._n)).T)
+            self._cov_rows = np.ascontiguousarray(self._covariance().T)
         return self._cov_rows[idx]
 
     def condition(self, idx: np.ndarray, vals: np.ndarray, noise_var: np.ndarray):
@@ -222,8 +222,8 @@ class BandedSolve(_LowRank):
         self.var = self.solver.var[inv]
         self._init_columns(n)
 
-    def _solve_columns(self, need):
-        return self.solver.columns(self.inv[need])[self.inv]  # banded ordering -> graph order
+    def _covariance(self):
+        return self.solver.covariance()[np.ix_(self.inv, self.inv)]  # banded ordering -> graph order
 
 
 def _ordering(lf: LocalFactors, n: int):
@@ -269,9 +269,8 @@ class GtsamSolve(_LowRank):
         self._r = np.asfortranarray(g.eliminateSequential(key_order).matrix()[0])  # [n, n] upper
         self._init_columns(n)
 
-    def _solve_columns(self, need):
-        e = np.zeros((len(self._r), len(need)))
-        e[need, np.arange(len(need))] = 1.0
+    def _covariance(self):
+        e = np.eye(len(self._r))
         y = solve_triangular(self._r, e, trans="T", check_finite=False)
         return solve_triangular(self._r, y, check_finite=False)
 

@@ -87,25 +87,31 @@ def plan_local(ctx: PlanContext, cfg: PlannerConfig, name: str = "local") -> Pla
         disc = cfg.gamma**k
         pred = model.predict_local_batch(pos[[b[1] for b in beams]], np.array([b[2] for b in beams]))  # [B, n]
         n_calls += len(beams)
-        r = ucb(pred.mean, pred.var, cfg.beta)
-        if grad_bonus is not None:
-            r = r + grad_bonus
-        r = r * w_node
-        # child key (node, visited set) -> (score, parent beam, node); a better score replaces an
-        # entry in place, so ties keep the first-seen order
-        children: dict = {}
-        for bi, (score, path, _, _) in enumerate(beams):
+        # every child (beam, unvisited neighbour), beams in order, scored in one gather
+        parent, node, key = [], [], []
+        for bi, (_, path, _, _) in enumerate(beams):
             visited = frozenset(path)
             nbrs = [j for j in nbr_lists[path[-1]] if j not in visited]
             if not nbrs:
                 finished.append(beams[bi])
                 continue
-            for j, sc in zip(nbrs, (score + disc * r[bi, nbrs]).tolist(), strict=True):
-                old = children.get((j, visited))
-                if old is None or old[0] < sc:
-                    children[(j, visited)] = (sc, bi, j)
-        if not children:
+            parent += [bi] * len(nbrs)
+            node += nbrs
+            key += [(j, visited) for j in nbrs]
+        if not node:
             break
+        r = ucb(pred.mean[parent, node], pred.var[parent, node], cfg.beta)  # [C]
+        if grad_bonus is not None:
+            r = r + grad_bonus[node]
+        r = r * w_node[node]
+        score = np.array([b[0] for b in beams])[parent] + disc * r
+        # child key (node, visited set) -> (score, parent beam, node); a better score replaces an
+        # entry in place, so ties keep the first-seen order
+        children: dict = {}
+        for kc, sc, bi, j in zip(key, score.tolist(), parent, node, strict=True):
+            old = children.get(kc)
+            if old is None or old[0] < sc:
+                children[kc] = (sc, bi, j)
         best = sorted(children.values(), key=lambda c: -c[0])[: cfg.beam_width]
         rows, cols = [c[1] for c in best], [c[2] for c in best]
         mean, var = pred.mean[rows, cols].tolist(), pred.var[rows, cols].tolist()
