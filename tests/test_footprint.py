@@ -185,3 +185,16 @@ def test_motion_clearance_kernel_equals_the_dense_clearance():
         np.testing.assert_array_equal(got, ref)
         if len(pts) == 8:
             assert (ref < 0).any() and (ref > 0).any()
+
+
+def test_turns_swept_in_one_batch_equal_each_turn_alone():
+    """A zigzag's turns, swept together, give each turn the pieces of a three-point path that
+    turns there alone, to the bit (the batch mixes no turns)."""
+    fp = Footprint(FootprintConfig(plan_check_length_m=100.0))
+    wps = np.array([[0.0, 0.0], [2.0, 0.0], [2.5, 1.7], [0.3, 2.9], [1.1, 5.0], [4.0, 4.2]])  # four turns, of several sizes
+    _, turns = fp.sweep(wps, skip_m=0.0)
+    assert len(turns) == 4
+    for i, pieces in enumerate(turns, start=1):
+        _, alone = fp.sweep(wps[i - 1 : i + 2], skip_m=0.0)
+        assert len(alone) == 1
+        np.testing.assert_array_equal(pieces, alone[0])

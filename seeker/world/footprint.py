@@ -39,14 +39,19 @@ class FootprintConfig(BaseModel):
     plan_collision_risk: float = Field(0.25, ge=0, le=1, description="failure probability a plan gets per segment or turn whose sweep overlaps an occupied cell (1: such plans are never preferred); a preference only: the follower keeps the body clear")
 
 
-def box_corners(poses: np.ndarray, half_length_m: float, half_width_m: float) -> np.ndarray:
-    """Corners of the box at ``poses`` # [P, 3] (x, y, yaw) -> [P, 4, 2], counter-clockwise."""
+_CORNER_SIGNS = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])  # [4, 2] counter-clockwise
+
+
+def box_corners(poses: np.ndarray, half_length_m: float | np.ndarray, half_width_m: float | np.ndarray) -> np.ndarray:
+    """Corners of the box at ``poses`` # [P, 3] (x, y, yaw) -> [P, 4, 2], counter-clockwise; the
+    half sizes are scalars or one per pose # [P]."""
     p = np.atleast_2d(np.asarray(poses, dtype=float))
-    local = np.array([[half_length_m, half_width_m], [-half_length_m, half_width_m],
-                      [-half_length_m, -half_width_m], [half_length_m, -half_width_m]])  # [4, 2]
+    hl, hw = np.asarray(half_length_m, dtype=float)[..., None], np.asarray(half_width_m, dtype=float)[..., None]
+    lx = hl * _CORNER_SIGNS[:, 0]  # [4] or [P, 4] corner offsets in the box frame
+    ly = hw * _CORNER_SIGNS[:, 1]
     c, s = np.cos(p[:, 2])[:, None], np.sin(p[:, 2])[:, None]
-    x = p[:, None, 0] + c * local[:, 0] - s * local[:, 1]
-    y = p[:, None, 1] + s * local[:, 0] + c * local[:, 1]
+    x = p[:, None, 0] + c * lx - s * ly
+    y = p[:, None, 1] + s * lx + c * ly
     return np.stack([x, y], axis=-1)
 
 
@@ -168,26 +173,37 @@ class Footprint:
                 mid = w[i] + seg[i] / lens[i] * (0.5 * (a + b) - arc[i])
                 boxes.append((float(mid[0]), float(mid[1]), float(heading[i]), (b - a) + 2 * (self.half_length_m + m), 2 * (self.half_width_m + m)))
             if i > 0 and skip_m <= arc[i] <= end and abs(math.remainder(heading[i] - heading[i - 1], 2 * math.pi)) > 1e-6:
-                turns.append(self._turn_pieces(w[i], heading[i - 1], heading[i]))
-        return boxes, turns
+                turns.append(i)
+        return boxes, self._turn_pieces(w[turns], heading[[i - 1 for i in turns]], heading[turns])
 
-    def _turn_pieces(self, xy: np.ndarray, yaw_from: float, yaw_to: float) -> np.ndarray:
-        """Convex pieces # [n, 8, 2] covering the box turning in place at ``xy`` from one heading
-        to the other (the shorter way)."""
-        delta = math.remainder(yaw_to - yaw_from, 2 * math.pi)
-        n = max(1, math.ceil(abs(delta) / self.config.plan_turn_step_rad))
-        step = delta / n
-        # a corner's arc leaves the chord between its end positions by at most R (1 - cos(step / 2))
-        grow = self.config.plan_margin_m + (self.circumradius_m + self.config.plan_margin_m) * (1 - math.cos(0.5 * step))
-        yaws = yaw_from + step * np.arange(n + 1)
-        poses = np.column_stack([np.repeat(xy[None], n + 1, 0), yaws])
-        corners = box_corners(poses, self.half_length_m + grow, self.half_width_m + grow)  # [n+1, 4, 2]
+    def _turn_pieces(self, xy: np.ndarray, yaw_from: np.ndarray, yaw_to: np.ndarray) -> list[np.ndarray]:
+        """Per turn in place at ``xy`` # [T, 2] from one heading to the other # [T] each (the
+        shorter way), the convex pieces # [n, 8, 2] covering the turning box; all in one batch."""
+        cfg = self.config
+        n_piece, step, grow = [], [], []
+        for a, b in zip(yaw_from.tolist(), yaw_to.tolist(), strict=True):
+            delta = math.remainder(b - a, 2 * math.pi)
+            n = max(1, math.ceil(abs(delta) / cfg.plan_turn_step_rad))
+            n_piece.append(n)
+            step.append(delta / n)
+            # a corner's arc leaves the chord between its end positions by at most R (1 - cos(step / 2))
+            grow.append(cfg.plan_margin_m + (self.circumradius_m + cfg.plan_margin_m) * (1 - math.cos(0.5 * step[-1])))
+        if not n_piece:
+            return []
+        owner = np.repeat(np.arange(len(n_piece)), np.asarray(n_piece) + 1)  # [P] turn of each pose
+        first = np.cumsum([0] + [n + 1 for n in n_piece])[:-1]  # [T] its first pose
+        k = np.arange(len(owner)) - first[owner]  # [P] pose number within its turn
+        poses = np.column_stack([xy[owner], yaw_from[owner] + np.asarray(step)[owner] * k])
+        grow_p = np.asarray(grow)[owner]
+        corners = box_corners(poses, self.half_length_m + grow_p, self.half_width_m + grow_p)  # [P, 4, 2]
         # both boxes' corners lie on one circle around xy, so all eight are hull vertices: sorted by
         # angle they are the hull, counter-clockwise
-        pairs = np.concatenate([corners[:-1], corners[1:]], axis=1)  # [n, 8, 2]
-        d = pairs - xy
+        a = np.flatnonzero(k < np.asarray(n_piece)[owner])  # [sum n] every pose but each turn's last
+        pairs = np.concatenate([corners[a], corners[a + 1]], axis=1)  # [sum n, 8, 2]
+        d = pairs - xy[owner[a]][:, None, :]
         order = np.argsort(np.arctan2(d[..., 1], d[..., 0]), axis=1)
-        return np.take_along_axis(pairs, order[..., None], axis=1)
+        pieces = np.take_along_axis(pairs, order[..., None], axis=1)
+        return np.split(pieces, np.cumsum(n_piece)[:-1])
 
     def path_collisions(self, grid: OccupancyMap, waypoints_m: np.ndarray, skip_m: float | None = None) -> int:
         """Number of segments and turns of the sweep (``sweep``) along the polyline # [k, 2] that
