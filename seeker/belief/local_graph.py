@@ -174,7 +174,7 @@ class _LowRank(ABC):
         cols = self.rows(idx).transpose(0, 2, 1)  # [B, n, H] Sigma[:, idx[b]]
         h = idx.shape[1]
         k = self._cov_rows[idx[:, None, :], idx[:, :, None]]  # [B, H, H] Sigma[idx[b], idx[b]]
-        k[:, np.arange(h), np.arange(h)] += noise_var
+        k.reshape(len(k), h * h)[:, :: h + 1] += noise_var  # the diagonals, as a strided view
         # K = Sigma_SS + R is H x H SPD and well conditioned (>= R on the diagonal): invert it
         # once rather than solve against n right-hand sides.
         gain = cols @ np.linalg.inv(k)  # [B, n, H]

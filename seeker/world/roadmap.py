@@ -312,23 +312,30 @@ def _csr(rows: np.ndarray, cols: np.ndarray, data: np.ndarray, n: int) -> csr_ma
     """The [n, n] matrix with ``data`` at (``rows``, ``cols``) (pairs distinct, # [E] each), its
     CSR arrays built directly in the canonical (row, column) order scipy's COO conversion gives."""
     order = np.lexsort((cols, rows))
+    return _csr_sorted(rows[order], cols[order], data[order], n)
+
+
+def _csr_sorted(rows: np.ndarray, cols: np.ndarray, data: np.ndarray, n: int) -> csr_matrix:
+    """``_csr`` for pairs already in (row, column) order."""
     indptr = np.zeros(n + 1, dtype=np.int32)
     np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
-    return csr_matrix((data[order], cols[order].astype(np.int32), indptr), shape=(n, n))
+    return csr_matrix((data, cols.astype(np.int32), indptr), shape=(n, n))
 
 
 @functools.cache
 def _window_pairs(h: int, w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The 8-neighbour cell pairs of an h x w window, each once: flat indices (a # [P], b # [P])
-    by direction (0, 1), (1, 0), (1, 1), (1, -1), row-major within each, and half the step length
-    # [P]. Read-only (shared by every window of that shape)."""
+    in (a, b) order (so any subset, renumbered monotonically, is in CSR order), and half the
+    step length # [P]. Read-only (shared by every window of that shape)."""
     cells = np.arange(h * w).reshape(h, w)
     a, b, half = [], [], []
     for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
         a.append(cells[max(0, -dy) : h - max(0, dy), max(0, -dx) : w - max(0, dx)].ravel())
         b.append(cells[max(0, dy) : h - max(0, -dy), max(0, dx) : w - max(0, -dx)].ravel())
         half.append(np.full(len(a[-1]), math.hypot(dy, dx) * 0.5))
-    out = (np.concatenate(a), np.concatenate(b), np.concatenate(half))
+    a, b, half = np.concatenate(a), np.concatenate(b), np.concatenate(half)
+    order = np.lexsort((b, a))
+    out = (a[order], b[order], half[order])
     for x in out:
         x.flags.writeable = False
     return out
@@ -347,7 +354,7 @@ def _cheapest(ok: np.ndarray, dist: np.ndarray, sa, sb, pref_m: float) -> np.nda
     a, b, half_step = _window_pairs(h, w)
     both = flat_ok[a] & flat_ok[b]
     a, b = a[both], b[both]
-    mat = _csr(idx[a], idx[b], half_step[both] * (pen[a] + pen[b]), n)
+    mat = _csr_sorted(idx[a], idx[b], half_step[both] * (pen[a] + pen[b]), n)  # idx keeps the pairs' order
     idx = idx.reshape(h, w)
     s, t = int(idx[sa]), int(idx[sb])
     _, pred = dijkstra(mat, directed=False, indices=s, return_predecessors=True)
