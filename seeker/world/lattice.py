@@ -146,16 +146,16 @@ def _snap_passages(grid: OccupancyMap, pos: np.ndarray, trav: np.ndarray, e: np.
     links = _links_clear(grid, best, pos, nbs)
     pos = pos.copy()
     new_edges = []
-    for i, q, nb, link in zip(blocked, best, nbs, links, strict=True):
-        if len(np.unique(lab[nb])) < 2:
+    for i, q, nb, link in zip(blocked.tolist(), best, nbs, links, strict=True):
+        if len(set(lab[nb].tolist())) < 2:
             continue  # nothing to join (any more)
-        joined = np.unique(lab[nb[link]])
+        joined = sorted(set(lab[nb[link]].tolist()))
         if len(joined) < 2:
             continue
         pos[i] = q
         lab[np.isin(lab, joined)] = joined[0]
         lab[i] = joined[0]
-        new_edges += [(min(i, j), max(i, j)) for j in nb[link]]
+        new_edges += [(min(i, j), max(i, j)) for j in nb[link].tolist()]
     if new_edges:
         e = np.concatenate([e, np.asarray(new_edges, dtype=e.dtype).reshape(-1, 2)])
     return pos, e
