@@ -167,8 +167,9 @@ class FactorGraphModel:
         """Cache keys of hypothetical sets: per row of ``idx`` / ``vals`` [S, H] its nodes and
         values sorted, so the same set in another order is a hit; remembered for ``raws``."""
         order = np.lexsort((vals, idx), axis=1)
-        ib = np.take_along_axis(idx, order, 1).astype(np.int64).tobytes()
-        vb = np.take_along_axis(vals, order, 1).tobytes()
+        row = np.arange(len(order))[:, None]
+        ib = idx[row, order].astype(np.int64).tobytes()
+        vb = vals[row, order].tobytes()
         w = 8 * idx.shape[1]
         keys = [ib[r * w : (r + 1) * w] + vb[r * w : (r + 1) * w] for r in range(len(raws))]
         if len(self._raw_keys) > 4 * self.config.cache_size:

@@ -70,7 +70,11 @@ def plan_local(ctx: PlanContext, cfg: PlannerConfig, name: str = "local") -> Pla
     model = ctx.model
     pos = rm.positions_m
     base = model.predict_local()
-    spacing = float(np.median(np.linalg.norm(pos[rm.edges[:, 0]] - pos[rm.edges[:, 1]], axis=1))) if rm.edges.size else 1.0
+    if rm.edges.size:
+        d = pos[rm.edges[:, 0]] - pos[rm.edges[:, 1]]  # [e, 2]
+        spacing = float(np.median(np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])))  # numpy's norm, without its slow 2-long reduction
+    else:
+        spacing = 1.0
     step_time_s = spacing / ctx.world.config.roadmap.nominal_speed_mps
     grad_bonus = None
     gw = max(cfg.gradient_weight, cfg.exploit_gradient_weight if exploiting(ctx, cfg) else 0.0)
