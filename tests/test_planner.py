@@ -193,20 +193,29 @@ def test_registry_and_baselines_produce_plans():
         PlannerConfig(bogus=1)
 
 
-def _room_behind_door():
-    """A 20 x 12 m hall; a wall at x = 12 with one 1.2 m door (y 5.4-6.6) closes a room in the
-    east. Long-range scans from both sides leave no frontier inside the hall and room."""
+def _hall_with_a_door(size_m, wall_x_m, door_center_m, start_xy, scan_poses) -> WorldBelief:
+    """A hall of ``size_m`` (x, y) closed in the east by a wall at x = ``wall_x_m`` with one 1.2 m
+    door centred at y = ``door_center_m``, mapped by 720-ray scans from ``scan_poses`` [(x, y, yaw)]."""
+    sx, sy = size_m
     lay = Layout(
-        footprint=dict(size_x_m=20.0, size_y_m=12.0),
+        footprint=dict(size_x_m=sx, size_y_m=sy),
         outer_walls=dict(thickness_m=0.3),
-        walls=[dict(start_m=(12.0, 0.3), end_m=(12.0, 11.7), thickness_m=0.25, openings=[dict(center_m=5.7, width_m=1.2)])],
+        walls=[dict(start_m=(wall_x_m, 0.3), end_m=(wall_x_m, sy - 0.3), thickness_m=0.25,
+                    openings=[dict(center_m=door_center_m, width_m=1.2)])],
     )
     truth = occupancy_grid(lay, 0.05)
-    w = WorldBelief(WorldConfig(), np.array([6.0, 6.0]))
-    for p in [(3.0, 3.0, 0.0), (3.0, 9.0, 0.0), (8.0, 6.0, 0.0), (10.5, 6.0, 0.0), (13.5, 6.0, 0.0), (16.0, 3.0, 0.0), (16.0, 9.0, 0.0)]:
+    w = WorldBelief(WorldConfig(), np.array(start_xy))
+    for p in scan_poses:
         r, h, d = cast_scan(truth, np.array(p), n_rays=720)
         w.integrate(np.array(p), r, h, d)
     return w
+
+
+def _room_behind_door():
+    """A 20 x 12 m hall; a wall at x = 12 with one 1.2 m door (y 5.4-6.6) closes a room in the
+    east. Long-range scans from both sides leave no frontier inside the hall and room."""
+    poses = [(3.0, 3.0, 0.0), (3.0, 9.0, 0.0), (8.0, 6.0, 0.0), (10.5, 6.0, 0.0), (13.5, 6.0, 0.0), (16.0, 3.0, 0.0), (16.0, 9.0, 0.0)]
+    return _hall_with_a_door((20.0, 12.0), 12.0, 5.7, (6.0, 6.0), poses)
 
 
 def test_exploitation_targets_the_unmeasured_room_behind_a_strong_door():
@@ -245,18 +254,8 @@ def test_exploitation_targets_the_unmeasured_room_behind_a_strong_door():
 def _long_hall_with_a_door():
     """A 40 x 8 m hall; a wall at x = 34 with a 1.2 m door near its south end (y 1.0-2.2) closes
     a room in the east. The robot starts at the west end; scans along the hall map it all."""
-    lay = Layout(
-        footprint=dict(size_x_m=40.0, size_y_m=8.0),
-        outer_walls=dict(thickness_m=0.3),
-        walls=[dict(start_m=(34.0, 0.3), end_m=(34.0, 7.7), thickness_m=0.25, openings=[dict(center_m=1.3, width_m=1.2)])],
-    )
-    truth = occupancy_grid(lay, 0.05)
-    w = WorldBelief(WorldConfig(), np.array([2.0, 6.0]))
-    for x in np.arange(2.0, 33.1, 3.0):
-        for y in (2.0, 6.0):
-            r, h, d = cast_scan(truth, np.array([x, y, 0.0]), n_rays=720)
-            w.integrate(np.array([x, y, 0.0]), r, h, d)
-    return w
+    poses = [(x, y, 0.0) for x in np.arange(2.0, 33.1, 3.0) for y in (2.0, 6.0)]
+    return _hall_with_a_door((40.0, 8.0), 34.0, 1.3, (2.0, 6.0), poses)
 
 
 def _dense_points(wps: np.ndarray, step_m: float) -> np.ndarray:
