@@ -35,7 +35,6 @@ TELEMETRY_GLOBAL_NODES = 400  # global-node dots in the telemetry (video overlay
 _BLOCK_CHECK_M = np.arange(0.0, 4.0, 0.5)  # [8] arc lengths ahead of the progress the blocked check samples [m]
 
 
-
 def top_k_desc(v: np.ndarray, k: int) -> np.ndarray:
     """Indices of the ``k`` largest of ``v`` [m], largest first, equal values by index: equal to
     ``np.argsort(-v, kind="stable")[:k]`` in O(m) (a partition, then a sort of the few kept)."""
@@ -45,6 +44,7 @@ def top_k_desc(v: np.ndarray, k: int) -> np.ndarray:
     else:
         keep = np.arange(len(v))
     return keep[np.argsort(-v[keep], kind="stable")[:k]]
+
 
 class SeekerConfig(BaseModel):
     """Everything the seeker needs: signal model, planner, world belief, follower, SNR scale."""
