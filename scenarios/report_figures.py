@@ -14,6 +14,7 @@ matplotlib.use("Agg", force=False)
 import matplotlib.pyplot as plt  # noqa: E402 - after the backend choice
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
+from matplotlib import ticker  # noqa: E402
 from scipy import stats  # noqa: E402
 
 from scenarios.report_data import plan_events, series_at, snr_series, trajectory, update_events  # noqa: E402
@@ -124,6 +125,11 @@ def plot_time_to_source(runs: pd.DataFrame, path: Path) -> Path:
     return _save(fig, path)
 
 
+def _kilo(value: float, _pos: int) -> str:
+    """Tick label: ``value`` as is below 1000 in magnitude, else in thousands ("-20k")."""
+    return f"{value / 1000:g}k" if abs(value) >= 1000 else f"{value:g}"
+
+
 def plot_forest(effects: pd.DataFrame, path: Path, title: str) -> Path:
     """Forest plot of paired differences (``report_stats.paired_differences`` rows): one column per
     metric of ``EFFECT_METRICS``, one row per (comparison, model, scenario), mean and 95 % interval."""
@@ -143,6 +149,9 @@ def plot_forest(effects: pd.DataFrame, path: Path, title: str) -> Path:
                         fmt="D" if pooled else "o", color="k" if pooled else _color(r.model) or "tab:blue", capsize=3)
         ax.axvline(0.0, color="0.5", lw=1, ls="--")
         ax.set(title=EFFECT_METRICS[metric], xlabel="paired difference")
+        # cumulative SNR differences run to tens of thousands: thousands as "k" keep the ticks apart
+        ax.xaxis.set_major_locator(ticker.MaxNLocator(nbins=6))
+        ax.xaxis.set_major_formatter(ticker.FuncFormatter(_kilo))
         ax.grid(True, axis="x", alpha=0.3)
     axes[0, 0].set_yticks(list(ypos.values()), [f"{c} ({m}, {s})" for c, m, s in ypos])
     fig.suptitle(f"{title}: paired differences (same scenario and seed), mean and {CONFIDENCE * 100:g} % bootstrap interval", fontsize=9)
