@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from seeker.belief.local_kernel import block_covariance, block_ldl, block_solve
+
 
 def affine_suffix_scan(a: np.ndarray, c: np.ndarray) -> np.ndarray:
     """Solve ``y[i] = c[i] + a[i] * y[i+1]`` (``a[-1]`` ignored, ``y[-1] = c[-1]``) in O(n log n)
@@ -54,81 +56,21 @@ class BlockTridiagonal:
     matrix, by block LDL^T: ``diag`` [m, b, b] diagonal blocks, ``lower`` [m-1, b, b] with
     ``lower[k] = Lambda[block k+1, block k]``, ``eta`` [m*b].
 
-    Cost O(n b^2) for the mean and every variance (block selected inversion). Only small dense
-    kernels are used, so it does not depend on multithreaded LAPACK (banded pbtrf is
-    pathologically slow when OpenBLAS threads contend on a loaded machine).
+    Cost O(n b^2) for the mean and every variance (block selected inversion), in compiled loops
+    over the small blocks (``seeker.belief.local_kernel``), so it does not depend on
+    multithreaded LAPACK (banded pbtrf is pathologically slow when OpenBLAS threads contend on
+    a loaded machine).
     """
 
     def __init__(self, diag: np.ndarray, lower: np.ndarray, eta: np.ndarray):
         m, b, _ = diag.shape
         self.n = m * b
-        self.bounds = [(k * b, (k + 1) * b) for k in range(m)]
-        self.sinv: list[np.ndarray] = []  # S_k^-1, S_k the block Schur complements
-        self.gain: list[np.ndarray] = []  # G_k = S_k^-1 B_{k+1}^T
-        for k in range(m):
-            s_k = diag[k] - lower[k - 1] @ self.gain[k - 1] if k > 0 else diag[k]
-            s_inv = np.linalg.inv(s_k)
-            s_inv = 0.5 * (s_inv + s_inv.T)
-            self.sinv.append(s_inv)
-            if k + 1 < m:
-                self.gain.append(s_inv @ lower[k].T)
-        self.mean = self.solve(eta[:, None])[:, 0]
-        # Block selected inversion: Sigma_kk = S_k^-1 + G_k Sigma_{k+1,k+1} G_k^T.
-        var = np.empty(self.n)
-        sig = self.sinv[-1]
-        var[(m - 1) * b :] = np.diag(sig)
-        for k in range(m - 2, -1, -1):
-            g = self.gain[k]
-            sig = self.sinv[k] + g @ sig @ g.T
-            var[k * b : (k + 1) * b] = np.diag(sig)
-        self.var = var
+        self.sinv, self.gain, self.var = block_ldl(np.ascontiguousarray(diag, dtype=float),
+                                                   np.ascontiguousarray(lower, dtype=float).reshape(max(m - 1, 0), b, b))
+        self.mean = block_solve(self.sinv, self.gain, np.ascontiguousarray(eta, dtype=float))
 
-    def solve(self, rhs: np.ndarray) -> np.ndarray:
-        """``Lambda^-1 rhs`` for ``rhs`` [n, h] by block forward / backward substitution
-        (L z = rhs with L_{k,k-1} = G_{k-1}^T; then x_k = S_k^-1 z_k - G_k x_{k+1})."""
-        m = len(self.bounds)
-        z: list[np.ndarray | None] = [None] * m
-        prev = None
-        for k, (a0, a1) in enumerate(self.bounds):
-            zk = rhs[a0:a1]
-            if prev is not None:
-                zk = zk - self.gain[k - 1].T @ prev
-            elif not zk.any():
-                continue  # leading zero blocks stay zero in the forward pass
-            z[k] = zk
-            prev = zk
-        out = np.empty((self.n, rhs.shape[1]))
-        x_next = None
-        for k in range(m - 1, -1, -1):
-            a0, a1 = self.bounds[k]
-            xk = self.sinv[k] @ z[k] if z[k] is not None else np.zeros((a1 - a0, rhs.shape[1]))
-            if x_next is not None:
-                xk = xk - self.gain[k] @ x_next
-            out[a0:a1] = xk
-            x_next = xk
-        return out
-
-    def covariance(self) -> np.ndarray:
-        """The whole covariance ``Sigma = Lambda^-1`` [n, n]: ``solve`` of the identity, whose
-        forward pass skips the columns of later blocks (still zero there: half the work)."""
-        b = self.n // len(self.bounds)
-        prev = None
-        z = []  # z_k [b, (k+1) b]: the nonzero columns of block row k of L^-1
-        for k, (a0, a1) in enumerate(self.bounds):
-            zk = np.zeros((b, a1))
-            zk[:, a0:a1] = np.eye(b)
-            if prev is not None:
-                zk[:, :a0] -= self.gain[k - 1].T @ prev
-            z.append(zk)
-            prev = zk
-        out = np.empty((self.n, self.n))
-        x_next = None
-        for k in range(len(self.bounds) - 1, -1, -1):
-            a0, a1 = self.bounds[k]
-            xk = np.zeros((b, self.n))
-            xk[:, :a1] = self.sinv[k] @ z[k]
-            if x_next is not None:
-                xk -= self.gain[k] @ x_next
-            out[a0:a1] = xk
-            x_next = xk
-        return out
+    def covariance(self, order: np.ndarray | None = None) -> np.ndarray:
+        """The whole covariance ``Sigma = Lambda^-1`` [n, n], exactly symmetric; with ``order``
+        [k] its rows and columns in that order (``out[i, j] = Sigma[order[i], order[j]]``)."""
+        order = np.arange(self.n) if order is None else np.ascontiguousarray(order, dtype=np.int64)
+        return block_covariance(self.sinv, self.gain, order)

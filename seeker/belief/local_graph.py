@@ -46,6 +46,7 @@ from seeker.belief._linalg import BlockTridiagonal
 from seeker.belief.base import LocalRoadmap
 from seeker.belief.config import FactorGraphConfig
 from seeker.belief.global_chain import sigma2_dist
+from seeker.belief.local_kernel import woodbury_condition
 
 GRID_NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))  # (drow, dcol), each undirected pair once
 
@@ -156,30 +157,26 @@ class _LowRank(ABC):
 
     def _init_columns(self, n: int) -> None:
         self._n = n
-        self._cov_rows: np.ndarray | None = None  # row i = Sigma[i, :] (symmetric), once solved
+        self._cov_rows: np.ndarray | None = None  # Sigma [n, n] (symmetric), once solved
 
     @abstractmethod
     def _covariance(self) -> np.ndarray:
-        """Sigma [n, n] in graph order."""
+        """Sigma [n, n] in graph order, symmetric."""
 
-    def rows(self, idx: np.ndarray) -> np.ndarray:
-        """Posterior covariance rows Sigma[idx, :] (# idx [...] -> [..., n])."""
+    def covariance(self) -> np.ndarray:
+        """The posterior covariance Sigma [n, n] in graph order (symmetric; kept, read-only)."""
         if self._cov_rows is None:
-            self._cov_rows = np.ascontiguousarray(self._covariance().T)
-        return self._cov_rows[idx]
+            self._cov_rows = np.ascontiguousarray(self._covariance())
+            self._cov_rows.flags.writeable = False
+        return self._cov_rows
 
     def condition(self, idx: np.ndarray, vals: np.ndarray, noise_var: np.ndarray):
         """Mean, var [B, n] of B conditionings at once: row b given the unary factors
-        N(l_idx[b] | vals[b], noise_var[b]) ([B, H] each)."""
-        cols = self.rows(idx).transpose(0, 2, 1)  # [B, n, H] Sigma[:, idx[b]]
-        h = idx.shape[1]
-        k = self._cov_rows[idx[:, None, :], idx[:, :, None]]  # [B, H, H] Sigma[idx[b], idx[b]]
-        k.reshape(len(k), h * h)[:, :: h + 1] += noise_var  # the diagonals, as a strided view
-        # K = Sigma_SS + R is H x H SPD and well conditioned (>= R on the diagonal): invert it
-        # once rather than solve against n right-hand sides.
-        gain = cols @ np.linalg.inv(k)  # [B, n, H]
-        innov = vals - self.mean[idx]  # [B, H]
-        return self.mean + (gain @ innov[:, :, None])[:, :, 0], self.var - np.sum(gain * cols, axis=2)
+        N(l_idx[b] | vals[b], noise_var[b]) ([B, H] each); K = Sigma_SS + R is H x H SPD and
+        well conditioned (>= R on the diagonal), so a Cholesky of it suffices."""
+        idx = np.ascontiguousarray(idx, dtype=np.int64)
+        return woodbury_condition(self.covariance(), self.mean, self.var, idx,
+                                  np.ascontiguousarray(vals, dtype=float), np.ascontiguousarray(noise_var, dtype=float))
 
 
 class BandedSolve(_LowRank):
@@ -223,7 +220,7 @@ class BandedSolve(_LowRank):
         self._init_columns(n)
 
     def _covariance(self):
-        return self.solver.covariance()[np.ix_(self.inv, self.inv)]  # banded ordering -> graph order
+        return self.solver.covariance(self.inv)  # banded ordering -> graph order
 
 
 def _ordering(lf: LocalFactors, n: int):
@@ -272,7 +269,8 @@ class GtsamSolve(_LowRank):
     def _covariance(self):
         e = np.eye(len(self._r))
         y = solve_triangular(self._r, e, trans="T", check_finite=False)
-        return solve_triangular(self._r, y, check_finite=False)
+        sigma = solve_triangular(self._r, y, check_finite=False)
+        return 0.5 * (sigma + sigma.T)  # symmetric to the bit, as the conditioning reads it
 
 
 def make_solver(cfg: FactorGraphConfig, lf: LocalFactors) -> BandedSolve | GtsamSolve:
