@@ -350,3 +350,52 @@ def test_window_pairs_give_scipys_csr_order_for_any_cell_subset(h, w):
         ref = coo_matrix((data, (idx[a[both]], idx[b[both]])), shape=ours.shape).tocsr()
         for x, y in ((ours.indptr, ref.indptr), (ours.indices, ref.indices), (ours.data, ref.data)):
             np.testing.assert_array_equal(x, y)
+
+
+def _polyline_cells_numpy(g: OccupancyMap, w: np.ndarray, spacing_m: float, skip_m: float):
+    """The plain numpy formulation of ``OccupancyMap.polyline_cells``: linspace samples,
+    searchsorted segments, numpy.unique cells."""
+    seg = np.diff(w, axis=0)
+    lens = np.linalg.norm(seg, axis=1)
+    total = lens.sum()
+    n = int(np.ceil(total / spacing_m)) + 1
+    s = np.linspace(0, total, n)
+    cum = np.concatenate([[0.0], np.cumsum(lens)])
+    k = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1)
+    frac = np.where(lens[k] > 0, (s - cum[k]) / np.maximum(lens[k], 1e-12), 0.0)
+    pts = (w[k] + seg[k] * frac[:, None])[s > skip_m]
+    iy, ix = g.index(pts)
+    if not np.all(g.inside(iy, ix)):
+        return len(pts), True, None, None
+    flat = np.unique(iy * g.shape[1] + ix)
+    fy, fx = np.divmod(flat, g.shape[1])
+    if np.any(g.inflated[fy, fx]):
+        return len(pts), True, None, None
+    n_unknown = int(np.count_nonzero(~g.observed[fy, fx]))
+    return len(pts), False, n_unknown, len(flat) - n_unknown
+
+
+def test_polyline_cells_equal_the_numpy_formulation():
+    """Samples kept, blocked, and the distinct unobserved / observed cells of random polylines
+    (repeated waypoints, paths crossing themselves, more than eight segments, some leaving the
+    map or crossing the margin) equal numpy's linspace / searchsorted / unique formulation."""
+    w0 = _mapped([(3.0, 3.0, 0.0), (15.0, 9.0, 1.0)])
+    g = w0.grid
+    rng = np.random.default_rng(3)
+    blocked_seen = free_seen = 0
+    for trial in range(300):
+        k = int(rng.integers(2, 14))
+        w = np.cumsum(rng.normal(scale=1.5, size=(k, 2)), axis=0) + rng.uniform([2, 2], [18, 10])
+        if trial % 5 == 0:
+            w[k // 2] = w[k // 2 - 1]  # a zero-length segment
+        skip = float(rng.choice([0.0, g.config.robot_radius_m, 3.0]))
+        got = g.polyline_cells(w, 0.5 * g.resolution_m, skip)
+        ref = _polyline_cells_numpy(g, w, 0.5 * g.resolution_m, skip)
+        assert got[1] == ref[1] and (got[0] > 0) == (ref[0] > 0)
+        if not ref[1]:
+            assert got == ref
+            free_seen += 1
+        else:
+            blocked_seen += 1
+        assert not g._mark.any()  # the scratch is left zero
+    assert blocked_seen > 20 and free_seen > 20

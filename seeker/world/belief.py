@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -92,30 +90,12 @@ class WorldBelief:
         if len(w) < 2:
             return 1.0
         g = self.grid
-        seg = np.diff(w, axis=0)
-        lens = np.linalg.norm(seg, axis=1)
-        total = lens.sum()
-        if total <= 0:
+        # samples every half cell at most (a compiled loop: numpy's formulation, operation for operation)
+        kept, blocked, n_unknown, n_free = g.polyline_cells(w, 0.5 * g.resolution_m, g.config.robot_radius_m)
+        if kept == 0:
             return 1.0
-        n = int(math.ceil(total / (0.5 * g.resolution_m))) + 1
-        s = np.linspace(0, total, n)
-        cum = np.concatenate([[0.0], np.cumsum(lens)])
-        k = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1)
-        frac = np.where(lens[k] > 0, (s - cum[k]) / np.maximum(lens[k], 1e-12), 0.0)
-        pts = w[k] + seg[k] * frac[:, None]
-        pts = pts[s > g.config.robot_radius_m]
-        if len(pts) == 0:
-            return 1.0
-        iy, ix = g.index(pts)
-        ok = g.inside(iy, ix)
-        if not np.all(ok):
+        if blocked:
             return 0.0
-        flat = np.unique(iy * g.shape[1] + ix)
-        fy, fx = np.divmod(flat, g.shape[1])
-        if np.any(g.inflated[fy, fx]):
-            return 0.0
-        n_unknown = int(np.count_nonzero(~g.observed[fy, fx]))
-        n_free = len(flat) - n_unknown
         n_swept = self.footprint.path_collisions(g, w)
         return float((1 - self.config.unknown_cell_risk) ** n_unknown * (1 - self.config.free_cell_risk) ** n_free
                      * (1 - self.config.footprint.plan_collision_risk) ** n_swept)

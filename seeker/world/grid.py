@@ -14,7 +14,7 @@ import math
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from seeker.world.scan_kernel import integrate_rays, segments_clear
+from seeker.world.scan_kernel import integrate_rays, polyline_cells, segments_clear
 
 
 class GridConfig(BaseModel):
@@ -164,6 +164,22 @@ class OccupancyMap:
             u = self._sample_fractions[n_samples] = np.linspace(0.0, 1.0, n_samples)  # [S]
         return segments_clear(a, b, u, float(skip_start_m), self.origin_m, float(self.resolution_m), self.inflated,
                               self.observed, self.log_odds, self._free_log_odds, allow_unknown)
+
+    def polyline_cells(self, waypoints_m: np.ndarray, spacing_m: float, skip_m: float) -> tuple[int, bool, int, int]:
+        """The cells of a polyline # [k, 2] (k >= 2; none without length) sampled at ``spacing_m`` or
+        closer (evenly from its start to its end), samples within ``skip_m`` of the start left
+        out: (samples kept (up to the first blocked one), any of them outside the map or inflated,
+        distinct unobserved cells, distinct observed ones)."""
+        w = np.ascontiguousarray(waypoints_m, dtype=float)
+        seg = np.diff(w, axis=0)
+        lens = np.linalg.norm(seg, axis=1)
+        cum = np.concatenate([[0.0], np.cumsum(lens)])
+        total = float(lens.sum())
+        if total <= 0:
+            return 0, False, 0, 0
+        n = int(math.ceil(total / spacing_m)) + 1
+        return polyline_cells(w, seg, lens, cum, total, n, float(skip_m), self.origin_m, float(self.resolution_m), self.inflated,
+                              self.observed, self._mark)
 
     def traversable_at(self, xy_m: np.ndarray) -> np.ndarray:
         """Not inflated and inside the map, per point # [N, 2] -> [N] bool (unknown counts as traversable)."""

@@ -205,3 +205,48 @@ def windows_connected(ok, a_cells, b_cells, windows):  # pragma: no cover - comp
                         top += 1
         out[e] = seen[by - y0, bx - x0]
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def polyline_cells(w, seg, lens, cum, total, n, skip_m, origin_xy, res, inflated, observed, mark):  # pragma: no cover - compiled
+    """The distinct cells that ``n`` evenly spaced samples of the polyline ``w`` # [k, 2] read
+    beyond arc length ``skip_m`` (``seg``, ``lens`` [k-1] its segments and their lengths, ``cum``
+    [k] the arc length at each waypoint, ``total`` numpy's sum of ``lens``; samples at
+    ``numpy.linspace(0, total, n)``, placed as
+    ``WorldBelief.path_success_probability``'s numpy formulation places them, operation for
+    operation). ``mark`` [ny, nx] uint8 scratch, all zero (left zero). Returns (samples kept (up to
+    the first blocked one), any of them outside the grid or in an ``inflated`` cell, distinct
+    cells not ``observed``, observed ones)."""
+    ny, nx = inflated.shape
+    ox, oy = origin_xy[0], origin_xy[1]
+    step = total / (n - 1)
+    last_seg = len(seg) - 1
+    cells = np.empty(n, dtype=np.int64)
+    n_cells, kept, blocked = 0, 0, False
+    k = 0
+    for i in range(n):
+        s = i * step + 0.0 if i < n - 1 else total
+        while k + 1 < len(cum) and cum[k + 1] <= s:  # searchsorted(cum, s, "right") - 1: s never decreases
+            k += 1
+        if not s > skip_m:
+            continue
+        kk = min(max(k, 0), last_seg)
+        length = lens[kk]
+        frac = (s - cum[kk]) / max(length, 1e-12) if length > 0 else 0.0
+        ix = int(math.floor((w[kk, 0] + seg[kk, 0] * frac - ox) / res))
+        iy = int(math.floor((w[kk, 1] + seg[kk, 1] * frac - oy) / res))
+        kept += 1
+        if not (0 <= iy < ny and 0 <= ix < nx) or inflated[iy, ix]:
+            blocked = True
+            break
+        if mark[iy, ix] == 0:
+            mark[iy, ix] = 1
+            cells[n_cells] = iy * nx + ix
+            n_cells += 1
+    n_unknown = 0
+    for c in range(n_cells):
+        iy, ix = cells[c] // nx, cells[c] % nx
+        mark[iy, ix] = 0
+        if not observed[iy, ix]:
+            n_unknown += 1
+    return kept, blocked, n_unknown, n_cells - n_unknown
