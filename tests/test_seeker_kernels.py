@@ -4,13 +4,7 @@ numpy's dense inverse and solve, and conditioning by a dense re-solve in informa
 import numpy as np
 import pytest
 
-from seeker.belief.local_kernel import (
-    block_covariance,
-    block_ldl,
-    block_solve,
-    information_blocks,
-    woodbury_condition,
-)
+from seeker.belief.local_kernel import block_covariance, block_ldl, block_solve, woodbury_condition
 
 
 def _block_tridiagonal(rng, m, b):
@@ -80,62 +74,3 @@ def test_woodbury_condition_rejects_a_system_that_is_not_positive_definite():
     sigma = np.eye(3)
     with pytest.raises(ValueError, match="not positive definite"):
         woodbury_condition(sigma, np.zeros(3), np.ones(3), np.array([[1]], dtype=np.int64), np.zeros((1, 1)), np.array([[-2.0]]))
-
-
-def test_information_blocks_equal_numpy_add_at_and_the_dense_matrix():
-    """The banded blocks equal numpy.add.at's scatter of the same factors to the bit, and put
-    together they are the dense information matrix (prior, repeated unary factors, links)."""
-    rng = np.random.default_rng(11)
-    n, block = 45, 8
-    nb = -(-n // block)
-    inv = np.ascontiguousarray(np.arange(n)[::-1])  # a banded ordering: links stay within a block of each other
-    e = np.array([(i, j) for i in range(n) for j in range(i + 1, min(n, i + 4)) if rng.random() < 0.7], dtype=np.int64)
-    link_var = rng.uniform(0.1, 2.0, len(e))
-    unary_idx = rng.integers(0, n, 12)  # repeats included
-    unary_mean, unary_var = rng.normal(size=12), rng.uniform(0.05, 1.0, 12)
-    prior_idx = np.array([0, 7, 30], dtype=np.int64)
-    prior_info, prior_eta = 1.0 / 3.0, 0.2 / 3.0
-    diag_b, lower_b, eta = information_blocks(nb, block, inv, prior_idx, prior_info, prior_eta, unary_idx, unary_mean,
-                                              unary_var, e[:, 0].copy(), e[:, 1].copy(), link_var)
-    # numpy.add.at's formulation
-    d_ref, l_ref = np.zeros((nb, block, block)), np.zeros((nb - 1, block, block))
-    dv = np.zeros(n)
-    dv[prior_idx] = prior_info
-    eta_ref = np.zeros(nb * block)
-    eta_ref[inv[prior_idx]] = prior_eta
-    np.add.at(dv, unary_idx, 1.0 / unary_var)
-    np.add.at(eta_ref, inv[unary_idx], unary_mean / unary_var)
-    wl = 1.0 / link_var
-    np.add.at(dv, e[:, 0], wl)
-    np.add.at(dv, e[:, 1], wl)
-    pa, pb = inv[e[:, 0]], inv[e[:, 1]]
-    hi, lo = np.maximum(pa, pb), np.minimum(pa, pb)
-    same = hi // block == lo // block
-    np.add.at(d_ref, (hi[same] // block, hi[same] % block, lo[same] % block), -wl[same])
-    np.add.at(d_ref, (hi[same] // block, lo[same] % block, hi[same] % block), -wl[same])
-    np.add.at(l_ref, (lo[~same] // block, hi[~same] % block, lo[~same] % block), -wl[~same])
-    pd = np.ones(nb * block)
-    pd[inv] = dv
-    r = np.arange(nb * block)
-    d_ref[r // block, r % block, r % block] += pd
-    assert np.array_equal(diag_b, d_ref) and np.array_equal(lower_b, l_ref) and np.array_equal(eta, eta_ref)
-    # the dense information matrix in the banded ordering, factor by factor
-    dense = np.eye(nb * block)
-    dense[inv, inv] = 0.0
-    for i in prior_idx:
-        dense[inv[i], inv[i]] += prior_info
-    for i, v in zip(unary_idx, unary_var, strict=True):
-        dense[inv[i], inv[i]] += 1.0 / v
-    for (i, j), v in zip(e, link_var, strict=True):
-        a, b = inv[i], inv[j]
-        dense[a, a] += 1.0 / v
-        dense[b, b] += 1.0 / v
-        dense[a, b] -= 1.0 / v
-        dense[b, a] -= 1.0 / v
-    got = np.zeros_like(dense)
-    for k in range(nb):
-        got[k * block : (k + 1) * block, k * block : (k + 1) * block] = diag_b[k]
-        if k + 1 < nb:
-            got[(k + 1) * block : (k + 2) * block, k * block : (k + 1) * block] = lower_b[k]
-            got[k * block : (k + 1) * block, (k + 1) * block : (k + 2) * block] = lower_b[k].T
-    np.testing.assert_allclose(got, dense, rtol=1e-12, atol=1e-12)

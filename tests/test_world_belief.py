@@ -399,3 +399,25 @@ def test_polyline_cells_equal_the_numpy_formulation():
             blocked_seen += 1
         assert not g._mark.any()  # the scratch is left zero
     assert blocked_seen > 20 and free_seen > 20
+
+
+def test_roadmap_nodes_equal_the_numpy_block_formulation():
+    """Every coarse cell's node (the first known-traversable cell in centre-distance order, at
+    its centre) and frontier flag equal numpy's block reshape / argmax over the whole map."""
+    w = _mapped([(3.0, 3.0, 0.0), (6.0, 9.0, 2.0)])  # the east half seen through the gap only: frontiers
+    g, rm = w.grid, w.roadmap
+    k = rm.k
+    ny, nx = rm.cshape
+    ok = np.pad(g.known_traversable((0, g.shape[0], 0, g.shape[1])), ((0, ny * k - g.shape[0]), (0, nx * k - g.shape[1])))
+    fr = np.pad(g.frontier_cells(), ((0, ny * k - g.shape[0]), (0, nx * k - g.shape[1])))
+    blocks = ok.reshape(ny, k, nx, k).transpose(0, 2, 1, 3).reshape(ny, nx, k * k)
+    ordered = blocks[:, :, rm._offs[:, 0] * k + rm._offs[:, 1]]
+    has = ordered.any(axis=2)
+    first = ordered.argmax(axis=2)
+    cyy, cxx = np.broadcast_arrays(np.arange(ny)[:, None], np.arange(nx)[None, :])
+    xy = g.cell_center(cyy * k + rm._offs[first, 0], cxx * k + rm._offs[first, 1])
+    xy[~has] = np.nan
+    frontier = has & (fr.reshape(ny, k, nx, k).sum(axis=(1, 3)) >= rm.config.min_frontier_cells)
+    assert has.sum() > 20 and frontier.sum() > 2
+    assert np.array_equal(rm.node_xy, xy, equal_nan=True)
+    assert np.array_equal(rm.frontier, frontier)

@@ -46,7 +46,7 @@ from seeker.belief._linalg import BlockTridiagonal
 from seeker.belief.base import LocalRoadmap
 from seeker.belief.config import FactorGraphConfig
 from seeker.belief.global_chain import sigma2_dist
-from seeker.belief.local_kernel import information_blocks, woodbury_condition
+from seeker.belief.local_kernel import woodbury_condition
 
 GRID_NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))  # (drow, dcol), each undirected pair once
 
@@ -189,13 +189,30 @@ class BandedSolve(_LowRank):
         # m * block unknowns; padding values are decoupled (Lambda = 1, eta = 0).
         block = min(max(bw, 16), n)
         nb = -(-n // block)
-        e = lf.edges.reshape(-1, 2)
-        diag_b, lower_b, eta = information_blocks(
-            nb, block, np.ascontiguousarray(inv, dtype=np.int64), np.ascontiguousarray(lf.prior_idx, dtype=np.int64),
-            1.0 / cfg.local_prior_var, cfg.prior_mean / cfg.local_prior_var, np.ascontiguousarray(lf.unary_idx, dtype=np.int64),
-            np.ascontiguousarray(lf.unary_mean, dtype=float), np.ascontiguousarray(lf.unary_var, dtype=float),
-            np.ascontiguousarray(e[:, 0], dtype=np.int64), np.ascontiguousarray(e[:, 1], dtype=np.int64),
-            np.ascontiguousarray(lf.link_var, dtype=float))
+        diag_b = np.zeros((nb, block, block))
+        lower_b = np.zeros((max(nb - 1, 0), block, block))
+        dvals = np.zeros(n)
+        dvals[lf.prior_idx] = 1.0 / cfg.local_prior_var
+        eta = np.zeros(nb * block)
+        eta[inv[lf.prior_idx]] = cfg.prior_mean / cfg.local_prior_var
+        np.add.at(dvals, lf.unary_idx, 1.0 / lf.unary_var)
+        np.add.at(eta, inv[lf.unary_idx], lf.unary_mean / lf.unary_var)
+        e = lf.edges
+        if len(e):
+            wl = 1.0 / lf.link_var
+            np.add.at(dvals, e[:, 0], wl)
+            np.add.at(dvals, e[:, 1], wl)
+            pa, pb = inv[e[:, 0]], inv[e[:, 1]]
+            hi, lo = np.maximum(pa, pb), np.minimum(pa, pb)
+            kh, kl = hi // block, lo // block
+            same = kh == kl
+            np.add.at(diag_b, (kh[same], hi[same] % block, lo[same] % block), -wl[same])
+            np.add.at(diag_b, (kh[same], lo[same] % block, hi[same] % block), -wl[same])
+            np.add.at(lower_b, (kl[~same], hi[~same] % block, lo[~same] % block), -wl[~same])
+        pd = np.ones(nb * block)
+        pd[inv] = dvals
+        r = np.arange(nb * block)
+        diag_b[r // block, r % block, r % block] += pd
         self.solver = BlockTridiagonal(diag_b, lower_b, eta)
         self.inv = inv
         self.mean = self.solver.mean[inv]  # [n] graph order

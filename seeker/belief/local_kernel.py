@@ -1,11 +1,10 @@
-"""The local graph's compiled loops (numba, internal): the blocks of its information matrix,
-their block LDL^T with the marginal variances, the whole covariance, and the exact low-rank
+"""The local graph's compiled loops (numba, internal): block LDL^T of a block-tridiagonal
+information matrix with its marginal variances, its whole covariance, and the exact low-rank
 (Woodbury) conditioning of a solved posterior on B sets of hypothetical unary factors.
 
 Why compiled: a local graph is 15 blocks of 16 x 16; numpy's per-call cost on such small blocks
-(a few dozen products and inversions per graph, a handful of array passes per conditioning,
-numpy.add.at's scatter of ~900 links) was most of the work. The information matrix is summed in
-numpy.add.at's order (the same sums to the bit). The covariance recursion writes only the upper block triangle and mirrors
+(a few dozen products and inversions per graph, a handful of array passes per conditioning)
+was most of the work. The covariance recursion writes only the upper block triangle and mirrors
 it, so the covariance is symmetric to the bit and costs half the products of a solve of the
 identity. Results equal the numpy formulation up to round-off (another summation order, a
 Cholesky instead of an inverse for the small H x H systems); the tests compare them with dense
@@ -16,51 +15,6 @@ from __future__ import annotations
 
 import numba
 import numpy as np
-
-
-@numba.njit(cache=True, nogil=True)
-def information_blocks(nb, block, inv, prior_idx, prior_info, prior_eta, unary_idx, unary_mean, unary_var,
-                       e0, e1, link_var):  # pragma: no cover - compiled
-    """The local graph's information matrix as blocks in the banded ordering ``inv`` [n] (graph
-    index -> position), padded to ``nb * block`` unknowns (padding decoupled: Lambda = 1, eta =
-    0): (diagonal blocks [nb, block, block], ``lower`` [nb-1, block, block], eta [nb*block]).
-    Factors: the weak prior (information ``prior_info``, ``prior_eta``) on ``prior_idx``, unary
-    factors N(l_unary_idx | unary_mean, unary_var), links (``e0``, ``e1`` [e]) of variance
-    ``link_var``. Accumulated in numpy.add.at's order, so the sums equal the numpy formulation's
-    to the bit."""
-    n = len(inv)
-    diag_b = np.zeros((nb, block, block))
-    lower_b = np.zeros((max(nb - 1, 0), block, block))
-    dvals = np.zeros(n)
-    eta = np.zeros(nb * block)
-    for i in prior_idx:
-        dvals[i] = prior_info
-        eta[inv[i]] = prior_eta
-    for i in range(len(unary_idx)):
-        dvals[unary_idx[i]] += 1.0 / unary_var[i]
-    for i in range(len(unary_idx)):
-        eta[inv[unary_idx[i]]] += unary_mean[i] / unary_var[i]
-    wl = 1.0 / link_var
-    for i in range(len(e0)):
-        dvals[e0[i]] += wl[i]
-    for i in range(len(e0)):
-        dvals[e1[i]] += wl[i]
-    for transpose in (False, True):  # the same-block links: both triangles, one pass each
-        for i in range(len(e0)):
-            hi, lo = max(inv[e0[i]], inv[e1[i]]), min(inv[e0[i]], inv[e1[i]])
-            if hi // block == lo // block:
-                r, c = (lo % block, hi % block) if transpose else (hi % block, lo % block)
-                diag_b[hi // block, r, c] += -wl[i]
-    for i in range(len(e0)):
-        hi, lo = max(inv[e0[i]], inv[e1[i]]), min(inv[e0[i]], inv[e1[i]])
-        if hi // block != lo // block:
-            lower_b[lo // block, hi % block, lo % block] += -wl[i]
-    pd = np.ones(nb * block)
-    for i in range(n):
-        pd[inv[i]] = dvals[i]
-    for r in range(nb * block):
-        diag_b[r // block, r % block, r % block] += pd[r]
-    return diag_b, lower_b, eta
 
 
 @numba.njit(cache=True, nogil=True)

@@ -20,7 +20,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from seeker.world.grid import OccupancyMap
-from seeker.world.scan_kernel import simplify_cells, windows_connected
+from seeker.world.scan_kernel import coarse_nodes, simplify_cells, windows_connected
 
 _NEIGH8 = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]  # (dy, dx); 7 - d reverses d
 _NEIGH8_ARR = np.array(_NEIGH8)  # [8, 2]
@@ -63,7 +63,6 @@ class GlobalRoadmap:
         d = (oy + 0.5 - self.k / 2) ** 2 + (ox + 0.5 - self.k / 2) ** 2
         order = np.argsort(d.ravel(), kind="stable")
         self._offs = np.stack([oy.ravel()[order], ox.ravel()[order]], axis=1)  # [k*k, 2]
-        self._offs_flat = self._offs[:, 0] * self.k + self._offs[:, 1]
         self._ok = np.zeros(grid.shape, dtype=bool)  # known-traversable cells as of the last update
         # refined segments so far: (a, b) -> (the cells the refinement read, its path)
         self._segments: dict[tuple[bytes, bytes], tuple[tuple[np.ndarray, np.ndarray], np.ndarray | None]] = {}
@@ -101,20 +100,8 @@ class GlobalRoadmap:
         fy0, fy1 = cy0 * k, min(cy1 * k, g.shape[0])
         fx0, fx1 = cx0 * k, min(cx1 * k, g.shape[1])
         fr = g.frontier_cells((fy0, fy1, fx0, fx1))
-        if fr.shape != ok.shape:
-            fr = np.pad(fr, ((0, ok.shape[0] - fr.shape[0]), (0, ok.shape[1] - fr.shape[1])))
-        ny, nx = cy1 - cy0, cx1 - cx0
-        blocks = ok.reshape(ny, k, nx, k).transpose(0, 2, 1, 3).reshape(ny, nx, k * k)
-        ordered = blocks[:, :, self._offs_flat]  # [ny, nx, k*k] in centre-distance order
-        has = ordered.any(axis=2)
-        first = ordered.argmax(axis=2)
-        oy, ox = self._offs[first, 0], self._offs[first, 1]
-        cyy, cxx = np.broadcast_arrays(np.arange(cy0, cy1)[:, None], np.arange(cx0, cx1)[None, :])  # [ny, nx] each
-        xy = g.cell_center(cyy * k + oy, cxx * k + ox)
-        xy[~has] = np.nan
-        self.node_xy[cy0:cy1, cx0:cx1] = xy
-        nfr = fr.reshape(ny, k, nx, k).sum(axis=(1, 3))
-        self.frontier[cy0:cy1, cx0:cx1] = has & (nfr >= self.config.min_frontier_cells)
+        coarse_nodes(ok, fr, k, self._offs, cy0, cx0, g.origin_m, float(g.resolution_m), self.config.min_frontier_cells,
+                     self.node_xy, self.frontier)
 
     def _update_edges(self, cells: np.ndarray) -> None:
         """Recompute every edge that depends on a coarse cell in ``cells`` # [M, 2]: its 8 edges,

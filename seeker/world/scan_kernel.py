@@ -250,3 +250,33 @@ def polyline_cells(w, seg, lens, cum, total, n, skip_m, origin_xy, res, inflated
         if not observed[iy, ix]:
             n_unknown += 1
     return kept, blocked, n_unknown, n_cells - n_unknown
+
+
+@numba.njit(cache=True, nogil=True)
+def coarse_nodes(ok, fr, k, offs, cy0, cx0, origin_xy, res, min_frontier, node_xy, frontier):  # pragma: no cover - compiled
+    """The global roadmap's nodes of the coarse cells (``k`` x ``k`` fine cells) from (``cy0``,
+    ``cx0``) on, written in place: per coarse cell of the known-traversable mask ``ok`` (fine
+    cells, zero-padded to whole coarse cells) its node (``node_xy`` [.., .., 2]) at the centre of
+    the first ``ok`` cell in the order ``offs`` [k*k, 2] (NaN if none), and whether it is a
+    frontier (``frontier``): a node with ``min_frontier`` cells of ``fr`` (frontier cells, not
+    padded) or more."""
+    ny, nx = ok.shape[0] // k, ok.shape[1] // k
+    fh, fw = fr.shape
+    for i in range(ny):
+        for j in range(nx):
+            first = -1
+            for q in range(len(offs)):
+                if ok[i * k + offs[q, 0], j * k + offs[q, 1]]:
+                    first = q
+                    break
+            if first >= 0:
+                node_xy[cy0 + i, cx0 + j, 0] = origin_xy[0] + ((cx0 + j) * k + offs[first, 1] + 0.5) * res
+                node_xy[cy0 + i, cx0 + j, 1] = origin_xy[1] + ((cy0 + i) * k + offs[first, 0] + 0.5) * res
+            else:
+                node_xy[cy0 + i, cx0 + j, 0] = np.nan
+                node_xy[cy0 + i, cx0 + j, 1] = np.nan
+            n_fr = 0
+            for y in range(i * k, min((i + 1) * k, fh)):
+                for x in range(j * k, min((j + 1) * k, fw)):
+                    n_fr += fr[y, x]
+            frontier[cy0 + i, cx0 + j] = first >= 0 and n_fr >= min_frontier
