@@ -160,3 +160,27 @@ def test_checked_motions_match_the_numpy_reference():
         ref_poses, ref_step = _motions_reference(f, twists, current)
         np.testing.assert_array_equal(poses, ref_poses, err_msg=f"trial {trial}")
         np.testing.assert_array_equal(step, ref_step, err_msg=f"trial {trial}")
+
+
+def test_projection_onto_the_path_equals_the_numpy_formulation():
+    """The arc length of the closest path point within the progress window (the compiled search)
+    equals numpy's clip / argmin formulation, ties to the first segment, on random paths (doubling
+    back and crossing themselves) and progress values."""
+    rng = np.random.default_rng(2)
+    f = PathFollower(FollowerConfig(), VelocityLimits())
+    for trial in range(200):
+        w = np.cumsum(rng.normal(scale=1.0, size=(int(rng.integers(2, 12)), 2)), axis=0)
+        f.set_path(w)
+        if len(f.path) < 2:
+            continue
+        f._progress_s = float(rng.uniform(0.0, f._cum[-1]))
+        xy = w[int(rng.integers(len(w)))] + rng.normal(scale=0.7, size=2)
+        u = np.minimum(np.maximum(((xy[0] - f._seg_x) * f._seg_dx + (xy[1] - f._seg_y) * f._seg_dy) / f._seg_len2, 0.0), 1.0)
+        ex, ey = f._seg_x + f._seg_dx * u - xy[0], f._seg_y + f._seg_dy * u - xy[1]
+        d = np.sqrt(ex * ex + ey * ey)
+        s = f._seg_s0 + u * f._seg_len
+        ok = (s >= f._progress_s - 0.5) & (s <= f._progress_s + 3.0)
+        if not ok.any():
+            ok[:] = True
+        ref = max(f._progress_s, float(s[int(np.argmin(np.where(ok, d, np.inf)))]))
+        assert f._project(xy) == ref

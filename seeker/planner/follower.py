@@ -100,6 +100,28 @@ def _motion_poses(u, phi, cos_mid, sin_mid, dt, circumradius):  # pragma: no cov
     return poses, step
 
 
+@numba.njit(cache=True, nogil=True)
+def _closest_arc(x, y, seg_x, seg_y, seg_dx, seg_dy, seg_len2, seg_s0, seg_len, progress):  # pragma: no cover - compiled
+    """``PathFollower._project``'s search: the arc length [m] of the point of the segments (start
+    ``seg_x``, ``seg_y``, direction ``seg_dx``, ``seg_dy``, squared length ``seg_len2``, arc length
+    at the start ``seg_s0``, length ``seg_len`` # [k-1] each) closest to (``x``, ``y``), among those
+    from 0.5 m behind to 3 m ahead of ``progress`` (all of them if none is), the first of equals;
+    numpy's minimum, maximum and argmin, operation for operation."""
+    best_ok, s_ok, best_all, s_all = np.inf, np.nan, np.inf, np.nan
+    for i in range(len(seg_x)):
+        v = ((x - seg_x[i]) * seg_dx[i] + (y - seg_y[i]) * seg_dy[i]) / seg_len2[i]
+        v = v if v >= 0.0 else 0.0
+        u = v if v <= 1.0 else 1.0
+        ex, ey = seg_x[i] + seg_dx[i] * u - x, seg_y[i] + seg_dy[i] * u - y
+        d = math.sqrt(ex * ex + ey * ey)
+        s = seg_s0[i] + u * seg_len[i]
+        if d < best_all or np.isnan(s_all):
+            best_all, s_all = d, s
+        if s >= progress - 0.5 and s <= progress + 3.0 and (d < best_ok or np.isnan(s_ok)):
+            best_ok, s_ok = d, s
+    return s_all if np.isnan(s_ok) else s_ok
+
+
 class PathFollower:
     """Follows a waypoint polyline; ``command(pose, obstacles_body)`` -> (cmd [3], reached).
     ``track(cmd, time_s)`` after each command sent keeps the estimate of the base's velocity (its
@@ -197,17 +219,9 @@ class PathFollower:
 
     def _project(self, xy: np.ndarray) -> float:
         """Arc length of the closest point on the path, never moving backwards by more than 0.5 m."""
-        x, y = float(xy[0]), float(xy[1])
-        u = np.minimum(np.maximum(((x - self._seg_x) * self._seg_dx + (y - self._seg_y) * self._seg_dy) / self._seg_len2, 0.0), 1.0)
-        ex, ey = self._seg_x + self._seg_dx * u - x, self._seg_y + self._seg_dy * u - y
-        d = np.sqrt(ex * ex + ey * ey)
-        s = self._seg_s0 + u * self._seg_len
-        # only consider the path ahead of the current progress (avoid jumping to a later loop)
-        ok = (s >= self._progress_s - 0.5) & (s <= self._progress_s + 3.0)
-        if not ok.any():
-            ok[:] = True
-        i = int(np.argmin(np.where(ok, d, np.inf)))
-        return max(self._progress_s, float(s[i]))
+        s = _closest_arc(float(xy[0]), float(xy[1]), self._seg_x, self._seg_y, self._seg_dx, self._seg_dy, self._seg_len2,
+                         self._seg_s0, self._seg_len, self._progress_s)
+        return max(self._progress_s, s)
 
     def track(self, cmd_sent: np.ndarray, time_s: float) -> None:
         """Record the command sent to the base at ``time_s`` [s]: the base's velocity estimate
