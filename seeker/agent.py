@@ -21,10 +21,10 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from seeker.belief.arrays import GrowableColumns, GrowingKNN
+from seeker.belief.arrays import GrowableColumns
 from seeker.belief.base import BeliefInputError, LocalRoadmap, SignalModel, SnrScale
 from seeker.belief.config import ModelName
-from seeker.planner.base import MEASURED_KNN_TAIL, Plan, PlanContext, PlannerConfig, StageTimes
+from seeker.planner.base import Plan, PlanContext, PlannerConfig, StageTimes
 from seeker.planner.follower import FollowerConfig, PathFollower, VelocityLimits
 from seeker.planner.planners import PlannerName, make_planner
 from seeker.readings import Readings
@@ -111,7 +111,6 @@ class Seeker:
         self.last_plan_cpu_s = 0.0
         self._last_local: LocalRoadmap | None = None
         self._meas = GrowableColumns({"xy": (2,), "v": ()})  # the SNR measurements used (position, model value)
-        self._meas_knn = GrowingKNN(MEASURED_KNN_TAIL)  # nearest measured place (global targets while exploiting)
         self._hist: deque = deque()
         self._hist_moving = 0  # entries of _hist commanding motion
         self.timer = StageTimes()
@@ -204,7 +203,7 @@ class Seeker:
             incumbent=incumbent, time_remaining_s=max(cfg.time_budget_s - (r.time_s - self.t0), 0.0),
             rng=self.rng, gradient=gradient,
             active_policy=self.active.policy if self.active is not None else None, best_xy=best_xy,
-            measured_xy=self._meas_xy.copy() if self._meas.n else None, measured_knn=self._meas_knn, timer=timer,
+            measured_xy=self._meas_xy.copy() if self._meas.n else None, timer=timer,
         )
         with timer.stage(self.planner.stage):
             plan = self.planner.plan(ctx)

@@ -168,7 +168,7 @@ def test_projection_onto_the_path_equals_the_numpy_formulation():
     back and crossing themselves) and progress values."""
     rng = np.random.default_rng(2)
     f = PathFollower(FollowerConfig(), VelocityLimits())
-    for trial in range(200):
+    for _ in range(200):
         w = np.cumsum(rng.normal(scale=1.0, size=(int(rng.integers(2, 12)), 2)), axis=0)
         f.set_path(w)
         if len(f.path) < 2:

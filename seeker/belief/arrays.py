@@ -88,3 +88,58 @@ def _merge_tail(tree_d, tree_i, q, tail, offset, k):  # pragma: no cover - compi
             out_d[r, p], out_i[r, p] = d, i
             m = min(m + 1, k)
     return out_d, out_i
+
+
+
+def farther_than(points_m: np.ndarray, q_m: np.ndarray, r_m: float) -> np.ndarray:
+    """Per query ``q_m`` [Q, 2]: whether every point of ``points_m`` [n, 2] is at least ``r_m`` > 0
+    away (the nearest distance sqrt(dx^2 + dy^2) >= r_m, as ``GrowingKNN.query`` computes it;
+    True without points) -> bool [Q]. Points are binned in cells of ``r_m``, so each query reads
+    only the points of the cells around it."""
+    pts = np.ascontiguousarray(points_m, dtype=np.float64).reshape(-1, 2)
+    q = np.ascontiguousarray(q_m, dtype=np.float64).reshape(-1, 2)
+    if len(pts) == 0:
+        return np.ones(len(q), dtype=bool)
+    return _farther_than(pts, q, float(r_m))
+
+
+@numba.njit(cache=True, nogil=True)
+def _farther_than(pts, q, r):  # pragma: no cover - compiled
+    """``farther_than``: points bucketed by cell (floor(x / r), floor(y / r)) in CSR order; a point
+    nearer than r lies within two cells of the query's along each axis (one, but for the
+    rounding of the divisions), and is tested with the exact distance."""
+    n = len(pts)
+    cx, cy = np.empty(n, np.int64), np.empty(n, np.int64)
+    for i in range(n):
+        cx[i], cy[i] = int(math.floor(pts[i, 0] / r)), int(math.floor(pts[i, 1] / r))
+    x0, y0 = cx.min(), cy.min()
+    w, h = cx.max() - x0 + 1, cy.max() - y0 + 1
+    start = np.zeros(w * h + 1, np.int64)
+    for i in range(n):
+        start[(cy[i] - y0) * w + (cx[i] - x0) + 1] += 1
+    for c in range(w * h):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(n, np.int64)
+    for i in range(n):
+        c = (cy[i] - y0) * w + (cx[i] - x0)
+        order[fill[c]] = i
+        fill[c] += 1
+    out = np.ones(len(q), np.bool_)
+    for k in range(len(q)):
+        qx, qy = q[k, 0], q[k, 1]
+        kx, ky = int(math.floor(qx / r)) - x0, int(math.floor(qy / r)) - y0
+        for gy in range(max(ky - 2, 0), min(ky + 3, h)):
+            for gx in range(max(kx - 2, 0), min(kx + 3, w)):
+                c = gy * w + gx
+                for j in range(start[c], start[c + 1]):
+                    p = order[j]
+                    dx, dy = qx - pts[p, 0], qy - pts[p, 1]
+                    if not math.sqrt(dx * dx + dy * dy) >= r:
+                        out[k] = False
+                        break
+                if not out[k]:
+                    break
+            if not out[k]:
+                break
+    return out

@@ -11,7 +11,6 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from seeker.belief.arrays import GrowingKNN
 from seeker.belief.base import LocalRoadmap, SignalModel
 from seeker.world.belief import WorldBelief
 
@@ -48,7 +47,6 @@ class PlannerConfig(BaseModel):
     policies: Literal["both", "local", "global"] = Field("both", description="hierarchical planner: which policies compete (both, or an ablation with only the local UCB policy or only the global EI policy)")
 
 
-MEASURED_KNN_TAIL = 256  # measured places searched brute force before the nearest-place tree is rebuilt
 
 STAGES = ("occupancy", "roadmap", "belief", "local_plan", "global_plan", "follower")
 
@@ -103,7 +101,6 @@ class PlanContext:
     gradient: np.ndarray | None = None  # [2] fitted SNR gradient (model units per m), if any
     best_xy: np.ndarray | None = None  # [2] measured place with the incumbent value, if any
     measured_xy: np.ndarray | None = None  # [m, 2] places with an SNR measurement so far, if known
-    measured_knn: GrowingKNN | None = None  # nearest-place search over measured_xy kept across replans (it only grows); None: a fresh one
     active_policy: str | None = None
     timer: StageTimes | None = None  # where a planner that splits its work (local / global) times it
 

@@ -10,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
-from seeker.belief.arrays import GrowingKNN
+from seeker.belief.arrays import farther_than
 from seeker.planner.acquisition import expected_improvement, front_loading
-from seeker.planner.base import MEASURED_KNN_TAIL, Plan, PlanContext, PlannerConfig, exploiting
+from seeker.planner.base import Plan, PlanContext, PlannerConfig, exploiting
 from seeker.planner.orienteering import orienteer
 from seeker.world.roadmap import extract_path
 
@@ -42,9 +42,7 @@ def plan_global(ctx: PlanContext, cfg: PlannerConfig, name: str = "global", comm
     targets = fr.copy()
     exploit = exploiting(ctx, cfg)
     if exploit and cfg.exploit_unmeasured_m > 0 and ctx.measured_xy is not None and len(ctx.measured_xy):
-        knn = ctx.measured_knn if ctx.measured_knn is not None else GrowingKNN(MEASURED_KNN_TAIL)
-        dm = knn.query(ctx.measured_xy, pos, 1)[0][:, 0]
-        unmeasured = dm >= cfg.exploit_unmeasured_m
+        unmeasured = farther_than(ctx.measured_xy, pos, cfg.exploit_unmeasured_m)
         unmeasured[s] = False
         targets |= unmeasured
     cand = np.nonzero(targets & np.isfinite(d) & (d <= budget))[0]
