@@ -6,6 +6,7 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 import pytest
+from _spd import block_tridiagonal
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -593,15 +594,7 @@ def test_block_tridiagonal_covariance_equals_dense_inverse(m, b):
     equals the dense inverse of the information matrix, and its diagonal the selected inversion's
     variances."""
     rng = np.random.default_rng(m * 100 + b)
-    lower = rng.normal(size=(m - 1, b, b))
-    diag = rng.normal(size=(m, b, b))
-    diag = diag @ diag.transpose(0, 2, 1) + 4.0 * b * np.eye(b)  # [m, b, b] SPD, diagonally dominant
-    dense = np.zeros((m * b, m * b))
-    for k in range(m):
-        dense[k * b : (k + 1) * b, k * b : (k + 1) * b] = diag[k]
-        if k + 1 < m:
-            dense[(k + 1) * b : (k + 2) * b, k * b : (k + 1) * b] = lower[k]
-            dense[k * b : (k + 1) * b, (k + 1) * b : (k + 2) * b] = lower[k].T
+    diag, lower, dense = block_tridiagonal(rng, m, b)
     bt = BlockTridiagonal(diag, lower, rng.normal(size=m * b))
     sigma = np.linalg.inv(dense)
     np.testing.assert_allclose(bt.covariance(), sigma, rtol=1e-10, atol=1e-13)

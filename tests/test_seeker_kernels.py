@@ -3,22 +3,9 @@ numpy's dense inverse and solve, and conditioning by a dense re-solve in informa
 
 import numpy as np
 import pytest
+from _spd import block_tridiagonal
 
 from seeker.belief.local_kernel import block_covariance, block_ldl, block_solve, woodbury_condition
-
-
-def _block_tridiagonal(rng, m, b):
-    """(diag [m, b, b], lower [m-1, b, b], the dense SPD matrix they make)."""
-    lower = rng.normal(size=(m - 1, b, b))
-    diag = rng.normal(size=(m, b, b))
-    diag = diag @ diag.transpose(0, 2, 1) + 4.0 * b * np.eye(b)
-    dense = np.zeros((m * b, m * b))
-    for k in range(m):
-        dense[k * b : (k + 1) * b, k * b : (k + 1) * b] = diag[k]
-        if k + 1 < m:
-            dense[(k + 1) * b : (k + 2) * b, k * b : (k + 1) * b] = lower[k]
-            dense[k * b : (k + 1) * b, (k + 1) * b : (k + 2) * b] = lower[k].T
-    return diag, lower, dense
 
 
 @pytest.mark.parametrize("m, b", [(1, 3), (2, 4), (6, 5), (15, 16)])
@@ -26,7 +13,7 @@ def test_block_kernels_equal_dense_inverse_and_solve(m, b):
     """Variances, one solve and the covariance in a permuted order equal numpy's dense inverse
     and solve; the covariance is symmetric to the bit."""
     rng = np.random.default_rng(10 * m + b)
-    diag, lower, dense = _block_tridiagonal(rng, m, b)
+    diag, lower, dense = block_tridiagonal(rng, m, b)
     sigma = np.linalg.inv(dense)
     sinv, gain, var = block_ldl(diag, lower.reshape(max(m - 1, 0), b, b))
     np.testing.assert_allclose(var, np.diag(sigma), rtol=1e-10, atol=1e-14)
