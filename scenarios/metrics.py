@@ -20,8 +20,9 @@ from scenarios.summary import MetricsSummary
 
 COLUMNS = [
     "time_s", "x_m", "y_m", "yaw_rad", "snr_db", "snr_fresh", "max_snr_db", "cumulative_snr",
-    "distance_m", "model_time_s", "planner_time_s", "n_measurements", "policy",
+    "distance_m", "model_time_s", "planner_time_s", "planner_cpu_s", "n_measurements", "policy",
 ]
+_COL = {name: k for k, name in enumerate(COLUMNS)}  # column -> index in a recorded row
 
 
 class MetricsRecorder:
@@ -61,6 +62,7 @@ class MetricsRecorder:
             float(time_s), p[0], p[1], p[2] if p.size > 2 else float("nan"), snr, fresh,
             self._max_snr if math.isfinite(self._max_snr) else float("nan"), self._cum, d,
             float(tel.get("model_time_s", float("nan"))), float(tel.get("planner_time_s", float("nan"))),
+            float(tel.get("planner_cpu_s", float("nan"))),
             int(tel.get("n_measurements", 0)), str(tel.get("policy", "")),
         ))
 
@@ -80,10 +82,10 @@ class MetricsRecorder:
             cumulative_snr=self._cum,
             time_to_source_s=self._t_source,
             min_distance_m=self._min_dist if math.isfinite(self._min_dist) else None,
-            final_distance_m=last[8] if last else None,
+            final_distance_m=last[_COL["distance_m"]] if last else None,
             duration_s=(last[0] - self._rows[0][0]) if last else 0.0,
             n_steps=len(self._rows),
-            n_measurements=last[11] if last else 0,
+            n_measurements=last[_COL["n_measurements"]] if last else 0,
             falls=int(falls),
             collisions=int(collisions),
             goal_radius_m=self.goal_radius_m,

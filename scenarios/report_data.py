@@ -38,7 +38,7 @@ CSV_COLUMNS = [
     "status", "max_snr_db", "cumulative_snr", "time_to_source_s", "min_distance_m", "falls", "collisions", "n_measurements",
     "wall_time_s", "time_budget_s", "reached",
     *[c for t in HORIZONS_S for c in (max_col(t), cum_col(t))],
-    "n_plans", "mean_plan_wall_ms", "plan_ms_per_1k_measurements",
+    "n_plans", "mean_plan_wall_ms", "plan_ms_per_1k_measurements", "mean_plan_cpu_ms", "plan_cpu_ms_per_1k_measurements",
 ]
 _TEXT_COLUMNS = ("run_id", "scenario", "model", "planner", "base", "ablation_parameter", "ablation_value", "ablation_reference",
                  "status")
@@ -91,15 +91,19 @@ def series_at(series: pd.DataFrame, t_s: np.ndarray, budget_s: float) -> tuple[n
 
 
 def plan_events(metrics: pd.DataFrame) -> pd.DataFrame:
-    """One row per replan: ``n_measurements`` then and its wall time ``plan_wall_s`` (the step's
-    increase of the cumulative ``planner_time_s``), and ``update_s_per_measurement`` between steps."""
+    """One row per replan: ``n_measurements`` then, its wall time ``plan_wall_s`` (the step's
+    increase of the cumulative ``planner_time_s``) and its CPU time ``plan_cpu_s`` (of
+    ``planner_cpu_s``; NaN for runs recorded before that column existed)."""
     if "planner_time_s" not in metrics.columns or "n_measurements" not in metrics.columns:
-        return pd.DataFrame(columns=["n_measurements", "plan_wall_s"])
+        return pd.DataFrame(columns=["n_measurements", "plan_wall_s", "plan_cpu_s"])
     pt = metrics["planner_time_s"].to_numpy(dtype=float)
     n = metrics["n_measurements"].to_numpy(dtype=float)
     d = np.diff(pt, prepend=0.0)
     ev = np.isfinite(d) & (d > 0)
-    return pd.DataFrame({"n_measurements": n[ev], "plan_wall_s": d[ev]})
+    cpu = np.full(len(pt), np.nan)
+    if "planner_cpu_s" in metrics.columns:
+        cpu = np.diff(metrics["planner_cpu_s"].to_numpy(dtype=float), prepend=0.0)
+    return pd.DataFrame({"n_measurements": n[ev], "plan_wall_s": d[ev], "plan_cpu_s": cpu[ev]})
 
 
 def update_events(metrics: pd.DataFrame) -> pd.DataFrame:
@@ -116,14 +120,18 @@ def update_events(metrics: pd.DataFrame) -> pd.DataFrame:
 
 def _plan_scaling(metrics: pd.DataFrame) -> dict:
     ev = plan_events(metrics)
-    out = {"n_plans": len(ev), "mean_plan_wall_ms": math.nan, "plan_ms_per_1k_measurements": math.nan}
-    if len(ev):
-        out["mean_plan_wall_ms"] = 1e3 * float(ev["plan_wall_s"].mean())
-    if len(ev) >= 3 and np.ptp(ev["n_measurements"]) > 0:
-        # Theil-Sen, not least squares: a replan's wall time on a shared machine has rare
-        # multi-second outliers (the process descheduled or paused) that would tilt a fitted line.
-        slope = theilslopes(ev["plan_wall_s"].to_numpy(), ev["n_measurements"].to_numpy())[0]  # [s per measurement]
-        out["plan_ms_per_1k_measurements"] = 1e6 * float(slope)
+    out = {"n_plans": len(ev)}
+    for col, mean_key, slope_key in (("plan_wall_s", "mean_plan_wall_ms", "plan_ms_per_1k_measurements"),
+                                     ("plan_cpu_s", "mean_plan_cpu_ms", "plan_cpu_ms_per_1k_measurements")):
+        out[mean_key] = out[slope_key] = math.nan
+        t = ev[col].to_numpy(dtype=float)  # [n_plans] s
+        if not len(t) or not np.isfinite(t).all():
+            continue
+        out[mean_key] = 1e3 * float(t.mean())
+        if len(t) >= 3 and np.ptp(ev["n_measurements"]) > 0:
+            # Theil-Sen, not least squares: a replan's wall time on a shared machine has rare
+            # multi-second outliers (the process descheduled or paused) that would tilt a fitted line.
+            out[slope_key] = 1e6 * float(theilslopes(t, ev["n_measurements"].to_numpy())[0])  # [s per measurement] -> ms per 1k
     return out
 
 

@@ -107,6 +107,7 @@ class Seeker:
                          "plans": 0, "replans_event": 0, "stuck": 0, "blocked": 0, "no_plan": 0}
         self.model_time_s = 0.0
         self.planner_time_s = 0.0
+        self.planner_cpu_s = 0.0
         self.last_plan_wall_s = 0.0
         self.last_plan_cpu_s = 0.0
         self._last_local: LocalRoadmap | None = None
@@ -212,6 +213,7 @@ class Seeker:
         self.last_plan_wall_s = wall
         self.last_plan_cpu_s = cpu
         self.planner_time_s += wall
+        self.planner_cpu_s += cpu
         self.counters["plans"] += 1
         self.last_plan_s = r.time_s
         self._last_local = local
@@ -365,6 +367,7 @@ class Seeker:
             "frontiers_m": self.world.roadmap.frontier_positions() if self.world is not None else np.zeros((0, 2)),  # [f, 2]
             "model_time_s": self.model_time_s,
             "planner_time_s": self.planner_time_s,
+            "planner_cpu_s": self.planner_cpu_s,  # process time: what other jobs on the machine do not inflate
             "last_plan_wall_s": self.last_plan_wall_s,
             "last_plan_cpu_s": self.last_plan_cpu_s,
             "n_measurements": self.counters["snr_used"],

@@ -120,8 +120,9 @@ def test_zero_latency_runs_are_deterministic_and_telemetry_is_complete():
     b, _ = _run(0)
     np.testing.assert_array_equal(a, b)
     for k in ("policy", "plan_waypoints_m", "frontiers_m", "local_nodes_m", "local_mean", "local_var",
-              "model_time_s", "planner_time_s", "n_measurements", "counters"):
+              "model_time_s", "planner_time_s", "planner_cpu_s", "n_measurements", "counters"):
         assert k in tel
+    assert 0.0 < tel["planner_cpu_s"] and tel["counters"]["plans"] > 0
     assert tel["plan_waypoints_m"].ndim == 2 and tel["plan_waypoints_m"].shape[1] == 2
     assert len(tel["local_nodes_m"]) == len(tel["local_mean"]) == len(tel["local_var"])
     assert tel["n_measurements"] == 150

@@ -191,6 +191,22 @@ def test_planning_time_slope_ignores_a_paused_replan():
     assert abs(1e6 * np.polyfit(n, plan_s, 1)[0] - 2000.0) > 50.0  # the outlier does tilt least squares
 
 
+def test_planning_cpu_time_has_its_own_columns():
+    """The cumulative ``planner_cpu_s`` gives the CPU columns their own mean and slope (here 0.5 ms
+    per measurement against 2 ms of wall time: a loaded machine); runs recorded without it leave
+    them NaN and the wall-time columns as they were."""
+    n = np.arange(1, 101, dtype=float) * 10.0
+    wall_s, cpu_s = 1e-3 + 2e-3 * n, 1e-3 + 5e-4 * n  # [s] per replan
+    m = pd.DataFrame({"n_measurements": n, "planner_time_s": np.cumsum(wall_s), "planner_cpu_s": np.cumsum(cpu_s)})
+    r = report_data._plan_scaling(m)
+    assert r["plan_cpu_ms_per_1k_measurements"] == pytest.approx(500.0, rel=1e-6)
+    assert r["mean_plan_cpu_ms"] == pytest.approx(1e3 * cpu_s.mean(), rel=1e-9)
+    assert r["plan_ms_per_1k_measurements"] == pytest.approx(2000.0, rel=1e-6)
+    old = report_data._plan_scaling(m.drop(columns="planner_cpu_s"))
+    assert math.isnan(old["mean_plan_cpu_ms"]) and math.isnan(old["plan_cpu_ms_per_1k_measurements"])
+    assert old["plan_ms_per_1k_measurements"] == r["plan_ms_per_1k_measurements"] and old["n_plans"] == 100
+
+
 # ---- the report from a sweep folder ------------------------------------------------------------
 
 
