@@ -90,7 +90,6 @@ def _merge_tail(tree_d, tree_i, q, tail, offset, k):  # pragma: no cover - compi
     return out_d, out_i
 
 
-
 def farther_than(points_m: np.ndarray, q_m: np.ndarray, r_m: float) -> np.ndarray:
     """Per query ``q_m`` [Q, 2]: whether every point of ``points_m`` [n, 2] is at least ``r_m`` > 0
     away (the nearest distance sqrt(dx^2 + dy^2) >= r_m, as ``GrowingKNN.query`` computes it;

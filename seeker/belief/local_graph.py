@@ -155,9 +155,8 @@ class _LowRank(ABC):
     mean: np.ndarray
     var: np.ndarray
 
-    def _init_columns(self, n: int) -> None:
-        self._n = n
-        self._cov_rows: np.ndarray | None = None  # Sigma [n, n] (symmetric), once solved
+    def _init_covariance(self) -> None:
+        self._cov: np.ndarray | None = None  # Sigma [n, n] (symmetric), once solved
 
     @abstractmethod
     def _covariance(self) -> np.ndarray:
@@ -165,10 +164,10 @@ class _LowRank(ABC):
 
     def covariance(self) -> np.ndarray:
         """The posterior covariance Sigma [n, n] in graph order (symmetric; kept, read-only)."""
-        if self._cov_rows is None:
-            self._cov_rows = np.ascontiguousarray(self._covariance())
-            self._cov_rows.flags.writeable = False
-        return self._cov_rows
+        if self._cov is None:
+            self._cov = np.ascontiguousarray(self._covariance())
+            self._cov.flags.writeable = False
+        return self._cov
 
     def condition(self, idx: np.ndarray, vals: np.ndarray, noise_var: np.ndarray):
         """Mean, var [B, n] of B conditionings at once: row b given the unary factors
@@ -217,7 +216,7 @@ class BandedSolve(_LowRank):
         self.inv = inv
         self.mean = self.solver.mean[inv]  # [n] graph order
         self.var = self.solver.var[inv]
-        self._init_columns(n)
+        self._init_covariance()
 
     def _covariance(self):
         return self.solver.covariance(self.inv)  # banded ordering -> graph order
@@ -264,7 +263,7 @@ class GtsamSolve(_LowRank):
         for i in range(n):
             key_order.push_back(i)
         self._r = np.asfortranarray(g.eliminateSequential(key_order).matrix()[0])  # [n, n] upper
-        self._init_columns(n)
+        self._init_covariance()
 
     def _covariance(self):
         e = np.eye(len(self._r))

@@ -47,7 +47,6 @@ class PlannerConfig(BaseModel):
     policies: Literal["both", "local", "global"] = Field("both", description="hierarchical planner: which policies compete (both, or an ablation with only the local UCB policy or only the global EI policy)")
 
 
-
 STAGES = ("occupancy", "roadmap", "belief", "local_plan", "global_plan", "follower")
 
 
