@@ -11,7 +11,6 @@ import math
 
 import numba
 import numpy as np
-from scipy import ndimage
 
 from seeker.belief.base import LocalRoadmap
 from seeker.world.grid import OccupancyMap
@@ -90,6 +89,48 @@ def _components(n, edges):  # pragma: no cover - compiled
     return root
 
 
+@numba.njit(cache=True, nogil=True)
+def _snap_targets(iy, ix, node_m, inflated, origin_m, res, pad, gap, radius_m, cap_m):  # pragma: no cover - compiled
+    """Per candidate node b (cell iy[b], ix[b], position node_m[b]; # [B], [B], [B, 2]): the free
+    cell centre of its (2 pad + 1)^2 window within ``radius_m`` that maximizes min(clearance,
+    cap_m) - 0.05 distance (the first in row-major order on ties), and whether there is one.
+    Clearance is the Euclidean distance to the nearest inflated cell of the window (exact, as
+    an exact distance transform gives it); only values up to ``cap_m`` matter, so only the cells
+    within ``gap`` >= cap_m / res cells are searched. Returns (best [B, 2], keep [B])."""
+    n = len(iy)
+    w = 2 * pad + 1
+    best = np.zeros((n, 2))
+    keep = np.zeros(n, dtype=np.bool_)
+    for b in range(n):
+        y0, x0 = iy[b] - pad, ix[b] - pad
+        top = -np.inf
+        for u in range(w):
+            cy = origin_m[1] + (y0 + u + 0.5) * res
+            oy = cy - node_m[b, 1]
+            for v in range(w):
+                if inflated[y0 + u, x0 + v]:
+                    continue
+                cx = origin_m[0] + (x0 + v + 0.5) * res
+                ox = cx - node_m[b, 0]
+                dist = np.sqrt(ox * ox + oy * oy)
+                if not dist <= radius_m + 1e-9:
+                    continue
+                d2 = -1
+                for du in range(max(-gap, -u), min(gap, w - 1 - u) + 1):
+                    for dv in range(max(-gap, -v), min(gap, w - 1 - v) + 1):
+                        if inflated[y0 + u + du, x0 + v + dv]:
+                            e2 = du * du + dv * dv
+                            if d2 < 0 or e2 < d2:
+                                d2 = e2
+                clear = cap_m if d2 < 0 else min(np.sqrt(np.float64(d2)) * res, cap_m)
+                score = clear - 0.05 * dist
+                if score > top:
+                    top = score
+                    best[b, 0], best[b, 1] = cx, cy
+                    keep[b] = True
+    return best, keep
+
+
 def _snap_passages(grid: OccupancyMap, pos: np.ndarray, trav: np.ndarray, e: np.ndarray, e_all: np.ndarray,
                    nbr: tuple[np.ndarray, ...], radius_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Doorway-aware lattice: a lattice node inside an obstacle margin is moved (within
@@ -121,24 +162,8 @@ def _snap_passages(grid: OccupancyMap, pos: np.ndarray, trav: np.ndarray, e: np.
     blocked, iy, ix = blocked[inside], iy[inside], ix[inside]
     if len(blocked) == 0:
         return pos, e
-    # every candidate's (2 pad + 1)^2 window at once: free cells, clearance, distance to the node
-    w = 2 * pad + 1
-    offs = np.arange(-pad, pad + 1)
-    wy, wx = iy[:, None, None] + offs[None, :, None], ix[:, None, None] + offs[None, None, :]  # [B, w, 1], [B, 1, w]
-    free = ~grid.inflated[wy, wx]  # [B, w, w]
-    # clearance in one transform: windows stacked with free rows between them, as many as the
-    # capped clearance spans, so no window sees another's margin within the cap (each node's own
-    # cell is a margin cell, so every window has one)
-    gap = int(math.ceil(_SNAP_CLEARANCE_CAP_M / res))
-    stack = np.concatenate([free, np.ones((len(blocked), gap, w), dtype=bool)], axis=1).reshape(-1, w)
-    clear = (ndimage.distance_transform_edt(stack) * res).reshape(len(blocked), w + gap, w)[:, :w]
-    cc = np.stack(np.broadcast_arrays(grid.origin_m[0] + (wx + 0.5) * res, grid.origin_m[1] + (wy + 0.5) * res), axis=-1)  # [B, w, w, 2]
-    off = cc - pos[blocked][:, None, None, :]  # [B, w, w, 2]
-    dist = np.sqrt(off[..., 0] * off[..., 0] + off[..., 1] * off[..., 1])  # numpy's norm, without its slow 2-long reduction
-    ok = free & (dist <= radius_m + 1e-9)
-    score = np.where(ok, np.minimum(clear, _SNAP_CLEARANCE_CAP_M) - 0.05 * dist, -np.inf).reshape(len(blocked), -1)
-    best = cc.reshape(len(blocked), -1, 2)[np.arange(len(blocked)), np.argmax(score, axis=1)]  # [B, 2]
-    keep = ok.any(axis=(1, 2))
+    best, keep = _snap_targets(iy, ix, pos[blocked], grid.inflated, grid.origin_m, float(res), pad,
+                               int(math.ceil(_SNAP_CLEARANCE_CAP_M / res)), float(radius_m), _SNAP_CLEARANCE_CAP_M)
     blocked, best = blocked[keep], best[keep]
     if len(blocked) == 0:
         return pos, e
