@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from _lidar import cast_scan
-from scipy.sparse import coo_matrix
 
 from seeker.world import GridConfig, WorldBelief, WorldConfig
 from seeker.world.grid import OccupancyMap
-from seeker.world.roadmap import GlobalRoadmap, _csr_sorted, _window_pairs
+from seeker.world.roadmap import GlobalRoadmap
 from sim.geometry import occupancy_grid
 from sim.layout import Layout
 
@@ -327,29 +326,6 @@ def test_lattice_components_match_scipy():
             assert len(set(zip(lab.tolist(), ref.tolist(), strict=True))) == len(set(ref.tolist())) == len(set(lab.tolist()))
             for c in set(lab.tolist()):
                 assert c == np.flatnonzero(lab == c).min()
-
-
-@pytest.mark.parametrize("h, w", [(1, 5), (4, 4), (9, 13)])
-def test_window_pairs_give_scipys_csr_order_for_any_cell_subset(h, w):
-    """The window graph built without a sort (pairs kept in (a, b) order, cells renumbered in
-    order) is scipy's own COO -> CSR conversion of the same pairs, array for array, for random
-    masks; and the pairs are every 8-neighbour pair once."""
-    a, b, half = _window_pairs(h, w)
-    ya, xa, yb, xb = a // w, a % w, b // w, b % w
-    assert np.all(np.maximum(abs(ya - yb), abs(xa - xb)) == 1)
-    np.testing.assert_allclose(half, 0.5 * np.hypot(ya - yb, xa - xb))
-    n_pairs = (h - 1) * w + h * (w - 1) + 2 * (h - 1) * (w - 1)
-    assert len({(min(p), max(p)) for p in zip(a.tolist(), b.tolist(), strict=True)}) == len(a) == n_pairs
-    rng = np.random.default_rng(h * w)
-    for _ in range(10):
-        ok = rng.random(h * w) < 0.7
-        idx = np.cumsum(ok) - 1  # the ok cells numbered in order
-        both = ok[a] & ok[b]
-        data = rng.random(int(both.sum()))
-        ours = _csr_sorted(idx[a[both]], idx[b[both]], data, int(ok.sum()))
-        ref = coo_matrix((data, (idx[a[both]], idx[b[both]])), shape=ours.shape).tocsr()
-        for x, y in ((ours.indptr, ref.indptr), (ours.indices, ref.indices), (ours.data, ref.data)):
-            np.testing.assert_array_equal(x, y)
 
 
 def _polyline_cells_numpy(g: OccupancyMap, w: np.ndarray, spacing_m: float, skip_m: float):

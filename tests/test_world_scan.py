@@ -11,11 +11,10 @@ import numpy as np
 import pytest
 from _lidar import cast_scan
 from scipy import ndimage
-from scipy.sparse import csr_matrix
 
 from seeker.world import GridConfig, WorldBelief, WorldConfig
 from seeker.world.grid import OccupancyMap
-from seeker.world.roadmap import _DETOUR, _NEIGH8, GlobalRoadmap, _csr
+from seeker.world.roadmap import _DETOUR, _NEIGH8, GlobalRoadmap
 from seeker.world.scan_kernel import simplify_cells, windows_connected
 from sim.geometry import occupancy_grid
 from sim.layout import Layout
@@ -207,19 +206,6 @@ def test_window_connectivity_matches_a_labelling():
         ref[e] = la > 0 and la == lb
     np.testing.assert_array_equal(got, ref)
     assert 100 < ref.sum() < n - 100  # both outcomes, windows cut through components
-
-
-def test_direct_csr_equals_scipys_coo_conversion():
-    """The roadmaps' CSR graphs built directly hold the very arrays scipy's COO conversion gives
-    (so the shortest paths, ties included, are the same)."""
-    rng = np.random.default_rng(0)
-    for n in (1, 7, 300):
-        pairs = np.unique(rng.integers(0, n, (4 * n, 2)), axis=0)
-        rows, cols = pairs[rng.permutation(len(pairs))].T
-        data = rng.uniform(0.5, 2.0, len(rows))
-        got, ref = _csr(rows, cols, data, n), csr_matrix((data, (rows, cols)), shape=(n, n))
-        for a in ("indptr", "indices", "data"):
-            np.testing.assert_array_equal(getattr(got, a), getattr(ref, a))
 
 
 def test_cleared_obstacles_release_their_margin():

@@ -21,7 +21,9 @@ def frontier_graph(ctx: PlanContext):
     """(graph, node positions, frontier flags, start index, start->all travel times, predecessors)."""
     mat, pos, fr, _ = ctx.world.roadmap.graph(ctx.pose[:2])
     s = len(pos) - 1
-    d, pred = dijkstra(mat, directed=False, indices=s, return_predecessors=True)
+    # the graph stores both directions of every edge with one time, so the directed search is the
+    # undirected one, without scipy's transposed copy
+    d, pred = dijkstra(mat, directed=True, indices=s, return_predecessors=True)
     return mat, pos, fr, s, d, pred
 
 
@@ -60,7 +62,7 @@ def plan_global(ctx: PlanContext, cfg: PlannerConfig, name: str = "global", comm
         if jp not in keep:
             keep = np.append(keep[: cfg.max_frontiers - 1], jp)
     cand, ei = cand[keep], ei[keep]
-    dall = dijkstra(mat, directed=False, indices=cand)  # [C, N]
+    dall = dijkstra(mat, directed=True, indices=cand)  # [C, N] (symmetric graph: see frontier_graph)
     tt = dall[:, cand]
     seq, val = orienteer(d[cand], tt, ei, budget, cfg.front_loading_tau_s)
     if not seq:

@@ -34,6 +34,35 @@ def _tour_value(seq, n, t0, tt, reward, budget_s, tau_s):  # pragma: no cover - 
 
 
 @numba.njit(cache=True, nogil=True)
+def _prefix_values(seq, n, t0, tt, reward, tau_s, pt, pv):  # pragma: no cover - compiled
+    """Arrival time ``pt[m]`` and value ``pv[m]`` after the first m + 1 visits of ``seq[:n]``,
+    accumulated exactly as ``_tour_value`` does."""
+    if n == 0:
+        return
+    t = t0[seq[0]]
+    val = math.exp(-t / tau_s) * reward[seq[0]]
+    pt[0], pv[0] = t, val
+    for i in range(1, n):
+        t = t + tt[seq[i - 1], seq[i]]
+        val = val + math.exp(-t / tau_s) * reward[seq[i]]
+        pt[i], pv[i] = t, val
+
+
+@numba.njit(cache=True, nogil=True)
+def _value_after(cand, n, m, pt, pv, t0, tt, reward, budget_s, tau_s):  # pragma: no cover - compiled
+    """``_tour_value(cand, n, ...)`` for a ``cand`` whose first m visits are those of the tour
+    whose prefix values are ``pt``/``pv`` (``_prefix_values``): the same sums in the same order,
+    the shared prefix not recomputed."""
+    if m == 0:
+        return _tour_value(cand, n, t0, tt, reward, budget_s, tau_s)
+    t, val = pt[m - 1], pv[m - 1]
+    for i in range(m, n):
+        t = t + tt[cand[i - 1], cand[i]]
+        val = val + math.exp(-t / tau_s) * reward[cand[i]]
+    return val if t <= budget_s else -math.inf
+
+
+@numba.njit(cache=True, nogil=True)
 def _search(seq0, val, lo, first, max_rounds, t0, tt, reward, budget_s, tau_s):  # pragma: no cover - compiled
     """Greedy insertion into ``seq0`` (value ``val``) at positions >= ``lo``, then up to
     ``max_rounds`` rounds of local improvement keeping ``first`` (>= 0) as the first visit;
@@ -47,6 +76,8 @@ def _search(seq0, val, lo, first, max_rounds, t0, tt, reward, budget_s, tau_s): 
     visited = np.zeros(c, np.bool_)
     for i in range(n):
         visited[seq[i]] = True
+    pt, pv = np.empty(c), np.empty(c)  # prefix values of seq[:n]
+    _prefix_values(seq, n, t0, tt, reward, tau_s, pt, pv)
     while True:  # greedy insertion: unvisited j (ascending) at position p (ascending)
         nb = -1
         for j in range(c):
@@ -56,7 +87,7 @@ def _search(seq0, val, lo, first, max_rounds, t0, tt, reward, budget_s, tau_s): 
                 cand[:p] = seq[:p]
                 cand[p] = j
                 cand[p + 1 : n + 1] = seq[p:n]
-                v = _tour_value(cand, n + 1, t0, tt, reward, budget_s, tau_s)
+                v = _value_after(cand, n + 1, p, pt, pv, t0, tt, reward, budget_s, tau_s)
                 if v > val + MIN_GAIN:
                     val, nb = v, n + 1
                     best[:nb] = cand[:nb]
@@ -67,6 +98,7 @@ def _search(seq0, val, lo, first, max_rounds, t0, tt, reward, budget_s, tau_s): 
         visited[:] = False
         for i in range(n):
             visited[seq[i]] = True
+        _prefix_values(seq, n, t0, tt, reward, tau_s, pt, pv)
     for _ in range(max_rounds):
         nb = -1
         for i in range(n):
@@ -75,14 +107,14 @@ def _search(seq0, val, lo, first, max_rounds, t0, tt, reward, budget_s, tau_s): 
                 for q in range(k - i + 1):
                     cand[i + q] = seq[k - q]
                 if first < 0 or cand[0] == first:
-                    v = _tour_value(cand, n, t0, tt, reward, budget_s, tau_s)
+                    v = _value_after(cand, n, i, pt, pv, t0, tt, reward, budget_s, tau_s)
                     if v > val + MIN_GAIN:
                         val, nb = v, n
                         best[:nb] = cand[:nb]
             cand[:i] = seq[:i]  # drop visit i
             cand[i : n - 1] = seq[i + 1 : n]
             if first < 0 or (n > 1 and cand[0] == first):
-                v = _tour_value(cand, n - 1, t0, tt, reward, budget_s, tau_s)
+                v = _value_after(cand, n - 1, i, pt, pv, t0, tt, reward, budget_s, tau_s)
                 if v > val + MIN_GAIN:
                     val, nb = v, n - 1
                     best[:nb] = cand[:nb]
@@ -96,7 +128,7 @@ def _search(seq0, val, lo, first, max_rounds, t0, tt, reward, budget_s, tau_s): 
                     else:
                         cand[q] = seq[r] if r < i else seq[r + 1]
                 if first < 0 or cand[0] == first:
-                    v = _tour_value(cand, n, t0, tt, reward, budget_s, tau_s)
+                    v = _value_after(cand, n, min(i, p), pt, pv, t0, tt, reward, budget_s, tau_s)
                     if v > val + MIN_GAIN:
                         val, nb = v, n
                         best[:nb] = cand[:nb]
@@ -106,7 +138,7 @@ def _search(seq0, val, lo, first, max_rounds, t0, tt, reward, budget_s, tau_s): 
                 cand[:n] = seq[:n]
                 cand[i] = j
                 if first < 0 or cand[0] == first:
-                    v = _tour_value(cand, n, t0, tt, reward, budget_s, tau_s)
+                    v = _value_after(cand, n, i, pt, pv, t0, tt, reward, budget_s, tau_s)
                     if v > val + MIN_GAIN:
                         val, nb = v, n
                         best[:nb] = cand[:nb]
@@ -118,7 +150,7 @@ def _search(seq0, val, lo, first, max_rounds, t0, tt, reward, budget_s, tau_s): 
                 cand[p] = j
                 cand[p + 1 : n + 1] = seq[p:n]
                 if first < 0 or cand[0] == first:
-                    v = _tour_value(cand, n + 1, t0, tt, reward, budget_s, tau_s)
+                    v = _value_after(cand, n + 1, p, pt, pv, t0, tt, reward, budget_s, tau_s)
                     if v > val + MIN_GAIN:
                         val, nb = v, n + 1
                         best[:nb] = cand[:nb]
@@ -129,7 +161,37 @@ def _search(seq0, val, lo, first, max_rounds, t0, tt, reward, budget_s, tau_s): 
         visited[:] = False
         for i in range(n):
             visited[seq[i]] = True
+        _prefix_values(seq, n, t0, tt, reward, tau_s, pt, pv)
     return seq[:n].copy(), val
+
+
+@numba.njit(cache=True, nogil=True)
+def _single_values(t0, tt, reward, budget_s, tau_s):  # pragma: no cover - compiled
+    """``_tour_value`` of each one-visit tour # [C]."""
+    one = np.zeros(1, np.int64)
+    out = np.empty(len(reward))
+    for j in range(len(reward)):
+        one[0] = j
+        out[j] = _tour_value(one, 1, t0, tt, reward, budget_s, tau_s)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _best_of_starts(starts, single, max_rounds, t0, tt, reward, budget_s, tau_s):  # pragma: no cover - compiled
+    """``_search`` from the empty tour, then from each one-visit tour ``starts`` # [S] in order;
+    the first (tour, value) that beats every earlier one by ``MIN_GAIN`` (the empty tour, 0, if
+    none beats it)."""
+    best_seq, best_val = np.empty(0, np.int64), 0.0
+    st = np.empty(1, np.int64)
+    for s in range(len(starts) + 1):
+        if s == 0:
+            seq, val = _search(st[:0], 0.0, 0, -1, max_rounds, t0, tt, reward, budget_s, tau_s)
+        else:
+            st[0] = starts[s - 1]
+            seq, val = _search(st, single[st[0]], 0, -1, max_rounds, t0, tt, reward, budget_s, tau_s)
+        if val > best_val + MIN_GAIN:
+            best_seq, best_val = seq, val
+    return best_seq, best_val
 
 
 def _instance(t0, tt, reward) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -154,20 +216,12 @@ def orienteer(t0: np.ndarray, tt: np.ndarray, reward: np.ndarray, budget_s: floa
     sequence to start at that candidate (([], -inf) if it is not reachable in the budget)."""
     t0, tt, reward = _instance(t0, tt, reward)
     budget_s, tau_s = float(budget_s), float(tau_s)
-    one = np.zeros(1, dtype=np.int64)
-    single = np.empty(len(reward))  # [C] single-visit values
-    for j in range(len(reward)):
-        one[0] = j
-        single[j] = _tour_value(one, 1, t0, tt, reward, budget_s, tau_s)
+    single = _single_values(t0, tt, reward, budget_s, tau_s)  # [C]
     if first is not None:
         if not np.isfinite(single[first]):
             return [], -np.inf
         seq, val = _search(np.array([first], dtype=np.int64), single[first], 1, int(first), max_rounds, t0, tt, reward, budget_s, tau_s)
         return seq.tolist(), float(val)
-    starts = [[]] + [[int(j)] for j in np.argsort(-single)[:n_starts] if np.isfinite(single[j])]
-    best: tuple[list[int], float] = ([], 0.0)
-    for st in starts:
-        seq, val = _search(np.array(st, dtype=np.int64), single[st[0]] if st else 0.0, 0, -1, max_rounds, t0, tt, reward, budget_s, tau_s)
-        if val > best[1] + MIN_GAIN:
-            best = (seq.tolist(), float(val))
-    return best
+    starts = np.argsort(-single)[:n_starts]
+    seq, val = _best_of_starts(starts[np.isfinite(single[starts])], single, max_rounds, t0, tt, reward, budget_s, tau_s)
+    return seq.tolist(), float(val)

@@ -252,8 +252,9 @@ class GlobalRoadmap:
         linked to nodes within ``start_link_radius_m`` by clear segments (the first robot radius
         is not checked: the robot may stand in the inflation margin).
 
-        Returns (csr_matrix [N(+1), N(+1)], positions [N(+1), 2], frontier flags [N(+1)],
-        coarse (cy, cx) per node [N, 2])."""
+        Returns (csr_matrix [N(+1), N(+1)] in canonical (row, column) order, symmetric (both
+        directions of an edge, one time), positions [N(+1), 2], frontier flags [N(+1)], coarse
+        (cy, cx) per node [N, 2])."""
         ok = ~np.isnan(self.node_xy[..., 0])
         cidx = np.argwhere(ok)  # [N, 2]
         n = len(cidx)
@@ -261,29 +262,37 @@ class GlobalRoadmap:
         lin[ok] = np.arange(n)
         pos = self.node_xy[ok]
         times = self.edge_time[ok]  # [N, 8]
-        src, d = np.nonzero(np.isfinite(times))  # every finite edge, both directions
+        # every finite edge, both directions, by (node, direction): that is (row, column) order,
+        # as _NEIGH8 lists a cell's neighbours in the row-major order that numbers the nodes
+        src, d = np.nonzero(np.isfinite(times))
         dst = lin[cidx[src, 0] + _NEIGH8_ARR[d, 0], cidx[src, 1] + _NEIGH8_ARR[d, 1]]
         keep = dst >= 0
-        rows, cols, w = [src[keep]], [dst[keep]], [times[src[keep], d[keep]]]
+        src, cols, w = src[keep], dst[keep].astype(np.int32), times[src[keep], d[keep]]
         fr = self.frontier[ok] & ~self.blocked[ok]
+        counts = np.bincount(src, minlength=n + 1)  # [N + 1] entries per row
         if start_xy_m is not None:
             s = np.asarray(start_xy_m, dtype=float)[:2]
             dist = np.linalg.norm(pos - s, axis=1) if n else np.zeros(0)
             cand = np.nonzero(dist <= self.config.start_link_radius_m)[0]
             if len(cand):
                 clear = self.grid.segment_clear(np.repeat(s[None], len(cand), 0), pos[cand], allow_unknown=True, skip_start_m=self.grid.config.robot_radius_m + 0.1)
-                cand_ok = cand[clear]
+                cand_ok = cand[clear]  # ascending
                 if len(cand_ok) == 0:  # fall back to the nearest node so the robot is never cut off
                     cand_ok = cand[np.argsort(dist[cand])[:1]]
-                rows += [np.full(len(cand_ok), n), cand_ok]
-                cols += [cand_ok, np.full(len(cand_ok), n)]
                 tt = dist[cand_ok] / self.config.nominal_speed_mps + 1e-3
-                w += [tt, tt]
+                # the start (index N, the largest) ends each linked node's row, and its own row
+                # (the last) lists the linked nodes in order
+                at = np.cumsum(counts)[cand_ok]
+                cols = np.concatenate([np.insert(cols, at, n), cand_ok.astype(np.int32)])
+                w = np.concatenate([np.insert(w, at, tt), tt])
+                counts[cand_ok] += 1
+                counts[n] = len(cand_ok)
             pos = np.vstack([pos, s[None]])
             fr = np.append(fr, False)
             n += 1
-        mat = _csr(np.concatenate(rows), np.concatenate(cols), np.concatenate(w), n)
-        return mat, pos, fr, cidx
+        indptr = np.zeros(n + 1, dtype=np.int32)
+        np.cumsum(counts[:n], out=indptr[1:])
+        return csr_matrix((w, cols, indptr), shape=(n, n)), pos, fr, cidx
 
 
 def _disc_around(shape, centres, r: int) -> np.ndarray:
@@ -295,34 +304,25 @@ def _disc_around(shape, centres, r: int) -> np.ndarray:
     return out
 
 
-def _csr(rows: np.ndarray, cols: np.ndarray, data: np.ndarray, n: int) -> csr_matrix:
-    """The [n, n] matrix with ``data`` at (``rows``, ``cols``) (pairs distinct, # [E] each), its
-    CSR arrays built directly in the canonical (row, column) order scipy's COO conversion gives."""
-    order = np.lexsort((cols, rows))
-    return _csr_sorted(rows[order], cols[order], data[order], n)
-
-
-def _csr_sorted(rows: np.ndarray, cols: np.ndarray, data: np.ndarray, n: int) -> csr_matrix:
-    """``_csr`` for pairs already in (row, column) order."""
-    indptr = np.zeros(n + 1, dtype=np.int32)
-    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
-    return csr_matrix((data, cols.astype(np.int32), indptr), shape=(n, n))
-
-
 @functools.cache
 def _window_pairs(h: int, w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The 8-neighbour cell pairs of an h x w window, each once: flat indices (a # [P], b # [P])
-    in (a, b) order (so any subset, renumbered monotonically, is in CSR order), and half the
-    step length # [P]. Read-only (shared by every window of that shape)."""
+    """The 8-neighbour steps of an h x w window, both directions: flat cells (from # [2P], to # [2P])
+    and half the step length # [2P], by ``from``, each cell's steps to later cells (ascending)
+    before those to earlier ones (ascending). That is the order in which scipy's undirected
+    Dijkstra scans a cell's neighbours over the pairs' upper-triangular CSR matrix (its rows, then
+    its transpose's), so the directed search over these steps is that search, ties included; any
+    subset, renumbered monotonically, keeps the order. Read-only (shared by every window of that
+    shape)."""
     cells = np.arange(h * w).reshape(h, w)
     a, b, half = [], [], []
     for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
         a.append(cells[max(0, -dy) : h - max(0, dy), max(0, -dx) : w - max(0, dx)].ravel())
         b.append(cells[max(0, dy) : h - max(0, -dy), max(0, dx) : w - max(0, -dx)].ravel())
         half.append(np.full(len(a[-1]), math.hypot(dy, dx) * 0.5))
-    a, b, half = np.concatenate(a), np.concatenate(b), np.concatenate(half)
-    order = np.lexsort((b, a))
-    out = (a[order], b[order], half[order])
+    a, b, half = np.concatenate(a), np.concatenate(b), np.concatenate(half)  # each pair once, a < b
+    src, dst, half = np.concatenate([a, b]), np.concatenate([b, a]), np.concatenate([half, half])
+    order = np.lexsort((dst, dst < src, src))
+    out = (src[order], dst[order], half[order])
     for x in out:
         x.flags.writeable = False
     return out
@@ -341,10 +341,14 @@ def _cheapest(ok: np.ndarray, dist: np.ndarray, sa, sb, pref_m: float) -> np.nda
     a, b, half_step = _window_pairs(h, w)
     both = flat_ok[a] & flat_ok[b]
     a, b = a[both], b[both]
-    mat = _csr_sorted(idx[a], idx[b], half_step[both] * (pen[a] + pen[b]), n)  # idx keeps the pairs' order
+    rows = idx[a]  # ascending: idx keeps the steps' order
+    indptr = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+    # the cost of a step is that of its pair in either direction (the sum commutes exactly)
+    mat = csr_matrix((half_step[both] * (pen[a] + pen[b]), idx[b].astype(np.int32), indptr), shape=(n, n))
     idx = idx.reshape(h, w)
     s, t = int(idx[sa]), int(idx[sb])
-    _, pred = dijkstra(mat, directed=False, indices=s, return_predecessors=True)
+    _, pred = dijkstra(mat, directed=True, indices=s, return_predecessors=True)
     path = extract_path(pred, s, t)
     if not path:
         return None
