@@ -17,21 +17,22 @@ from seeker.planner.acquisition import expected_improvement, front_loading, ucb
 from seeker.planner.base import Plan, PlanContext, PlannerConfig, exploiting
 
 
-def adjacency(roadmap: LocalRoadmap) -> list[np.ndarray]:
-    """Neighbour index arrays per node from the undirected edge list."""
+def adjacency(roadmap: LocalRoadmap) -> list[list[int]]:
+    """Neighbour indices per node from the undirected edge list (plain lists: the beam search
+    walks them in Python)."""
     n = len(roadmap.positions_m)
     e = roadmap.edges
     if e.size == 0:
-        return [np.zeros(0, dtype=np.int64) for _ in range(n)]
+        return [[] for _ in range(n)]
     src = np.concatenate([e[:, 0], e[:, 1]])
     dst = np.concatenate([e[:, 1], e[:, 0]])
     order = np.argsort(src, kind="stable")
-    src, dst = src[order], dst[order]
-    bounds = np.searchsorted(src, np.arange(n + 1))
+    src, dst = src[order], dst[order].tolist()
+    bounds = np.searchsorted(src, np.arange(n + 1)).tolist()
     return [dst[bounds[i] : bounds[i + 1]] for i in range(n)]
 
 
-def start_node(ctx: PlanContext, roadmap: LocalRoadmap, adj: list[np.ndarray]) -> int | None:
+def start_node(ctx: PlanContext, roadmap: LocalRoadmap, adj: list[list[int]]) -> int | None:
     """The nearest lattice node with neighbours that the robot can reach in a straight line."""
     xy = ctx.pose[:2]
     d = np.linalg.norm(roadmap.positions_m - xy, axis=1)
@@ -48,7 +49,7 @@ def start_node(ctx: PlanContext, roadmap: LocalRoadmap, adj: list[np.ndarray]) -
     return cand[0]
 
 
-def lattice_start(ctx: PlanContext) -> tuple[LocalRoadmap, list[np.ndarray], int] | None:
+def lattice_start(ctx: PlanContext) -> tuple[LocalRoadmap, list[list[int]], int] | None:
     """(local roadmap, adjacency, start node) for a lattice search, or None when there is no
     roadmap or the robot has no traversable neighbour."""
     rm = ctx.local
@@ -81,7 +82,6 @@ def plan_local(ctx: PlanContext, cfg: PlannerConfig, name: str = "local") -> Pla
     if gw > 0 and ctx.gradient is not None and np.all(np.isfinite(ctx.gradient)):
         grad_bonus = gw * ((pos - ctx.pose[:2]) @ ctx.gradient)  # [n] predicted climb
     w_node = ctx.world.frontier_weight(pos)  # [n] structure prior (1 inside, outside_weight beyond)
-    nbr_lists = [a.tolist() for a in adj]
     # beam state: (score, path nodes, hyp values, per-step (mean, var)); all beams of a depth
     # have the same length, so one batched prediction answers them all
     beams = [(0.0, [s], [float(base.mean[s])], [])]
@@ -95,7 +95,7 @@ def plan_local(ctx: PlanContext, cfg: PlannerConfig, name: str = "local") -> Pla
         parent, node, key = [], [], []
         for bi, (_, path, _, _) in enumerate(beams):
             visited = frozenset(path)
-            nbrs = [j for j in nbr_lists[path[-1]] if j not in visited]
+            nbrs = [j for j in adj[path[-1]] if j not in visited]
             if not nbrs:
                 finished.append(beams[bi])
                 continue

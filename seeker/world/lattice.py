@@ -202,4 +202,5 @@ def _links_clear(grid: OccupancyMap, q: np.ndarray, pos: np.ndarray, nbs: list[n
     for k in np.unique(n_samples):
         sel = n_samples == k
         clear[sel] = grid.segment_clear(starts[sel], ends[sel], allow_unknown=True, n_samples=int(k))
-    return np.split(clear, np.cumsum([len(nb) for nb in nbs])[:-1])
+    ends_at = np.cumsum([len(nb) for nb in nbs]).tolist()
+    return [clear[a:b] for a, b in zip([0, *ends_at[:-1]], ends_at, strict=True)]
