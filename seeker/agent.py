@@ -18,6 +18,7 @@ from collections import deque
 from collections.abc import Mapping
 from typing import Any
 
+import numba
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -33,6 +34,24 @@ from seeker.world.footprint import Footprint
 
 TELEMETRY_GLOBAL_NODES = 400  # global-node dots in the telemetry (video overlay): beyond that, every k-th
 _BLOCK_CHECK_M = np.arange(0.0, 4.0, 0.5)  # [8] arc lengths ahead of the progress the blocked check samples [m]
+_OBSTACLE_MAX_ABS_DZ = 0.26  # returns of rays steeper than this (direction z; floor, ceiling) are no obstacles to the follower
+
+
+@numba.njit(cache=True, nogil=True)
+def _scan_returns(ranges, hit, directions, max_abs_dz):  # pragma: no cover - compiled
+    """(rays with a finite range, the returns # [K, 2] (lidar frame) of the rays with a finite range,
+    a hit and a direction's |z| below ``max_abs_dz``: direction x, y times the range) of a scan
+    # [n], [n], [n, 3]."""
+    n_finite, n_use = 0, 0
+    out = np.empty((len(ranges), 2))
+    for k in range(len(ranges)):
+        r = ranges[k]
+        if math.isfinite(r):
+            n_finite += 1
+            if hit[k] and abs(directions[k, 2]) < max_abs_dz:
+                out[n_use, 0], out[n_use, 1] = directions[k, 0] * r, directions[k, 1] * r
+                n_use += 1
+    return n_finite, out[:n_use].copy()
 
 
 def top_k_desc(v: np.ndarray, k: int) -> np.ndarray:
@@ -124,16 +143,15 @@ class Seeker:
     # ---- sensing --------------------------------------------------------------------------------
     def _ingest(self, r: Readings) -> None:
         if r.lidar_fresh:
-            finite = np.isfinite(r.lidar_ranges_m)
-            if r.lidar_ranges_m.size == 0 or not np.any(finite):
+            n_finite, returns = _scan_returns(r.lidar_ranges_m, r.lidar_hit, r.lidar_directions, _OBSTACLE_MAX_ABS_DZ)
+            if n_finite == 0:
                 self.counters["lidar_dropouts"] += 1
             else:
                 self.counters["scans"] += 1
                 with self.timer.stage("occupancy"):
                     self.world.integrate(r.pose, r.lidar_ranges_m, r.lidar_hit, r.lidar_directions, update_roadmap=False)
                 self.counters["lidar_invalid_rays"] = self.world.grid.n_invalid_rays
-                use = finite & r.lidar_hit & (np.abs(r.lidar_directions[:, 2]) < 0.26)
-                self._obstacles_body = r.lidar_directions[use, :2] * r.lidar_ranges_m[use, None]
+                self._obstacles_body = returns
         if r.snr_fresh:
             if not math.isfinite(r.snr_db):
                 self.counters["snr_skipped"] += 1
@@ -244,7 +262,9 @@ class Seeker:
     def _stuck(self, t: float, xy: np.ndarray) -> bool:
         cfg = self.config
         # desired (pre-safety) speed: a robot held back by the safety check is stuck too
-        want = max(float(np.linalg.norm(self._last_cmd[:2])), self.follower.desired_speed_mps if self.active is not None else 0.0)
+        v = self._last_cmd[:2]
+        # norms as np.linalg.norm computes them (the same dot product), without its dispatch
+        want = max(math.sqrt(v.dot(v)), self.follower.desired_speed_mps if self.active is not None else 0.0)
         self._hist.append((t, xy.copy(), want))
         self._hist_moving += want > 0.1
         while self._hist and self._hist[0][0] < t - cfg.stuck_time_s:
@@ -256,7 +276,8 @@ class Seeker:
         p0 = self._hist[0][1]
         # a robot that got away from where it was stuck_time_s ago is not stuck (the common case:
         # one distance instead of the whole window's spread)
-        if not np.linalg.norm(xy - p0) < cfg.stuck_distance_m:
+        d = xy - p0
+        if not math.sqrt(d.dot(d)) < cfg.stuck_distance_m:
             return False
         return bool(max(np.linalg.norm(p - p0) for _, p, _ in self._hist) < cfg.stuck_distance_m)
 

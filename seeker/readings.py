@@ -62,39 +62,47 @@ class Readings:
         """Build from an observation dict (keys in ``OBSERVATION_KEYS``).
 
         ``time_s`` and ``pose`` are required (``ReadingsError`` naming the key otherwise); missing
-        lidar keys give an empty scan, a missing SNR gives NaN / not fresh."""
+        lidar keys give an empty scan, a missing SNR gives NaN / not fresh; a scalar key holding
+        other than one value is a ``ReadingsError`` naming it."""
         for f in _REQUIRED:
             if OBSERVATION_KEYS[f] not in obs:
                 raise ReadingsError(f"observation lacks required key {OBSERVATION_KEYS[f]!r}")
-        t = float(np.asarray(obs[OBSERVATION_KEYS["time_s"]]).reshape(()))
+        t = _scalar(obs, "time_s", float)
         pose = np.asarray(obs[OBSERVATION_KEYS["pose"]], dtype=float).reshape(-1)
-        if pose.shape != (3,) or not np.all(np.isfinite(pose)) or not math.isfinite(t):
+        if pose.shape != (3,) or not np.isfinite(pose).all() or not math.isfinite(t):
             raise ReadingsError(f"observation {OBSERVATION_KEYS['pose']!r}={pose!r} / time_s={t!r}: need finite [3] pose and time")
-
-        def get(field: str):
-            return obs.get(OBSERVATION_KEYS[field])
-
-        ranges = get("lidar_ranges_m")
-        if ranges is None or get("lidar_directions") is None:
+        ranges = obs.get(OBSERVATION_KEYS["lidar_ranges_m"])
+        dirs = obs.get(OBSERVATION_KEYS["lidar_directions"])
+        if ranges is None or dirs is None:
             ranges = np.zeros(0)
             hit = np.zeros(0, dtype=bool)
             dirs = np.zeros((0, 3))
             fresh = False
         else:
             ranges = np.asarray(ranges, dtype=float).reshape(-1)
-            dirs = np.asarray(get("lidar_directions"), dtype=float).reshape(-1, 3)
-            h = get("lidar_hit")
+            dirs = np.asarray(dirs, dtype=float).reshape(-1, 3)
+            h = obs.get(OBSERVATION_KEYS["lidar_hit"])
             hit = np.isfinite(ranges) if h is None else np.asarray(h, dtype=bool).reshape(-1)
             if dirs.shape[0] != ranges.shape[0] or hit.shape[0] != ranges.shape[0]:
                 raise ReadingsError(
                     f"lidar shapes disagree: lidar_ranges {ranges.shape}, lidar_hit {hit.shape}, lidar_directions {dirs.shape}"
                 )
-            f = get("lidar_fresh")
-            fresh = True if f is None else bool(np.asarray(f).reshape(()))
-        s = get("snr_db")
-        snr = float("nan") if s is None else float(np.asarray(s, dtype=float).reshape(()))
-        sf = get("snr_fresh")
-        snr_fresh = math.isfinite(snr) if sf is None else bool(np.asarray(sf).reshape(()))
-        ah = get("antenna_height_m")
-        ah = float("nan") if ah is None else float(np.asarray(ah, dtype=float).reshape(()))
+            fresh = _scalar(obs, "lidar_fresh", bool, True)
+        snr = _scalar(obs, "snr_db", float, math.nan)
+        snr_fresh = _scalar(obs, "snr_fresh", bool, math.isfinite(snr))
+        ah = _scalar(obs, "antenna_height_m", float, math.nan)
         return cls(t, pose, ranges, hit, dirs, fresh, snr, snr_fresh, ah)
+
+
+def _scalar(obs: Mapping[str, np.ndarray], field: str, kind: type, default: float | bool | None = None) -> float | bool:
+    """The observation's value for ``field`` (a one-element array or number) as ``kind`` (float or
+    bool), ``default`` where the key is missing; ``ReadingsError`` naming the key if it holds other
+    than one value."""
+    key = OBSERVATION_KEYS[field]
+    v = obs.get(key)
+    if v is None:
+        return default
+    a = np.asarray(v)
+    if a.size != 1:
+        raise ReadingsError(f"observation {key!r} must hold one value, got shape {a.shape}")
+    return kind(a.item())

@@ -111,12 +111,10 @@ def test_motion_clearance_is_a_lower_bound_of_the_dense_motion():
         cmd = rng.uniform([-0.5, -0.4, -0.8], [1.0, 0.4, 0.8])
         pts = rng.uniform(-2.0, 2.0, (30, 2))
         pts = pts[fp.clearance(np.zeros((1, 3)), pts)[0] > 0]
-        poses, step = f._motions(cmd[None], f.base_twist)
-        lower, _ = fp.motion_clearance(poses, step, pts)
+        lower, _ = f._motion_clearance(cmd[None], f.base_twist, pts)
         # dense: the same ramp-then-brake profile, fine Euler steps
         cfg, twist, pose, dense = f.config, f.base_twist.copy(), np.zeros(3), np.inf
-        horizon = poses.shape[1] - 1
-        t_end = horizon * (f._horizon_s / cfg.safety_samples)
+        t_end = f._horizon_s
         for t in np.arange(0.0, t_end, 1e-3):
             target = cmd if t < cfg.safety_hold_s else np.zeros(3)
             twist += np.clip(target - twist, -ACCEL * 1e-3, ACCEL * 1e-3)
@@ -148,18 +146,22 @@ def _motions_reference(f: PathFollower, twists: np.ndarray, current: np.ndarray)
 
 
 def test_checked_motions_match_the_numpy_reference():
-    """The compiled ramp, brake and midpoint integration give the numpy formulation's poses and
-    steps to the bit, for commands faster and slower than the current velocity, either sign,
-    zero components and the ramp's limits."""
+    """The compiled ramp, brake, midpoint integration and clearance give, to the bit, the motion
+    clearance of the numpy formulation's poses and steps (by the dense ``Footprint.clearance``),
+    for commands faster and slower than the current velocity, either sign, zero components and
+    the ramp's limits."""
     f = PathFollower(FollowerConfig(), VelocityLimits())
+    fp = f.footprint
     rng = np.random.default_rng(5)
     for trial in range(200):
         twists = rng.uniform(-1.0, 1.0, (rng.integers(1, 25), 3)) * rng.integers(0, 2, 3)  # some components zero
         current = rng.uniform(-1.0, 1.0, 3) * (trial % 3 != 0)
-        poses, step = f._motions(twists, current)
+        pts = rng.uniform(-3.0, 3.0, (int(rng.integers(1, 40)), 2))
+        lower, ahead = f._motion_clearance(twists, current, pts)
         ref_poses, ref_step = _motions_reference(f, twists, current)
-        np.testing.assert_array_equal(poses, ref_poses, err_msg=f"trial {trial}")
-        np.testing.assert_array_equal(step, ref_step, err_msg=f"trial {trial}")
+        dense = fp.clearance(ref_poses.reshape(-1, 3), pts).min(axis=1).reshape(len(twists), -1)  # [C, T]
+        np.testing.assert_array_equal(lower, dense.min(axis=1) - 0.5 * ref_step, err_msg=f"trial {trial}")
+        np.testing.assert_array_equal(ahead, dense[:, 1:].min(axis=1), err_msg=f"trial {trial}")
 
 
 def test_projection_onto_the_path_equals_the_numpy_formulation():

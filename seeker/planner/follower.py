@@ -12,7 +12,7 @@ import numba
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from seeker.world.footprint import Footprint
+from seeker.world.footprint import Footprint, box_clearance
 
 
 class VelocityLimits(BaseModel):
@@ -57,7 +57,7 @@ def _wrap(a):
 
 @numba.njit(cache=True, nogil=True)
 def _motion_velocities(twists, current, ramp_limit, brake, dt):  # pragma: no cover - compiled
-    """``PathFollower._motions``' velocities: per twist c # [C, 3] and step midpoint k, the base's
+    """``PathFollower._motion_clearance``'s velocities: per twist c # [C, 3] and step midpoint k, the base's
     velocity u[c, k] # [C, K, 3] (ramping from ``current`` towards the twist by at most
     ``ramp_limit[k]``, then braking by ``brake[k]``), the heading at the steps phi # [C, K+1]
     and at their midpoints # [C, K]; numpy's clip, sign and cumsum, operation for operation."""
@@ -80,24 +80,29 @@ def _motion_velocities(twists, current, ramp_limit, brake, dt):  # pragma: no co
 
 
 @numba.njit(cache=True, nogil=True)
-def _motion_poses(u, phi, cos_mid, sin_mid, dt, circumradius):  # pragma: no cover - compiled
-    """The poses # [C, K+1, 3] of ``_motion_velocities``' motions by midpoint integration (the
-    midpoint headings' cosines and sines from numpy), and the most a box point moves between two
-    samples # [C]."""
+def _motion_clearances(u, phi, cos_mid, sin_mid, cos_phi, sin_phi, dt, circumradius, points, half_length, half_width):  # pragma: no cover - compiled
+    """``Footprint.motion_clearance`` of ``_motion_velocities``' motions: their poses by midpoint
+    integration (the headings' cosines and sines at the midpoints and at the steps from numpy),
+    no box point moving more than ``dt`` times the fastest box point's speed between two; per
+    motion # [C] (a lower bound on the clearance [m] to the points # [M, 2] over the motion, the
+    least clearance at the poses after the start), operation for operation."""
     n, k_steps = u.shape[0], u.shape[1]
-    poses = np.zeros((n, k_steps + 1, 3))
-    step = np.empty(n)
+    lower, ahead = np.empty(n), np.empty(n)
     for c in range(n):
         most = -np.inf
+        x = y = 0.0
+        least = box_clearance(0.0, 0.0, cos_phi[c, 0], sin_phi[c, 0], points, half_length, half_width)  # the start
+        least_ahead = np.inf
         for k in range(k_steps):
             dx = (cos_mid[c, k] * u[c, k, 0] - sin_mid[c, k] * u[c, k, 1]) * dt
             dy = (sin_mid[c, k] * u[c, k, 0] + cos_mid[c, k] * u[c, k, 1]) * dt
-            poses[c, k + 1, 0] = dx if k == 0 else poses[c, k, 0] + dx
-            poses[c, k + 1, 1] = dy if k == 0 else poses[c, k, 1] + dy
-            poses[c, k + 1, 2] = phi[c, k + 1]
+            x, y = (dx, dy) if k == 0 else (x + dx, y + dy)
+            d = box_clearance(x, y, cos_phi[c, k + 1], sin_phi[c, k + 1], points, half_length, half_width)
+            least, least_ahead = min(least, d), min(least_ahead, d)
             most = max(most, math.hypot(u[c, k, 0], u[c, k, 1]) + abs(u[c, k, 2]) * circumradius)
-        step[c] = dt * most
-    return poses, step
+        # a box point between two samples is within half a step of its place at the nearer one
+        lower[c], ahead[c] = least - 0.5 * (dt * most), least_ahead
+    return lower, ahead
 
 
 @numba.njit(cache=True, nogil=True)
@@ -122,6 +127,54 @@ def _closest_arc(x, y, seg_x, seg_y, seg_dx, seg_dy, seg_len2, seg_s0, seg_len, 
     return s_all if np.isnan(s_ok) else s_ok
 
 
+@numba.njit(cache=True, nogil=True)
+def _about_centre(returns, offset, half_length, half_width):  # pragma: no cover - compiled
+    """Returns # [M, 2] (lidar frame) moved to the box centre by ``offset`` [2]: (the points
+    # [M, 2], their squared distances # [M], the box's signed distance to each where it stands
+    # [M]); ``Footprint.clearance`` at the zero pose and numpy's einsum, operation for operation."""
+    n = len(returns)
+    pts = np.empty((n, 2))
+    sq = np.empty(n)
+    clear = np.empty(n)
+    c, s = 1.0, 0.0  # cos and sin of the zero yaw, kept in the formula so the arithmetic is the same
+    for j in range(n):
+        x, y = returns[j, 0] + offset[0], returns[j, 1] + offset[1]
+        pts[j, 0], pts[j, 1] = x, y
+        sq[j] = x * x + y * y
+        dx, dy = x - 0.0, y - 0.0
+        ex = abs(c * dx + s * dy) - half_length
+        ey = abs((-s) * dx + c * dy) - half_width
+        clear[j] = math.hypot(ex if ex >= 0.0 else 0.0, ey if ey >= 0.0 else 0.0) + min(ex if ex >= ey else ey, 0.0)
+    return pts, sq, clear
+
+
+@numba.njit(cache=True, nogil=True)
+def _near_returns(pts, sq, clear, reach_sq):  # pragma: no cover - compiled
+    """The points # [M, 2] whose squared distance ``sq`` # [M] is below ``reach_sq`` [m^2], in
+    order # [K, 2], and the least of their ``clear`` # [M] (+inf without any)."""
+    keep = np.flatnonzero(sq < reach_sq)
+    out = np.empty((len(keep), 2))
+    least = np.inf
+    for i in range(len(keep)):
+        j = keep[i]
+        out[i, 0], out[i, 1] = pts[j, 0], pts[j, 1]
+        least = min(least, clear[j])
+    return out, least
+
+
+@numba.njit(cache=True, nogil=True)
+def _points_at(s_m, cum, seg_x, seg_y, seg_dx, seg_dy, seg_arc):  # pragma: no cover - compiled
+    """``PathFollower._point_at`` per arc length ``s_m`` # [N] -> [N, 2]: the segment by bisection
+    of the arc lengths at the waypoints ``cum`` # [k], the same arithmetic."""
+    out = np.empty((len(s_m), 2))
+    for i in range(len(s_m)):
+        s = min(max(s_m[i], 0.0), cum[-1])
+        k = min(max(np.searchsorted(cum, s, side="right") - 1, 0), len(cum) - 2)
+        frac = (s - cum[k]) / seg_arc[k] if seg_arc[k] > 0 else 0.0
+        out[i, 0], out[i, 1] = seg_x[k] + seg_dx[k] * frac, seg_y[k] + seg_dy[k] * frac
+    return out
+
+
 class PathFollower:
     """Follows a waypoint polyline; ``command(pose, obstacles_body)`` -> (cmd [3], reached).
     ``track(cmd, time_s)`` after each command sent keeps the estimate of the base's velocity (its
@@ -137,8 +190,9 @@ class PathFollower:
         self._stopped_since_s: float | None = None
         self._now_s = 0.0
         self.base_twist = np.zeros(3)  # estimated velocity of the base [vx, vy, yaw rate]
-        self._sent: tuple[np.ndarray, float] | None = None  # last command sent, since when [s]
+        self._sent: tuple[list[float], float] | None = None  # last command sent, since when [s]
         self._accel = np.array([config.base_accel_m_s2, config.base_accel_m_s2, config.base_yaw_accel_rad_s2])  # [3]
+        self._accel_list = self._accel.tolist()
         lim = limits
         # the checked motion: the hold, then the slowest stop from the limits
         self._horizon_s = config.safety_hold_s + max(max(lim.forward_m_s, lim.backward_m_s, lim.lateral_m_s) / config.base_accel_m_s2,
@@ -173,6 +227,7 @@ class PathFollower:
         self._seg_x, self._seg_y, self._seg_dx, self._seg_dy = a[:, 0], a[:, 1], ab[:, 0], ab[:, 1]
         self._seg_len2 = np.maximum(self._seg_dx * self._seg_dx + self._seg_dy * self._seg_dy, 1e-12)
         self._seg_s0, self._seg_len = self._cum[:-1], np.sqrt(self._seg_len2)
+        self._seg_arc = np.diff(self._cum)  # [k-1] arc length of each segment (the cumulated one's differences)
         # the same as plain floats, for the handful of points looked up per step
         self._cum_list = self._cum.tolist()
         self._seg_lists = (a[:, 0].tolist(), a[:, 1].tolist(), ab[:, 0].tolist(), ab[:, 1].tolist(), np.diff(self._cum).tolist())
@@ -206,7 +261,8 @@ class PathFollower:
     def points_at(self, s_m: np.ndarray) -> np.ndarray:
         """Path points at arc lengths ``s_m`` # [N] (clipped to the path) -> [N, 2]; needs a path of
         at least two waypoints."""
-        return np.array([self._point_at(s) for s in np.asarray(s_m, dtype=float).reshape(-1).tolist()]).reshape(-1, 2)
+        return _points_at(np.asarray(s_m, dtype=float).reshape(-1), self._cum, self._seg_x, self._seg_y, self._seg_dx, self._seg_dy,
+                          self._seg_arc)
 
     def _point_at(self, s: float) -> tuple[float, float]:
         """The path point at arc length ``s`` [m] (clipped to the path), in plain floats."""
@@ -228,9 +284,10 @@ class PathFollower:
         ramps towards the previous one over the time since, at the base's accelerations."""
         if self._sent is not None:
             prev, t0 = self._sent
-            step = self._accel * max(time_s - t0, 0.0)
-            self.base_twist = self.base_twist + np.clip(prev - self.base_twist, -step, step)
-        self._sent = (np.array(cmd_sent, dtype=float), float(time_s))
+            dt = max(time_s - t0, 0.0)
+            # per component in plain floats: numpy's clip, operation for operation, without its call overhead
+            self.base_twist = np.array([b + min(max(p - b, -(a * dt)), a * dt) for b, p, a in zip(self.base_twist.tolist(), prev, self._accel_list, strict=True)])
+        self._sent = ([float(c) for c in cmd_sent], float(time_s))
         self._now_s = float(time_s)
         if not self._stopped:
             self._stopped_since_s = None
@@ -251,7 +308,9 @@ class PathFollower:
             return np.zeros(3), True
         xy, yaw = np.asarray(pose[:2], dtype=float), float(pose[2])
         end = self.path[-1]
-        if np.linalg.norm(end - xy) < cfg.goal_tolerance_m:
+        d = end - xy
+        dist_end = math.sqrt(d.dot(d))  # np.linalg.norm's arithmetic (the same dot product), without its dispatch
+        if dist_end < cfg.goal_tolerance_m:
             return np.zeros(3), True
         if len(self.path) == 1:
             target = end
@@ -260,7 +319,6 @@ class PathFollower:
             target = self._point_at(self._progress_s + cfg.lookahead_m)
             if self._progress_s >= self._cum_list[-1] - 1e-6:
                 target = end
-        dist_end = np.linalg.norm(end - xy)
         heading = math.atan2(target[1] - xy[1], target[0] - xy[0])
         err = float(_wrap(heading - yaw))
         speed = min(cfg.cruise_speed_mps, lim.forward_m_s)
@@ -277,7 +335,7 @@ class PathFollower:
         elif self._turn_sign == 0.0:
             self._turn_sign = math.copysign(1.0, err)
         wz = min(max(cfg.yaw_gain * (self._turn_sign * abs(err) if self._turn_sign else err), -lim.yaw_rad_s), lim.yaw_rad_s)
-        self.desired_speed_mps = float(np.linalg.norm(v))  # before the safety check (stuck detection)
+        self.desired_speed_mps = math.sqrt(v.dot(v))  # before the safety check (stuck detection); np.linalg.norm's arithmetic
         cmd = self.safe_command(np.array([v[0], v[1], wz]), obstacles_body_m, either_way=self._turn_sign != 0.0)
         if self._turn_sign and cmd[2] * wz < 0:  # the other way was clear: go on that way
             self._turn_sign = -self._turn_sign
@@ -301,16 +359,14 @@ class PathFollower:
         pts, sq, c_start = self._returns_about_centre(returns_m)
         v_max = max(float(np.hypot(cmd[0], cmd[1])), float(np.hypot(current[0], current[1])), cfg.escape_speed_mps)
         reach = fp.circumradius_m + cfg.safety_margin_m + v_max * self._horizon_s
-        near = sq < reach * reach  # only returns the box can reach
-        if not near.any():
+        pts, c0 = _near_returns(pts, sq, c_start, reach * reach)  # only returns the box can reach
+        if len(pts) == 0:
             return cmd
-        pts = pts[near]
-        c0 = float(c_start[near].min())
-        lower, ahead = fp.motion_clearance(*self._motions(cmd[None], current), pts)
+        lower, ahead = self._motion_clearance(cmd[None], current, pts)
         if lower[0] >= cfg.safety_margin_m or ahead[0] >= c0 + 1e-3:
             return cmd
         cands = self._variants(cmd, pts, either_way)  # [C, 3]
-        lower, ahead = fp.motion_clearance(*self._motions(cands, current), pts)
+        lower, ahead = self._motion_clearance(cands, current, pts)
         ok = np.flatnonzero((lower >= cfg.safety_margin_m) | (ahead >= c0 + 1e-3))
         if len(ok) and ok[0] < len(cands) - 1:
             return cands[ok[0]]
@@ -325,18 +381,21 @@ class PathFollower:
         (a scan lasts several control steps)."""
         r = self._returns
         if r is None or r[0] is not returns_m:
-            pts = returns_m + self.footprint.lidar_offset_m  # [M, 2]
-            r = self._returns = (returns_m, pts, np.einsum("ij,ij->i", pts, pts), self.footprint.clearance(np.zeros((1, 3)), pts)[0])
+            fp = self.footprint
+            r = self._returns = (returns_m, *_about_centre(np.ascontiguousarray(returns_m, dtype=float), fp.lidar_offset_m,
+                                                            fp.half_length_m, fp.half_width_m))
         return r[1], r[2], r[3]
 
-    def _motions(self, twists: np.ndarray, current: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Poses # [C, T, 3] (body frame now, the first the start) of the robot commanded each
-        twist # [C, 3] for ``safety_hold_s``, then zero, each velocity component ramping at the
-        base's acceleration from ``current`` [3] until it stops; and the most a box point moves
-        between two samples # [C] [m]. Midpoint integration."""
+    def _motion_clearance(self, twists: np.ndarray, current: np.ndarray, points_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``Footprint.motion_clearance`` [C] each of the robot's motions (body frame now) commanded
+        each twist # [C, 3] for ``safety_hold_s``, then zero, each velocity component ramping at
+        the base's acceleration from ``current`` [3] until it stops, sampled ``safety_samples``
+        times (midpoint integration), against the points # [M, 2] (centre frame)."""
+        fp = self.footprint
         u, phi, mid = _motion_velocities(np.ascontiguousarray(twists, dtype=float), np.asarray(current, dtype=float),
                                          self._ramp_limit, self._brake, self._dt_s)
-        return _motion_poses(u, phi, np.cos(mid), np.sin(mid), self._dt_s, self.footprint.circumradius_m)
+        return _motion_clearances(u, phi, np.cos(mid), np.sin(mid), np.cos(phi), np.sin(phi), self._dt_s, fp.circumradius_m,
+                                  points_m, fp.half_length_m, fp.half_width_m)
 
     def _variants(self, cmd: np.ndarray, pts: np.ndarray, either_way: bool) -> np.ndarray:
         """Fallback twists for ``cmd`` # [C, 3] in order of preference: keep the turn with a slower,

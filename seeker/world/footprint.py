@@ -77,23 +77,68 @@ def occupied_rectangles(cells: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True)
+def box_clearance(x, y, c, s, points, half_length, half_width):  # pragma: no cover - compiled
+    """The smallest signed distance [m] from the box at (x, y) with yaw cosine ``c`` and sine ``s``
+    to the points # [M, 2] (+inf without any); ``Footprint.clearance`` per element, operation for
+    operation (so the two agree to the bit), for compiled callers."""
+    best = np.inf
+    for j in range(len(points)):
+        dx, dy = points[j, 0] - x, points[j, 1] - y
+        ex = abs(c * dx + s * dy) - half_length
+        ey = abs((-s) * dx + c * dy) - half_width
+        d = math.hypot(ex if ex >= 0.0 else 0.0, ey if ey >= 0.0 else 0.0) + min(ex if ex >= ey else ey, 0.0)
+        if d < best:
+            best = d
+    return best
+
+
+@numba.njit(cache=True, nogil=True)
 def _min_clearance(x, y, cos_yaw, sin_yaw, points, half_length, half_width):  # pragma: no cover - compiled
-    """Per pose p (x, y, cos and sin of the yaw, # [P] each): the smallest signed distance from the
-    box to the points # [M, 2] -> [P]; ``Footprint.clearance`` per element, operation for
-    operation (so the two agree to the bit), without its [P, M] temporaries."""
+    """Per pose p (x, y, cos and sin of the yaw, # [P] each): ``box_clearance`` to the points
+    # [M, 2] -> [P], without ``Footprint.clearance``'s [P, M] temporaries."""
     out = np.empty(len(x))
     for i in range(len(x)):
-        c, s = cos_yaw[i], sin_yaw[i]
-        best = np.inf
-        for j in range(len(points)):
-            dx, dy = points[j, 0] - x[i], points[j, 1] - y[i]
-            ex = abs(c * dx + s * dy) - half_length
-            ey = abs((-s) * dx + c * dy) - half_width
-            d = math.hypot(ex if ex >= 0.0 else 0.0, ey if ey >= 0.0 else 0.0) + min(ex if ex >= ey else ey, 0.0)
-            if d < best:
-                best = d
-        out[i] = best
+        out[i] = box_clearance(x[i], y[i], cos_yaw[i], sin_yaw[i], points, half_length, half_width)
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _turn_yaws(yaw_from, step, n_piece):  # pragma: no cover - compiled
+    """The headings # [sum(n + 1)] of the boxes along each turn # [T]: ``yaw_from + step * j`` for
+    j = 0 .. n (``n_piece``) per turn, in turn order."""
+    out = np.empty(n_piece.sum() + len(n_piece))
+    p = 0
+    for t in range(len(n_piece)):
+        for j in range(n_piece[t] + 1):
+            out[p] = yaw_from[t] + step[t] * j
+            p += 1
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _turn_corner_pairs(xy, n_piece, cos_yaw, sin_yaw, half_length, half_width):  # pragma: no cover - compiled
+    """Per piece of each turn # [T] at ``xy`` # [T, 2] (``n_piece`` each, boxes of half sizes
+    ``half_length``, ``half_width`` # [T] at the ``_turn_yaws`` headings, their cosines and sines
+    # [P]): the corners of the box at its start, then at its end # [sum n, 8, 2] (``box_corners``'
+    arithmetic) and the same about ``xy``."""
+    n = n_piece.sum()
+    pairs, about = np.empty((n, 8, 2)), np.empty((n, 8, 2))
+    p, q = 0, 0  # the pose, the turn's first piece
+    for t in range(len(n_piece)):
+        cx, cy = xy[t, 0], xy[t, 1]
+        for j in range(n_piece[t] + 1):
+            c, s = cos_yaw[p], sin_yaw[p]
+            for k in range(4):
+                lx, ly = half_length[t] * _CORNER_SIGNS[k, 0], half_width[t] * _CORNER_SIGNS[k, 1]
+                x, y = cx + c * lx - s * ly, cy + s * lx + c * ly
+                if j < n_piece[t]:
+                    pairs[q + j, k, 0], pairs[q + j, k, 1], about[q + j, k, 0], about[q + j, k, 1] = x, y, x - cx, y - cy
+                if j > 0:
+                    pairs[q + j - 1, 4 + k, 0], pairs[q + j - 1, 4 + k, 1] = x, y
+                    about[q + j - 1, 4 + k, 0], about[q + j - 1, 4 + k, 1] = x - cx, y - cy
+            p += 1
+        q += n_piece[t]
+    return pairs, about
 
 
 def _transform(x: float, y: float, yaw: float = 0.0) -> fcl.Transform:
@@ -167,12 +212,18 @@ class Footprint:
         end = cfg.plan_check_length_m
         m = cfg.plan_margin_m
         boxes, turns = [], []
-        for i in range(len(seg)):
-            a, b = max(arc[i], skip_m), min(arc[i + 1], end)
+        # the per-segment work in plain floats (the same operations as on numpy scalars)
+        arc_l, heading_l, w_l, seg_l, lens_l = arc.tolist(), heading.tolist(), w.tolist(), seg.tolist(), lens.tolist()
+        for i in range(len(seg_l)):
+            if arc_l[i] > end:
+                break  # this segment and the ones after start beyond the checked length: no box, no turn
+            a, b = max(arc_l[i], skip_m), min(arc_l[i + 1], end)
             if b > a:
-                mid = w[i] + seg[i] / lens[i] * (0.5 * (a + b) - arc[i])
-                boxes.append((float(mid[0]), float(mid[1]), float(heading[i]), (b - a) + 2 * (self.half_length_m + m), 2 * (self.half_width_m + m)))
-            if i > 0 and skip_m <= arc[i] <= end and abs(math.remainder(heading[i] - heading[i - 1], 2 * math.pi)) > 1e-6:
+                t = 0.5 * (a + b) - arc_l[i]
+                (wx, wy), (sx, sy) = w_l[i], seg_l[i]
+                boxes.append((wx + sx / lens_l[i] * t, wy + sy / lens_l[i] * t, heading_l[i], (b - a) + 2 * (self.half_length_m + m),
+                              2 * (self.half_width_m + m)))
+            if i > 0 and skip_m <= arc_l[i] and abs(math.remainder(heading_l[i] - heading_l[i - 1], 2 * math.pi)) > 1e-6:
                 turns.append(i)
         return boxes, self._turn_pieces(w[turns], heading[[i - 1 for i in turns]], heading[turns])
 
@@ -190,17 +241,12 @@ class Footprint:
             grow.append(cfg.plan_margin_m + (self.circumradius_m + cfg.plan_margin_m) * (1 - math.cos(0.5 * step[-1])))
         if not n_piece:
             return []
-        owner = np.repeat(np.arange(len(n_piece)), np.asarray(n_piece) + 1)  # [P] turn of each pose
-        first = np.cumsum([0] + [n + 1 for n in n_piece])[:-1]  # [T] its first pose
-        k = np.arange(len(owner)) - first[owner]  # [P] pose number within its turn
-        poses = np.column_stack([xy[owner], yaw_from[owner] + np.asarray(step)[owner] * k])
-        grow_p = np.asarray(grow)[owner]
-        corners = box_corners(poses, self.half_length_m + grow_p, self.half_width_m + grow_p)  # [P, 4, 2]
+        n_piece_a, grow_a = np.asarray(n_piece), np.asarray(grow)  # [T]
+        yaw = _turn_yaws(np.ascontiguousarray(yaw_from, dtype=float), np.asarray(step), n_piece_a)  # [P] each box's heading
+        pairs, d = _turn_corner_pairs(np.ascontiguousarray(xy, dtype=float), n_piece_a, np.cos(yaw), np.sin(yaw),
+                                      self.half_length_m + grow_a, self.half_width_m + grow_a)  # [sum n, 8, 2] each
         # both boxes' corners lie on one circle around xy, so all eight are hull vertices: sorted by
         # angle they are the hull, counter-clockwise
-        a = np.flatnonzero(k < np.asarray(n_piece)[owner])  # [sum n] every pose but each turn's last
-        pairs = np.concatenate([corners[a], corners[a + 1]], axis=1)  # [sum n, 8, 2]
-        d = pairs - xy[owner[a]][:, None, :]
         order = np.argsort(np.arctan2(d[..., 1], d[..., 0]), axis=1)
         pieces = np.take_along_axis(pairs, order[..., None], axis=1)
         return np.split(pieces, np.cumsum(n_piece)[:-1])

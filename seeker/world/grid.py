@@ -14,7 +14,7 @@ import math
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from seeker.world.scan_kernel import integrate_rays, polyline_cells, segments_clear
+from seeker.world.scan_kernel import integrate_rays, longest_segment, polyline_cells, segments_clear
 
 
 class GridConfig(BaseModel):
@@ -156,8 +156,7 @@ class OccupancyMap:
         if len(a) == 0:
             return np.zeros(0, dtype=bool)
         if n_samples is None:
-            d = b - a
-            n_samples = int(math.ceil(np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]).max() / (0.5 * self.resolution_m))) + 1
+            n_samples = int(math.ceil(longest_segment(a, b) / (0.5 * self.resolution_m))) + 1
         n_samples = max(n_samples, 2)
         u = self._sample_fractions.get(n_samples)
         if u is None:

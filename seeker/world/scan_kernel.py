@@ -121,6 +121,17 @@ def integrate_rays(layers, counts, mark, pose, ranges, hit, directions, origin_x
 
 
 @numba.njit(cache=True, nogil=True)
+def longest_segment(a_xy, b_xy):  # pragma: no cover - compiled
+    """The longest of the segments a -> b (``a_xy``, ``b_xy`` [N, 2], N >= 1) [m]: numpy's
+    ``sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]).max()`` of ``d = b - a``, operation for operation."""
+    longest = -np.inf
+    for i in range(len(a_xy)):
+        dx, dy = b_xy[i, 0] - a_xy[i, 0], b_xy[i, 1] - a_xy[i, 1]
+        longest = max(longest, math.sqrt(dx * dx + dy * dy))
+    return longest
+
+
+@numba.njit(cache=True, nogil=True)
 def segments_clear(a_xy, b_xy, u, skip_start_m, origin_xy, res, inflated, observed, log_odds, free_log_odds,
                    allow_unknown):  # pragma: no cover - compiled
     """Per segment a -> b (``a_xy``, ``b_xy`` [N, 2]): True where every sample point
