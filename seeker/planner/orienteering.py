@@ -5,7 +5,7 @@ Greedy insertion from the empty tour and from the best single visits, each follo
 improvement (2-opt segment reversal, drop, relocation, swap for an unvisited candidate,
 insertion) until no move beats the tour by ``MIN_GAIN``. Every round scans its moves in a fixed
 order and takes each that beats the best so far, so the result is that of the plain
-visit-by-visit search; the scan is one compiled loop (numba) per start. Why compiled: a replan
+visit-by-visit search; the single visits and every start run in one compiled call (numba). Why compiled: a replan
 runs about 70 rounds of 100-200 moves each, and scoring them with numpy cost ~40 us of call
 overhead per round. Arrival times and values accumulate left to right along the tour.
 """
@@ -34,35 +34,6 @@ def _tour_value(seq, n, t0, tt, reward, budget_s, tau_s):  # pragma: no cover - 
 
 
 @numba.njit(cache=True, nogil=True)
-def _prefix_values(seq, n, t0, tt, reward, tau_s, pt, pv):  # pragma: no cover - compiled
-    """Arrival time ``pt[m]`` and value ``pv[m]`` after the first m + 1 visits of ``seq[:n]``,
-    accumulated exactly as ``_tour_value`` does."""
-    if n == 0:
-        return
-    t = t0[seq[0]]
-    val = math.exp(-t / tau_s) * reward[seq[0]]
-    pt[0], pv[0] = t, val
-    for i in range(1, n):
-        t = t + tt[seq[i - 1], seq[i]]
-        val = val + math.exp(-t / tau_s) * reward[seq[i]]
-        pt[i], pv[i] = t, val
-
-
-@numba.njit(cache=True, nogil=True)
-def _value_after(cand, n, m, pt, pv, t0, tt, reward, budget_s, tau_s):  # pragma: no cover - compiled
-    """``_tour_value(cand, n, ...)`` for a ``cand`` whose first m visits are those of the tour
-    whose prefix values are ``pt``/``pv`` (``_prefix_values``): the same sums in the same order,
-    the shared prefix not recomputed."""
-    if m == 0:
-        return _tour_value(cand, n, t0, tt, reward, budget_s, tau_s)
-    t, val = pt[m - 1], pv[m - 1]
-    for i in range(m, n):
-        t = t + tt[cand[i - 1], cand[i]]
-        val = val + math.exp(-t / tau_s) * reward[cand[i]]
-    return val if t <= budget_s else -math.inf
-
-
-@numba.njit(cache=True, nogil=True)
 def _search(seq0, val, lo, first, max_rounds, t0, tt, reward, budget_s, tau_s):  # pragma: no cover - compiled
     """Greedy insertion into ``seq0`` (value ``val``) at positions >= ``lo``, then up to
     ``max_rounds`` rounds of local improvement keeping ``first`` (>= 0) as the first visit;
@@ -76,8 +47,6 @@ def _search(seq0, val, lo, first, max_rounds, t0, tt, reward, budget_s, tau_s): 
     visited = np.zeros(c, np.bool_)
     for i in range(n):
         visited[seq[i]] = True
-    pt, pv = np.empty(c), np.empty(c)  # prefix values of seq[:n]
-    _prefix_values(seq, n, t0, tt, reward, tau_s, pt, pv)
     while True:  # greedy insertion: unvisited j (ascending) at position p (ascending)
         nb = -1
         for j in range(c):
@@ -87,7 +56,7 @@ def _search(seq0, val, lo, first, max_rounds, t0, tt, reward, budget_s, tau_s): 
                 cand[:p] = seq[:p]
                 cand[p] = j
                 cand[p + 1 : n + 1] = seq[p:n]
-                v = _value_after(cand, n + 1, p, pt, pv, t0, tt, reward, budget_s, tau_s)
+                v = _tour_value(cand, n + 1, t0, tt, reward, budget_s, tau_s)
                 if v > val + MIN_GAIN:
                     val, nb = v, n + 1
                     best[:nb] = cand[:nb]
@@ -98,7 +67,6 @@ def _search(seq0, val, lo, first, max_rounds, t0, tt, reward, budget_s, tau_s): 
         visited[:] = False
         for i in range(n):
             visited[seq[i]] = True
-        _prefix_values(seq, n, t0, tt, reward, tau_s, pt, pv)
     for _ in range(max_rounds):
         nb = -1
         for i in range(n):
@@ -107,14 +75,14 @@ def _search(seq0, val, lo, first, max_rounds, t0, tt, reward, budget_s, tau_s): 
                 for q in range(k - i + 1):
                     cand[i + q] = seq[k - q]
                 if first < 0 or cand[0] == first:
-                    v = _value_after(cand, n, i, pt, pv, t0, tt, reward, budget_s, tau_s)
+                    v = _tour_value(cand, n, t0, tt, reward, budget_s, tau_s)
                     if v > val + MIN_GAIN:
                         val, nb = v, n
                         best[:nb] = cand[:nb]
             cand[:i] = seq[:i]  # drop visit i
             cand[i : n - 1] = seq[i + 1 : n]
             if first < 0 or (n > 1 and cand[0] == first):
-                v = _value_after(cand, n - 1, i, pt, pv, t0, tt, reward, budget_s, tau_s)
+                v = _tour_value(cand, n - 1, t0, tt, reward, budget_s, tau_s)
                 if v > val + MIN_GAIN:
                     val, nb = v, n - 1
                     best[:nb] = cand[:nb]
@@ -128,7 +96,7 @@ def _search(seq0, val, lo, first, max_rounds, t0, tt, reward, budget_s, tau_s): 
                     else:
                         cand[q] = seq[r] if r < i else seq[r + 1]
                 if first < 0 or cand[0] == first:
-                    v = _value_after(cand, n, min(i, p), pt, pv, t0, tt, reward, budget_s, tau_s)
+                    v = _tour_value(cand, n, t0, tt, reward, budget_s, tau_s)
                     if v > val + MIN_GAIN:
                         val, nb = v, n
                         best[:nb] = cand[:nb]
@@ -138,7 +106,7 @@ def _search(seq0, val, lo, first, max_rounds, t0, tt, reward, budget_s, tau_s): 
                 cand[:n] = seq[:n]
                 cand[i] = j
                 if first < 0 or cand[0] == first:
-                    v = _value_after(cand, n, i, pt, pv, t0, tt, reward, budget_s, tau_s)
+                    v = _tour_value(cand, n, t0, tt, reward, budget_s, tau_s)
                     if v > val + MIN_GAIN:
                         val, nb = v, n
                         best[:nb] = cand[:nb]
@@ -150,7 +118,7 @@ def _search(seq0, val, lo, first, max_rounds, t0, tt, reward, budget_s, tau_s): 
                 cand[p] = j
                 cand[p + 1 : n + 1] = seq[p:n]
                 if first < 0 or cand[0] == first:
-                    v = _value_after(cand, n + 1, p, pt, pv, t0, tt, reward, budget_s, tau_s)
+                    v = _tour_value(cand, n + 1, t0, tt, reward, budget_s, tau_s)
                     if v > val + MIN_GAIN:
                         val, nb = v, n + 1
                         best[:nb] = cand[:nb]
@@ -161,7 +129,6 @@ def _search(seq0, val, lo, first, max_rounds, t0, tt, reward, budget_s, tau_s): 
         visited[:] = False
         for i in range(n):
             visited[seq[i]] = True
-        _prefix_values(seq, n, t0, tt, reward, tau_s, pt, pv)
     return seq[:n].copy(), val
 
 
