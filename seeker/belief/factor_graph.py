@@ -65,7 +65,6 @@ class FactorGraphModel:
         self._robot_m: np.ndarray | None = None
         self._local: _Local | None = None
         self._cache: OrderedDict = OrderedDict()
-        self._raw_keys: dict = {}
 
     # ------------------------------------------------------------------ global graph
     @property
@@ -121,7 +120,6 @@ class FactorGraphModel:
 
     def _clear_cache(self):
         self._cache.clear()
-        self._raw_keys.clear()
 
     def _build_local(self):
         t0 = time.perf_counter()
@@ -163,19 +161,16 @@ class FactorGraphModel:
             self._clear_cache()
             self._build_local()
 
-    def _set_keys(self, raws: list[tuple[bytes, bytes]], idx: np.ndarray, vals: np.ndarray) -> list[bytes]:
+    @staticmethod
+    def _set_keys(idx: np.ndarray, vals: np.ndarray) -> list[bytes]:
         """Cache keys of hypothetical sets: per row of ``idx`` / ``vals`` [S, H] its nodes and
-        values sorted, so the same set in another order is a hit; remembered for ``raws``."""
+        values sorted, so the same set in another order is a hit."""
         order = np.lexsort((vals, idx), axis=1)
         row = np.arange(len(order))[:, None]
         ib = idx[row, order].astype(np.int64).tobytes()
         vb = vals[row, order].tobytes()
         w = 8 * idx.shape[1]
-        keys = [ib[r * w : (r + 1) * w] + vb[r * w : (r + 1) * w] for r in range(len(raws))]
-        if len(self._raw_keys) > 4 * self.config.cache_size:
-            self._raw_keys.clear()
-        self._raw_keys.update(zip(raws, keys, strict=True))
-        return keys
+        return [ib[r : r + w] + vb[r : r + w] for r in range(0, len(ib), w)]
 
     def _nearest_node(self, pts: np.ndarray) -> np.ndarray:
         """Nearest local graph node of each point (# [..., 2] -> [...]); the points a planner
@@ -183,9 +178,9 @@ class FactorGraphModel:
         flat = np.ascontiguousarray(pts).reshape(-1, 2)
         raw = flat.tobytes()
         memo = self._local.nearest
-        out = [memo.get(raw[16 * i : 16 * i + 16], -1) for i in range(len(flat))]
-        ask = [i for i, j in enumerate(out) if j < 0]
-        if ask:
+        out = [memo.get(raw[i : i + 16], -1) for i in range(0, len(raw), 16)]
+        if -1 in out:
+            ask = [i for i, j in enumerate(out) if j < 0]
             found = np.asarray(self._local.tree.query(flat[ask])[1], dtype=int).reshape(-1).tolist()
             for i, j in zip(ask, found, strict=True):
                 out[i] = memo[raw[16 * i : 16 * i + 16]] = j
@@ -195,22 +190,18 @@ class FactorGraphModel:
         """Algorithm 3 on the local graph with the cache, for B sets at once (hyp [B, H, 2],
         vals [B, H]): one prediction per set, the sets not cached conditioned in one batch."""
         n_sets, h = vals.shape
-        hyp, vals = np.ascontiguousarray(hyp), np.ascontiguousarray(vals)
-        hb, vb = hyp.tobytes(), vals.tobytes()
-        raws = [(hb[b * 16 * h : (b + 1) * 16 * h], vb[b * 8 * h : (b + 1) * 8 * h]) for b in range(n_sets)]
-        keys = [b"" if h == 0 else self._raw_keys.get(raw) for raw in raws]
-        new = [b for b in range(n_sets) if keys[b] is None]
-        node = np.empty((n_sets, h), dtype=int)  # nearest graph node per hypothetical (where queried)
-        if new:
-            node[new] = self._nearest_node(hyp[new])
-            for b, key in zip(new, self._set_keys([raws[b] for b in new], node[new], vals[new]), strict=True):
-                keys[b] = key
+        if h == 0:
+            keys, node = [b""] * n_sets, None
+        else:
+            node = self._nearest_node(hyp)  # [B, H] nearest graph node per hypothetical
+            keys = self._set_keys(node, vals)
+        cache = self._cache
         out: list[Prediction | None] = [None] * n_sets
         miss: dict[bytes, list[int]] = {}  # key -> the sets asking for it, in order
         for b, key in enumerate(keys):
-            hit = self._cache.get(key)
+            hit = cache.get(key)
             if hit is not None:
-                self._cache.move_to_end(key)
+                cache.move_to_end(key)
                 out[b] = hit
             else:
                 miss.setdefault(key, []).append(b)
@@ -218,20 +209,18 @@ class FactorGraphModel:
         self._stats.cache_misses += len(miss)
         if miss:
             first = [sets[0] for sets in miss.values()]
-            known = [b for b in first if b not in new]  # keys from earlier calls: not queried yet
-            if known:
-                node[known] = self._nearest_node(hyp[known])
-            idx = node[first]
+            idx = np.zeros((len(first), 0), dtype=int) if node is None else node[first]
             solver = self._local.solver
             noise = solver.var[idx] if self.config.hypothetical_variance == "prior" else np.full(idx.shape, self.config.meas_var)
             done = self._finish(*solver.condition(idx, vals[first], noise), fresh=True)  # [M, n] each
+            size = self.config.cache_size
             for r, (key, sets) in enumerate(miss.items()):
                 pred = Prediction(done.mean[r], done.var[r])
                 for b in sets:
                     out[b] = pred
-                self._cache[key] = pred
-                if len(self._cache) > self.config.cache_size:
-                    self._cache.popitem(last=False)
+                cache[key] = pred
+                if len(cache) > size:
+                    cache.popitem(last=False)
             self._stats.solves += len(miss)
         return out
 

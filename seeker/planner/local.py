@@ -10,34 +10,47 @@ revisited within a path.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from seeker.belief.base import LocalRoadmap
-from seeker.planner.acquisition import expected_improvement, front_loading, ucb
+from seeker.planner.acquisition import expected_improvement, front_loading
 from seeker.planner.base import Plan, PlanContext, PlannerConfig, exploiting
+from seeker.planner.beam_kernel import expand_beams
 
 
-def adjacency(roadmap: LocalRoadmap) -> list[list[int]]:
-    """Neighbour indices per node from the undirected edge list (plain lists: the beam search
-    walks them in Python)."""
+@dataclass(frozen=True)
+class Adjacency:
+    """Neighbours of each lattice node, CSR: node i's are ``idx[ptr[i]:ptr[i + 1]]``, in the order
+    of the roadmap's edge list."""
+
+    ptr: np.ndarray  # [n + 1]
+    idx: np.ndarray  # [2 e]
+
+    def __getitem__(self, i: int) -> np.ndarray:
+        return self.idx[self.ptr[i] : self.ptr[i + 1]]
+
+
+def adjacency(roadmap: LocalRoadmap) -> Adjacency:
+    """Neighbour lists of every node from the undirected edge list."""
     n = len(roadmap.positions_m)
     e = roadmap.edges
     if e.size == 0:
-        return [[] for _ in range(n)]
+        return Adjacency(np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64))
     src = np.concatenate([e[:, 0], e[:, 1]])
     dst = np.concatenate([e[:, 1], e[:, 0]])
     order = np.argsort(src, kind="stable")
-    src, dst = src[order], dst[order].tolist()
-    bounds = np.searchsorted(src, np.arange(n + 1)).tolist()
-    return [dst[bounds[i] : bounds[i + 1]] for i in range(n)]
+    return Adjacency(np.searchsorted(src[order], np.arange(n + 1)), dst[order])
 
 
-def start_node(ctx: PlanContext, roadmap: LocalRoadmap, adj: list[list[int]]) -> int | None:
+def start_node(ctx: PlanContext, roadmap: LocalRoadmap, adj: Adjacency) -> int | None:
     """The nearest lattice node with neighbours that the robot can reach in a straight line."""
     xy = ctx.pose[:2]
     d = np.linalg.norm(roadmap.positions_m - xy, axis=1)
     order = np.argsort(d)[:9]
-    cand = [int(i) for i in order if len(adj[i]) > 0]
+    degree = adj.ptr[order + 1] - adj.ptr[order]
+    cand = order[degree > 0].tolist()
     if not cand:
         return None
     clear = ctx.world.grid.segment_clear(
@@ -49,7 +62,7 @@ def start_node(ctx: PlanContext, roadmap: LocalRoadmap, adj: list[list[int]]) ->
     return cand[0]
 
 
-def lattice_start(ctx: PlanContext) -> tuple[LocalRoadmap, list[list[int]], int] | None:
+def lattice_start(ctx: PlanContext) -> tuple[LocalRoadmap, Adjacency, int] | None:
     """(local roadmap, adjacency, start node) for a lattice search, or None when there is no
     roadmap or the robot has no traversable neighbour."""
     rm = ctx.local
@@ -82,53 +95,38 @@ def plan_local(ctx: PlanContext, cfg: PlannerConfig, name: str = "local") -> Pla
     if gw > 0 and ctx.gradient is not None and np.all(np.isfinite(ctx.gradient)):
         grad_bonus = gw * ((pos - ctx.pose[:2]) @ ctx.gradient)  # [n] predicted climb
     w_node = ctx.world.frontier_weight(pos)  # [n] structure prior (1 inside, outside_weight beyond)
-    # beam state: (score, path nodes, hyp values, per-step (mean, var)); all beams of a depth
-    # have the same length, so one batched prediction answers them all
-    beams = [(0.0, [s], [float(base.mean[s])], [])]
-    finished = []
+    use_bonus = grad_bonus is not None
+    bonus = grad_bonus if use_bonus else w_node  # (unread without the bonus)
+    # beams of one depth, as arrays (all beams of a depth have the same length, so one batched
+    # prediction answers them all): paths [B, k+1], hypothetical values there [B, k+1], scores
+    # [B], per-step predicted (mean, var) [B, k]
+    paths = np.array([[s]], dtype=np.int64)
+    hyps = base.mean[paths]
+    score = np.zeros(1)
+    step_mean = step_var = np.zeros((1, 0))
+    finished = []  # (score, path, step means, step vars) of beams that ran out of nodes
     n_calls = 0
     for k in range(cfg.horizon_steps):
-        disc = cfg.gamma**k
-        pred = model.predict_local_batch(pos[[b[1] for b in beams]], np.array([b[2] for b in beams]))  # [B, n]
-        n_calls += len(beams)
-        # every child (beam, unvisited neighbour), beams in order, scored in one gather
-        parent, node, key = [], [], []
-        for bi, (_, path, _, _) in enumerate(beams):
-            visited = frozenset(path)
-            nbrs = [j for j in adj[path[-1]] if j not in visited]
-            if not nbrs:
-                finished.append(beams[bi])
-                continue
-            parent += [bi] * len(nbrs)
-            node += nbrs
-            key += [(j, visited) for j in nbrs]
-        if not node:
+        pred = model.predict_local_batch(pos[paths], hyps)  # [B, n]
+        n_calls += len(paths)
+        parent, node, child_score, dead = expand_beams(paths, score, adj.ptr, adj.idx, pred.mean, pred.var, cfg.beta, bonus,
+                                                        use_bonus, w_node, cfg.gamma**k, cfg.beam_width)
+        finished += [(float(score[b]), paths[b], step_mean[b], step_var[b]) for b in np.flatnonzero(dead).tolist()]
+        if len(node) == 0:
             break
-        r = ucb(pred.mean[parent, node], pred.var[parent, node], cfg.beta)  # [C]
-        if grad_bonus is not None:
-            r = r + grad_bonus[node]
-        r = r * w_node[node]
-        score = np.array([b[0] for b in beams])[parent] + disc * r
-        # child key (node, visited set) -> (score, parent beam, node); a better score replaces an
-        # entry in place, so ties keep the first-seen order
-        children: dict = {}
-        for kc, sc, bi, j in zip(key, score.tolist(), parent, node, strict=True):
-            old = children.get(kc)
-            if old is None or old[0] < sc:
-                children[kc] = (sc, bi, j)
-        best = sorted(children.values(), key=lambda c: -c[0])[: cfg.beam_width]
-        rows, cols = [c[1] for c in best], [c[2] for c in best]
-        mean, var = pred.mean[rows, cols].tolist(), pred.var[rows, cols].tolist()
-        beams = [(sc, beams[bi][1] + [j], beams[bi][2] + [mu], beams[bi][3] + [(mu, v)])
-                 for (sc, bi, j), mu, v in zip(best, mean, var, strict=True)]
-    pool = beams + finished
+        mu, v = pred.mean[parent, node], pred.var[parent, node]
+        paths = np.concatenate([paths[parent], node[:, None]], axis=1)
+        hyps = np.concatenate([hyps[parent], mu[:, None]], axis=1)
+        step_mean = np.concatenate([step_mean[parent], mu[:, None]], axis=1)
+        step_var = np.concatenate([step_var[parent], v[:, None]], axis=1)
+        score = child_score
+    pool = [(float(score[b]), paths[b], step_mean[b], step_var[b]) for b in range(len(paths))] + finished
     pool = [b for b in pool if len(b[1]) > 1]
     if not pool:
         return None
-    score, path, _, stats = max(pool, key=lambda b: b[0])
-    mu = np.array([m for m, _ in stats])
-    var = np.array([v for _, v in stats])
-    t_k = step_time_s * np.arange(1, len(stats) + 1)
+    score, path, mu, var = max(pool, key=lambda b: b[0])
+    path = path.tolist()
+    t_k = step_time_s * np.arange(1, len(mu) + 1)
     ei = expected_improvement(mu, var, ctx.incumbent, cfg.xi) * w_node[path[1:]]
     # (the gradient term shapes the search only; selection stays in EI units: adding it here let
     # the local policy win everywhere near a local maximum and trapped the robot there)

@@ -148,7 +148,7 @@ class GreedyPlanner(Planner):
         rm, adj, s = start
         p = ctx.model.predict_local()
         r = ucb(p.mean, p.var, self.config.beta)
-        nb = np.asarray(adj[s])
+        nb = adj[s]
         j = int(nb[np.argmax(r[nb])])
         wps = np.vstack([ctx.pose[None, :2], rm.positions_m[[s, j]]])
         return Plan("greedy", wps, utility=float(r[j]), p_success=ctx.world.path_success_probability(wps), targets_m=rm.positions_m[[j]])
