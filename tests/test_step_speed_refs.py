@@ -170,3 +170,34 @@ def test_readings_scalar_with_several_values_is_an_error_naming_the_key():
     r = Readings.from_observation({"time_s": np.float32(1.5), "pose": np.zeros(3), "snr_db": np.asarray([3.0]), "snr_fresh": np.asarray(True)})
     assert (r.time_s, r.snr_db, r.snr_fresh, r.lidar_fresh) == (1.5, 3.0, True, False)
     assert math.isnan(r.antenna_height_m)
+
+
+def _occupied_rectangles_reference(cells):
+    """The numpy formulation of ``occupied_rectangles``."""
+    h, w = cells.shape
+    pad = np.zeros((h, w + 2), dtype=np.int8)
+    pad[:, 1:-1] = cells
+    d = np.diff(pad, axis=1)
+    r0, c0 = np.nonzero(d == 1)
+    _, c1 = np.nonzero(d == -1)
+    if len(r0) == 0:
+        return np.zeros((0, 4), dtype=np.int64)
+    order = np.lexsort((r0, c1, c0))
+    r0, c0, c1 = r0[order], c0[order], c1[order]
+    new = np.ones(len(r0), dtype=bool)
+    new[1:] = (c0[1:] != c0[:-1]) | (c1[1:] != c1[:-1]) | (r0[1:] != r0[:-1] + 1)
+    first = np.flatnonzero(new)
+    last = np.append(first[1:], len(r0)) - 1
+    return np.stack([r0[first], r0[last] + 1, c0[first], c1[first]], axis=1).astype(np.int64)
+
+
+def test_occupied_rectangles_equal_the_numpy_formulation():
+    from seeker.world.footprint import occupied_rectangles
+
+    rng = np.random.default_rng(16)
+    for trial in range(100):
+        h, w = int(rng.integers(0, 40)), int(rng.integers(1, 40))
+        cells = rng.random((h, w)) < rng.uniform(0.0, 0.9)
+        if trial % 3 == 0:
+            cells[:, int(rng.integers(0, w))] = True  # long vertical runs to merge
+        np.testing.assert_array_equal(occupied_rectangles(cells), _occupied_rectangles_reference(cells))

@@ -55,25 +55,37 @@ def box_corners(poses: np.ndarray, half_length_m: float | np.ndarray, half_width
     return np.stack([x, y], axis=-1)
 
 
-def occupied_rectangles(cells: np.ndarray) -> np.ndarray:
+@numba.njit(cache=True, nogil=True)
+def occupied_rectangles(cells):  # pragma: no cover - compiled
     """Cover a boolean cell mask # [h, w] exactly with axis-aligned rectangles: runs along each row,
     merged with identical runs in the rows above. Returns [n, 4] (row0, row1, col0, col1),
-    half-open cell indices."""
+    half-open cell indices, ordered by (col0, col1, row0)."""
     h, w = cells.shape
-    pad = np.zeros((h, w + 2), dtype=np.int8)
-    pad[:, 1:-1] = cells
-    d = np.diff(pad, axis=1)  # [h, w + 1]: +1 where a run starts, -1 after it ends
-    r0, c0 = np.nonzero(d == 1)
-    _, c1 = np.nonzero(d == -1)  # same row-major order as the starts
-    if len(r0) == 0:
-        return np.zeros((0, 4), dtype=np.int64)
-    order = np.lexsort((r0, c1, c0))
-    r0, c0, c1 = r0[order], c0[order], c1[order]
-    new = np.ones(len(r0), dtype=bool)
-    new[1:] = (c0[1:] != c0[:-1]) | (c1[1:] != c1[:-1]) | (r0[1:] != r0[:-1] + 1)
-    first = np.flatnonzero(new)
-    last = np.append(first[1:], len(r0)) - 1
-    return np.stack([r0[first], r0[last] + 1, c0[first], c1[first]], axis=1).astype(np.int64)
+    runs = np.empty((h * ((w + 1) // 2), 3), np.int64)  # (row, col0, col1) of each run, row-major
+    n = 0
+    for r in range(h):
+        c = 0
+        while c < w:
+            if cells[r, c]:
+                start = c
+                while c < w and cells[r, c]:
+                    c += 1
+                runs[n, 0], runs[n, 1], runs[n, 2] = r, start, c
+                n += 1
+            c += 1
+    key = np.empty(n, np.int64)  # (col0, col1, row) as one number, all distinct
+    for k in range(n):
+        key[k] = (runs[k, 1] * (w + 1) + runs[k, 2]) * h + runs[k, 0]
+    out = np.empty((n, 4), np.int64)
+    m = 0
+    for k in np.argsort(key):
+        r, c0, c1 = runs[k, 0], runs[k, 1], runs[k, 2]
+        if m > 0 and out[m - 1, 2] == c0 and out[m - 1, 3] == c1 and out[m - 1, 1] == r:
+            out[m - 1, 1] = r + 1  # the same run one row further: the rectangle grows
+        else:
+            out[m, 0], out[m, 1], out[m, 2], out[m, 3] = r, r + 1, c0, c1
+            m += 1
+    return out[:m].copy()
 
 
 @numba.njit(cache=True, nogil=True)

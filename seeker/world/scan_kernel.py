@@ -86,12 +86,14 @@ def integrate_rays(layers, counts, mark, pose, ranges, hit, directions, origin_x
         for i in range(ns):  # branch-free, so the compiler vectorises it
             cx[i] = int(math.floor((px + ax * t[i] - ox) / res))
             cy[i] = int(math.floor((py + ay * t[i] - oy) / res))
-        lx, ly = -1, -1
-        for i in range(ns):
+        nd, lx, ly = 0, -1, -1
+        for i in range(ns):  # branch-free: each run of samples in one cell kept once (the mark test is the slow part)
             ix, iy = cx[i], cy[i]
-            if ix == lx and iy == ly:
-                continue  # the sample before was in this cell already
+            cx[nd], cy[nd] = ix, iy
+            nd += (ix != lx) | (iy != ly)
             lx, ly = ix, iy
+        for i in range(nd):
+            ix, iy = cx[i], cy[i]
             if 0 <= iy < ny and 0 <= ix < nx and mark[iy, ix] == 0:
                 mark[iy, ix] = FREE
                 ty[n], tx[n] = iy, ix
