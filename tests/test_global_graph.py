@@ -5,13 +5,16 @@ over the pairs, ties included."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from test_world_belief import _mapped
 
-from seeker.world.roadmap import _window_pairs
+from seeker.world.roadmap import extract_path
+from seeker.world.roadmap_kernel import NEIGH8, path_nodes, window_graph
 
 
 @pytest.mark.parametrize("start", [None, (3.0, 3.0), (14.0, 10.0), (9.0, 11.7)])
@@ -30,6 +33,19 @@ def test_global_graph_is_scipys_canonical_csr_and_symmetric(start):
     tr.sort_indices()
     for a in ("indptr", "indices", "data"):
         np.testing.assert_array_equal(getattr(mat, a), getattr(tr, a))
+    # every finite edge time between two nodes, and nothing else (a dense walk over the cells)
+    rm = w.roadmap
+    lin = {tuple(c): i for i, c in enumerate(cidx.tolist())}
+    ref_entries = set()
+    for (cy, cx), i in lin.items():
+        for d, (dy, dx) in enumerate(NEIGH8.tolist()):
+            j = lin.get((cy + dy, cx + dx))
+            if j is not None and np.isfinite(rm.edge_time[cy, cx, d]):
+                ref_entries.add((i, j, float(rm.edge_time[cy, cx, d])))
+    got_entries = {(int(i), int(j), float(t)) for i, j, t in zip(coo.row, coo.col, coo.data, strict=True) if i < len(cidx) and j < len(cidx)}
+    assert got_entries == ref_entries
+    np.testing.assert_array_equal(pos[: len(cidx)], rm.node_xy[cidx[:, 0], cidx[:, 1]])
+    np.testing.assert_array_equal(fr[: len(cidx)], rm.frontier[cidx[:, 0], cidx[:, 1]] & ~rm.blocked[cidx[:, 0], cidx[:, 1]])
     if start is not None:  # the start is linked to nodes within the link radius only
         links = mat.indices[mat.indptr[n - 1] : mat.indptr[n]]
         assert len(links) > 0
@@ -41,41 +57,57 @@ def test_global_graph_is_scipys_canonical_csr_and_symmetric(start):
     np.testing.assert_array_equal(p1, p2)
 
 
-@pytest.mark.parametrize("h, w", [(1, 5), (4, 4), (9, 13), (20, 17)])
-def test_window_steps_search_as_scipys_undirected_search_over_the_pairs(h, w):
-    """Every 8-neighbour pair once per direction with half its step length; per cell, its rows
-    are those of the pairs' upper-triangular CSR matrix then of its transpose; and for random
-    masks and tie-rich costs, the directed search over any subset of them gives the undirected
-    search's distances and predecessors."""
-    a, b, half = _window_pairs(h, w)
-    ya, xa, yb, xb = a // w, a % w, b // w, b % w
-    assert np.all(np.maximum(abs(ya - yb), abs(xa - xb)) == 1)
-    np.testing.assert_allclose(half, 0.5 * np.hypot(ya - yb, xa - xb))
-    n_pairs = (h - 1) * w + h * (w - 1) + 2 * (h - 1) * (w - 1)
-    assert len(set(zip(a.tolist(), b.tolist(), strict=True))) == len(a) == 2 * n_pairs
+def _upper_pairs(h: int, w: int):
+    """Every 8-neighbour pair of an h x w window once (flat a < b) and its step length."""
+    a, b, step = [], [], []
+    for y in range(h):
+        for x in range(w):
+            for dy, dx in ((0, 1), (1, -1), (1, 0), (1, 1)):
+                if 0 <= y + dy < h and 0 <= x + dx < w:
+                    a.append(y * w + x)
+                    b.append((y + dy) * w + x + dx)
+                    step.append(math.hypot(dy, dx))
+    return np.array(a), np.array(b), np.array(step)
+
+
+@pytest.mark.parametrize("h, w", [(1, 5), (2, 2), (4, 4), (9, 13), (20, 17)])
+def test_window_graph_searches_as_scipys_undirected_search_over_the_pairs(h, w):
+    """For random masks and clearances (few distinct costs: many equal paths), the window graph
+    holds, per cell, the row of the pairs' upper-triangular CSR matrix (scipy's COO conversion,
+    cost = step x mean penalty of its ends) then the row of its transpose; and the directed
+    search over it gives the undirected search's distances and predecessors."""
+    a, b, step = _upper_pairs(h, w)
     rng = np.random.default_rng(h * w)
+    pref = 0.5
     for _ in range(20):
-        ok = rng.random(h * w) < 0.8
+        ok = rng.random((h, w)) < 0.8
         n = int(ok.sum())
         if n == 0:
             continue
-        idx = np.cumsum(ok) - 1  # the ok cells numbered in order
-        pen = rng.integers(1, 3, h * w).astype(float)  # few distinct costs: many equal paths
-        both = ok[a] & ok[b]
-        rows, cols = idx[a[both]], idx[b[both]]
-        indptr = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
-        data = half[both] * (pen[a[both]] + pen[b[both]])
-        ours = csr_matrix((data, cols, indptr), shape=(n, n))
-        up = a[both] < b[both]
-        upper = coo_matrix((data[up], (rows[up], cols[up])), shape=(n, n)).tocsr()
+        dist = rng.choice([0.0, 0.25, 0.5, 1.0], (h, w))
+        indptr, cols, cost, cells = window_graph(ok, dist, pref)
+        np.testing.assert_array_equal(cells, np.argwhere(ok))
+        idx = np.cumsum(ok.ravel()) - 1  # the ok cells numbered in order
+        pen = (1.0 + 3.0 * np.clip(pref - dist, 0.0, None) / pref).ravel()
+        both = ok.ravel()[a] & ok.ravel()[b]
+        upper = coo_matrix((0.5 * step[both] * (pen[a[both]] + pen[b[both]]), (idx[a[both]], idx[b[both]])), shape=(n, n)).tocsr()
         lower = upper.T.tocsr()
+        ours = csr_matrix((cost, cols, indptr), shape=(n, n))
         for i in range(n):
-            row = ours.indices[ours.indptr[i] : ours.indptr[i + 1]]
-            ref = np.concatenate([upper.indices[upper.indptr[i] : upper.indptr[i + 1]], lower.indices[lower.indptr[i] : lower.indptr[i + 1]]])
-            np.testing.assert_array_equal(row, ref)
+            for part in ("indices", "data"):
+                got = getattr(ours, part)[ours.indptr[i] : ours.indptr[i + 1]]
+                ref = np.concatenate([getattr(m, part)[m.indptr[i] : m.indptr[i + 1]] for m in (upper, lower)])
+                np.testing.assert_array_equal(got, ref)
         src = rng.integers(0, n, 3)
         d1, p1 = dijkstra(ours, directed=True, indices=src, return_predecessors=True)
         d2, p2 = dijkstra(upper, directed=False, indices=src, return_predecessors=True)
         np.testing.assert_array_equal(d1, d2)
         np.testing.assert_array_equal(p1, p2)
+
+
+def test_path_nodes_walk_the_predecessors():
+    pred = np.array([-9999, 0, 1, 1, -9999, 3], dtype=np.int32)
+    assert extract_path(pred, 0, 5) == [0, 1, 3, 5]
+    assert extract_path(pred, 0, 0) == [0]
+    assert extract_path(pred, 0, 4) == []
+    np.testing.assert_array_equal(path_nodes(pred, 0, 2), [0, 1, 2])

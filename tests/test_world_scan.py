@@ -14,7 +14,8 @@ from scipy import ndimage
 
 from seeker.world import GridConfig, WorldBelief, WorldConfig
 from seeker.world.grid import OccupancyMap
-from seeker.world.roadmap import _DETOUR, _NEIGH8, GlobalRoadmap
+from seeker.world.roadmap import _DETOUR, GlobalRoadmap
+from seeker.world.roadmap_kernel import NEIGH8
 from seeker.world.scan_kernel import simplify_cells, windows_connected
 from sim.geometry import occupancy_grid
 from sim.layout import Layout
@@ -251,7 +252,7 @@ def test_bent_edges_follow_window_connectivity():
     assert not np.isfinite(rm.edge_time[~has_node]).any()
     n_bent = 0
     for (cy, cx), dd in itertools.product(np.argwhere(has_node), range(8)):
-        dy, dx = _NEIGH8[dd]
+        dy, dx = NEIGH8[dd]
         ny_, nx_ = cy + dy, cx + dx
         if not (0 <= ny_ < rm.cshape[0] and 0 <= nx_ < rm.cshape[1] and has_node[ny_, nx_]):
             assert not np.isfinite(rm.edge_time[cy, cx, dd])

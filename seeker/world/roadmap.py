@@ -10,7 +10,6 @@
 
 from __future__ import annotations
 
-import functools
 import math
 
 import numpy as np
@@ -20,12 +19,11 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from seeker.world.grid import OccupancyMap
+from seeker.world.roadmap_kernel import NEIGH8, node_graph, path_nodes, window_graph
 from seeker.world.scan_kernel import coarse_nodes, simplify_cells, windows_connected
 
-_NEIGH8 = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]  # (dy, dx); 7 - d reverses d
-_NEIGH8_ARR = np.array(_NEIGH8)  # [8, 2]
-_DIR_INDEX = np.full((3, 3), -1, dtype=np.int64)  # [dy + 1, dx + 1] -> d
-_DIR_INDEX[tuple((_NEIGH8_ARR + 1).T)] = np.arange(8)
+_DIR_INDEX = np.full((3, 3), -1, dtype=np.int64)  # [dy + 1, dx + 1] -> d (7 - d reverses d)
+_DIR_INDEX[tuple((NEIGH8 + 1).T)] = np.arange(8)
 _DETOUR = 1.4  # travel-time factor of an edge without a straight line between its nodes
 _SEGMENT_CACHE_SIZE = 4096  # refined segments remembered (emptied when full)
 
@@ -109,10 +107,10 @@ class GlobalRoadmap:
         cover all four cells of its block). Both directions are stored."""
         if len(cells) == 0:
             return
-        diag = _NEIGH8_ARR[[0, 2, 5, 7]]  # [4, 2]
+        diag = NEIGH8[[0, 2, 5, 7]]  # [4, 2]
         # own edges (cell, d), and the anti-diagonal of each block: from cell + (dy, 0) along (-dy, dx)
         src = np.concatenate([np.repeat(cells, 8, axis=0), (cells[:, None, :] + diag * (1, 0)).reshape(-1, 2)])
-        step = np.concatenate([np.tile(_NEIGH8_ARR, (len(cells), 1)), np.tile(diag * (-1, 1), (len(cells), 1))])
+        step = np.concatenate([np.tile(NEIGH8, (len(cells), 1)), np.tile(diag * (-1, 1), (len(cells), 1))])
         dst = src + step
         # canonical form: stored from the end that sees the other below or to the right (d >= 4)
         flip = (step[:, 0] < 0) | ((step[:, 0] == 0) & (step[:, 1] < 0))
@@ -121,7 +119,7 @@ class GlobalRoadmap:
         inb = (src[:, 0] >= 0) & (src[:, 1] >= 0) & (src[:, 1] < nx) & (dst[:, 0] < ny) & (dst[:, 1] >= 0) & (dst[:, 1] < nx)
         code = np.unique((src[inb, 0] * nx + src[inb, 1]) * 8 + _DIR_INDEX[tuple((dst[inb] - src[inb] + 1).T)])
         cy, cx, d = code // 8 // nx, code // 8 % nx, code % 8
-        ny_, nx_ = cy + _NEIGH8_ARR[d, 0], cx + _NEIGH8_ARR[d, 1]
+        ny_, nx_ = cy + NEIGH8[d, 0], cx + NEIGH8[d, 1]
         a, b = self.node_xy[cy, cx], self.node_xy[ny_, nx_]  # [E, 2]
         t = np.full(len(d), np.inf)
         both = ~np.isnan(a[:, 0]) & ~np.isnan(b[:, 0])
@@ -255,21 +253,8 @@ class GlobalRoadmap:
         Returns (csr_matrix [N(+1), N(+1)] in canonical (row, column) order, symmetric (both
         directions of an edge, one time), positions [N(+1), 2], frontier flags [N(+1)], coarse
         (cy, cx) per node [N, 2])."""
-        ok = ~np.isnan(self.node_xy[..., 0])
-        cidx = np.argwhere(ok)  # [N, 2]
-        n = len(cidx)
-        lin = -np.ones(self.cshape, dtype=np.int64)
-        lin[ok] = np.arange(n)
-        pos = self.node_xy[ok]
-        times = self.edge_time[ok]  # [N, 8]
-        # every finite edge, both directions, by (node, direction): that is (row, column) order,
-        # as _NEIGH8 lists a cell's neighbours in the row-major order that numbers the nodes
-        src, d = np.nonzero(np.isfinite(times))
-        dst = lin[cidx[src, 0] + _NEIGH8_ARR[d, 0], cidx[src, 1] + _NEIGH8_ARR[d, 1]]
-        keep = dst >= 0
-        src, cols, w = src[keep], dst[keep].astype(np.int32), times[src[keep], d[keep]]
-        fr = self.frontier[ok] & ~self.blocked[ok]
-        counts = np.bincount(src, minlength=n + 1)  # [N + 1] entries per row
+        pos, fr, cidx, counts, cols, w = node_graph(self.node_xy, self.edge_time, self.frontier, self.blocked)
+        n = len(pos)
         if start_xy_m is not None:
             s = np.asarray(start_xy_m, dtype=float)[:2]
             dist = np.linalg.norm(pos - s, axis=1) if n else np.zeros(0)
@@ -304,66 +289,19 @@ def _disc_around(shape, centres, r: int) -> np.ndarray:
     return out
 
 
-@functools.cache
-def _window_pairs(h: int, w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The 8-neighbour steps of an h x w window, both directions: flat cells (from # [2P], to # [2P])
-    and half the step length # [2P], by ``from``, each cell's steps to later cells (ascending)
-    before those to earlier ones (ascending). That is the order in which scipy's undirected
-    Dijkstra scans a cell's neighbours over the pairs' upper-triangular CSR matrix (its rows, then
-    its transpose's), so the directed search over these steps is that search, ties included; any
-    subset, renumbered monotonically, keeps the order. Read-only (shared by every window of that
-    shape)."""
-    cells = np.arange(h * w).reshape(h, w)
-    a, b, half = [], [], []
-    for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
-        a.append(cells[max(0, -dy) : h - max(0, dy), max(0, -dx) : w - max(0, dx)].ravel())
-        b.append(cells[max(0, dy) : h - max(0, -dy), max(0, dx) : w - max(0, -dx)].ravel())
-        half.append(np.full(len(a[-1]), math.hypot(dy, dx) * 0.5))
-    a, b, half = np.concatenate(a), np.concatenate(b), np.concatenate(half)  # each pair once, a < b
-    src, dst, half = np.concatenate([a, b]), np.concatenate([b, a]), np.concatenate([half, half])
-    order = np.lexsort((dst, dst < src, src))
-    out = (src[order], dst[order], half[order])
-    for x in out:
-        x.flags.writeable = False
-    return out
-
-
 def _cheapest(ok: np.ndarray, dist: np.ndarray, sa, sb, pref_m: float) -> np.ndarray | None:
     """Cheapest 8-connected path in ``ok``: step length x (1 + 3 * clearance deficit / pref)."""
-    h, w = ok.shape
     if not (ok[sa] and ok[sb]):
         return None
-    n = int(ok.sum())
-    flat_ok = ok.ravel()
-    idx = -np.ones(h * w, dtype=np.int64)
-    idx[flat_ok] = np.arange(n)
-    pen = (1.0 + 3.0 * np.clip(pref_m - dist, 0.0, None) / max(pref_m, 1e-6)).ravel()
-    a, b, half_step = _window_pairs(h, w)
-    both = flat_ok[a] & flat_ok[b]
-    a, b = a[both], b[both]
-    rows = idx[a]  # ascending: idx keeps the steps' order
-    indptr = np.zeros(n + 1, dtype=np.int32)
-    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
-    # the cost of a step is that of its pair in either direction (the sum commutes exactly)
-    mat = csr_matrix((half_step[both] * (pen[a] + pen[b]), idx[b].astype(np.int32), indptr), shape=(n, n))
-    idx = idx.reshape(h, w)
-    s, t = int(idx[sa]), int(idx[sb])
-    _, pred = dijkstra(mat, directed=True, indices=s, return_predecessors=True)
-    path = extract_path(pred, s, t)
-    if not path:
-        return None
-    yy, xx = np.nonzero(ok)  # row-major, as idx numbers the cells
-    return np.stack([yy[path], xx[path]], axis=1)
+    indptr, cols, cost, cells = window_graph(ok, dist, float(pref_m))
+    n = len(cells)
+    lin = np.cumsum(ok.ravel()) - 1  # row-major cell numbers
+    s, t = int(lin[sa[0] * ok.shape[1] + sa[1]]), int(lin[sb[0] * ok.shape[1] + sb[1]])
+    _, pred = dijkstra(csr_matrix((cost, cols, indptr), shape=(n, n)), directed=True, indices=s, return_predecessors=True)
+    path = path_nodes(pred, s, t)
+    return cells[path] if len(path) else None
 
 
 def extract_path(pred: np.ndarray, source: int, target: int) -> list[int]:
     """Node sequence source..target from a predecessor array ([] if unreachable)."""
-    if source == target:
-        return [source]
-    path = [target]
-    while path[-1] != source:
-        p = pred[path[-1]]
-        if p < 0:
-            return []
-        path.append(int(p))
-    return path[::-1]
+    return path_nodes(pred, int(source), int(target)).tolist()

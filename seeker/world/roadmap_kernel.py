@@ -1,0 +1,132 @@
+"""The roadmaps' compiled graph builders (numba): the global roadmap's node graph and a refined
+segment's fine-cell window graph, as CSR arrays for scipy's Dijkstra, and predecessor walks.
+
+Why compiled: each replan builds the node graph (~500 nodes) and a few window graphs (~250
+cells each); numpy needs ~20 passes and temporaries for each (~250 us per node graph, ~80 us
+per window), the loops one. Entries come out in the order the numpy formulation gave them and
+the costs are its operations in its order, so the searches over them are the same, ties
+included. Compiled once per machine (``cache=True``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+# 8-neighbour steps (dy, dx) in the flat (row-major) order of the cells they reach
+NEIGH8 = np.array([(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)], dtype=np.int64)  # [8, 2]
+HALF_STRAIGHT, HALF_DIAGONAL = 0.5, math.hypot(1, 1) * 0.5  # half the length of a step, in cells
+
+
+@numba.njit(cache=True, nogil=True)
+def node_graph(node_xy, edge_time, frontier, blocked):  # pragma: no cover - compiled
+    """The global roadmap's node graph: nodes are the cells with a position (``node_xy`` [cy, cx, 2],
+    NaN where none), numbered row-major; an entry per finite ``edge_time`` [cy, cx, 8] (per
+    ``NEIGH8`` direction) to a neighbour with a node, by node then direction, i.e. in (row,
+    column) order. Returns (positions [N, 2], frontier and not blocked [N], coarse (cy, cx)
+    [N, 2], entries per row [N + 1] (the last 0, for a start node), columns int32 [E], times [E])."""
+    ny, nx = frontier.shape
+    lin = np.full((ny, nx), -1, np.int64)
+    n = 0
+    for y in range(ny):
+        for x in range(nx):
+            if not np.isnan(node_xy[y, x, 0]):
+                lin[y, x] = n
+                n += 1
+    pos = np.empty((n, 2))
+    fr = np.empty(n, np.bool_)
+    cidx = np.empty((n, 2), np.int64)
+    counts = np.zeros(n + 1, np.int64)
+    cols = np.empty(8 * n, np.int32)
+    w = np.empty(8 * n)
+    e = 0
+    for y in range(ny):
+        for x in range(nx):
+            i = lin[y, x]
+            if i < 0:
+                continue
+            pos[i, 0], pos[i, 1] = node_xy[y, x, 0], node_xy[y, x, 1]
+            fr[i] = frontier[y, x] and not blocked[y, x]
+            cidx[i, 0], cidx[i, 1] = y, x
+            for d in range(8):
+                t = edge_time[y, x, d]
+                if not np.isfinite(t):
+                    continue
+                yy, xx = y + NEIGH8[d, 0], x + NEIGH8[d, 1]
+                if yy < 0 or yy >= ny or xx < 0 or xx >= nx or lin[yy, xx] < 0:
+                    continue
+                cols[e], w[e] = lin[yy, xx], t
+                counts[i] += 1
+                e += 1
+    return pos, fr, cidx, counts, cols[:e].copy(), w[:e].copy()
+
+
+@numba.njit(cache=True, nogil=True)
+def window_graph(ok, dist, pref_m):  # pragma: no cover - compiled
+    """The fine-cell graph of a window: the ``ok`` [h, w] cells, numbered row-major, each linked to
+    its ``ok`` 8-neighbours at cost step length x (1 + 3 * clearance deficit / pref) averaged over
+    both ends (``dist`` [h, w]: clearance [m]; ``pref_m``: preferred clearance). A cell's entries
+    list its later neighbours (ascending), then its earlier ones (ascending): the order in which
+    scipy's undirected Dijkstra scans them over the pairs' upper-triangular CSR matrix (its row,
+    then its transpose's), so the directed search over these entries is that search. Returns
+    (indptr int32 [n + 1], columns int32 [E], costs [E], (y, x) per cell [n, 2])."""
+    h, wd = ok.shape
+    idx = np.full((h, wd), -1, np.int64)
+    pen = np.empty((h, wd))
+    p = max(pref_m, 1e-6)
+    n = 0
+    for y in range(h):
+        for x in range(wd):
+            pen[y, x] = 1.0 + 3.0 * max(pref_m - dist[y, x], 0.0) / p
+            if ok[y, x]:
+                idx[y, x] = n
+                n += 1
+    cells = np.empty((n, 2), np.int64)
+    indptr = np.zeros(n + 1, np.int32)
+    cols = np.empty(8 * n, np.int32)
+    data = np.empty(8 * n)
+    e = 0
+    for y in range(h):
+        for x in range(wd):
+            i = idx[y, x]
+            if i < 0:
+                continue
+            cells[i, 0], cells[i, 1] = y, x
+            for later in (True, False):
+                for d in range(8):
+                    dy, dx = NEIGH8[d, 0], NEIGH8[d, 1]
+                    if (dy > 0 or (dy == 0 and dx > 0)) != later:
+                        continue
+                    yy, xx = y + dy, x + dx
+                    if yy < 0 or yy >= h or xx < 0 or xx >= wd or idx[yy, xx] < 0:
+                        continue
+                    half = HALF_DIAGONAL if dy != 0 and dx != 0 else HALF_STRAIGHT
+                    cols[e], data[e] = idx[yy, xx], half * (pen[y, x] + pen[yy, xx])
+                    e += 1
+            indptr[i + 1] = e
+    return indptr, cols[:e].copy(), data[:e].copy(), cells
+
+
+@numba.njit(cache=True, nogil=True)
+def path_nodes(pred, source, target):  # pragma: no cover - compiled
+    """Node sequence source..target from a predecessor array [N] (negative: none) # [m]; empty if
+    target is unreachable."""
+    if source == target:
+        out = np.empty(1, np.int64)
+        out[0] = source
+        return out
+    m, k = 1, target
+    while k != source:
+        k = pred[k]
+        if k < 0:
+            return np.empty(0, np.int64)
+        m += 1
+    out = np.empty(m, np.int64)
+    k = target
+    for i in range(m - 1, -1, -1):
+        out[i] = k
+        if i:
+            k = pred[k]
+    return out
