@@ -252,12 +252,13 @@ class Seeker:
         p = self.follower.path
         if self.active is None or len(p) < 2:
             return False
-        pts = self.follower.points_at(self.follower.progress_m + _BLOCK_CHECK_M)  # [8, 2]
-        pts = np.vstack([xy[None], pts])
-        clear = self.world.grid.segment_clear(pts[:-1], pts[1:], skip_start_m=0.0)
+        ahead = self.follower.points_at(self.follower.progress_m + _BLOCK_CHECK_M)  # [8, 2]
+        pts = np.concatenate((xy[None], ahead))  # [9, 2]
+        clear = self.world.grid.segment_clear(pts[:-1], ahead, skip_start_m=0.0)
         # the robot itself may stand in the margin: ignore the first robot radius
-        d_from_robot = np.linalg.norm(pts[1:] - xy, axis=1)
-        return bool(np.any(~clear & (d_from_robot > self.config.world.grid.robot_radius_m + 0.3)))
+        d = ahead - xy
+        d_from_robot = np.sqrt((d * d).sum(axis=1))  # np.linalg.norm(d, axis=1)'s arithmetic, without its dispatch
+        return bool((~clear & (d_from_robot > self.config.world.grid.robot_radius_m + 0.3)).any())
 
     def _stuck(self, t: float, xy: np.ndarray) -> bool:
         cfg = self.config
@@ -327,7 +328,7 @@ class Seeker:
             self.counters["replans_event"] += int(event and not due)
             self._replan(r)
         cmd, _reached = self.follower.command(r.pose, self._obstacles_body)
-        if self.active is None and not np.any(cmd):
+        if self.active is None and not cmd.any():
             cmd = np.array([0.0, 0.0, 0.5 * self.limits.yaw_rad_s])  # look around while waiting for a plan
         return self._emit(cmd)
 
