@@ -32,7 +32,9 @@ columns solved once per local graph and kept; the tests check it against a re-so
 
 from __future__ import annotations
 
+import functools
 from abc import ABC, abstractmethod
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import gtsam
@@ -72,8 +74,23 @@ class LocalFactors:
 
 
 def _link_var(cfg: FactorGraphConfig, pos: np.ndarray, p_occ: np.ndarray, a: np.ndarray, b: np.ndarray):
-    d = np.linalg.norm(pos[a] - pos[b], axis=-1)
+    diff = pos[a] - pos[b]  # [..., 2]
+    d = np.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1])  # numpy's norm, without its slow 2-long reduction
     return sigma2_dist(cfg, d) + cfg.alpha_occ * (p_occ[a] + p_occ[b])
+
+
+@functools.cache
+def _grid_links(rows: int, cols: int) -> np.ndarray:
+    """The links of a row-major ``rows`` x ``cols`` grid, each undirected pair once, by
+    ``GRID_NEIGHBOURS`` # [e, 2] (read-only: shared by every roadmap of that shape)."""
+    grid = np.arange(rows * cols).reshape(rows, cols)
+    pairs = []
+    for dr, dc in GRID_NEIGHBOURS:
+        c0, c1 = max(0, -dc), cols - max(0, dc)
+        pairs.append(np.stack([grid[: rows - dr, c0:c1].ravel(), grid[dr:, c0 + dc : c1 + dc].ravel()], axis=1))
+    e = np.concatenate(pairs)
+    e.flags.writeable = False
+    return e
 
 
 def signal_links(cfg: FactorGraphConfig, rm: LocalRoadmap):
@@ -84,15 +101,11 @@ def signal_links(cfg: FactorGraphConfig, rm: LocalRoadmap):
         e = rm.edges.reshape(-1, 2).astype(int)
         return np.arange(len(pos)), e, _link_var(cfg, pos, po, e[:, 0], e[:, 1]), None, None
     rows, cols = rm.shape
-    grid = np.arange(rows * cols).reshape(rows, cols)
     k = cfg.local_subsample
     if k == 1:
-        pairs = []
-        for dr, dc in GRID_NEIGHBOURS:
-            c0, c1 = max(0, -dc), cols - max(0, dc)
-            pairs.append(np.stack([grid[: rows - dr, c0:c1].ravel(), grid[dr:, c0 + dc : c1 + dc].ravel()], axis=1))
-        e = np.concatenate(pairs)
-        return grid.ravel(), e, _link_var(cfg, pos, po, e[:, 0], e[:, 1]), (rows, cols), None
+        e = _grid_links(rows, cols)
+        return np.arange(rows * cols), e, _link_var(cfg, pos, po, e[:, 0], e[:, 1]), (rows, cols), None
+    grid = np.arange(rows * cols).reshape(rows, cols)
     kr, kc = np.arange(0, rows, k), np.arange(0, cols, k)
     gr, gc = len(kr), len(kc)
     nodes = grid[np.ix_(kr, kc)].ravel()
@@ -183,11 +196,10 @@ class BandedSolve(_LowRank):
 
     def __init__(self, cfg: FactorGraphConfig, lf: LocalFactors):
         n = len(lf.nodes)
-        perm, inv, bw = _ordering(lf, n)
+        lay = _band_layout(lf, n)
+        inv, block, nb = lay.inv, lay.block, lay.nb
         # Block-tridiagonal storage in the banded ordering (block >= bandwidth), padded to
         # m * block unknowns; padding values are decoupled (Lambda = 1, eta = 0).
-        block = min(max(bw, 16), n)
-        nb = -(-n // block)
         diag_b = np.zeros((nb, block, block))
         lower_b = np.zeros((max(nb - 1, 0), block, block))
         dvals = np.zeros(n)
@@ -201,17 +213,13 @@ class BandedSolve(_LowRank):
             wl = 1.0 / lf.link_var
             np.add.at(dvals, e[:, 0], wl)
             np.add.at(dvals, e[:, 1], wl)
-            pa, pb = inv[e[:, 0]], inv[e[:, 1]]
-            hi, lo = np.maximum(pa, pb), np.minimum(pa, pb)
-            kh, kl = hi // block, lo // block
-            same = kh == kl
-            np.add.at(diag_b, (kh[same], hi[same] % block, lo[same] % block), -wl[same])
-            np.add.at(diag_b, (kh[same], lo[same] % block, hi[same] % block), -wl[same])
-            np.add.at(lower_b, (kl[~same], hi[~same] % block, lo[~same] % block), -wl[~same])
+            w_in, w_across = -wl[lay.in_block], -wl[~lay.in_block]
+            np.add.at(diag_b, lay.in_lower, w_in)
+            np.add.at(diag_b, lay.in_upper, w_in)
+            np.add.at(lower_b, lay.across, w_across)
         pd = np.ones(nb * block)
         pd[inv] = dvals
-        r = np.arange(nb * block)
-        diag_b[r // block, r % block, r % block] += pd
+        diag_b[lay.diagonal] += pd
         self.solver = BlockTridiagonal(diag_b, lower_b, eta)
         self.inv = inv
         self.mean = self.solver.mean[inv]  # [n] graph order
@@ -220,6 +228,51 @@ class BandedSolve(_LowRank):
 
     def _covariance(self):
         return self.solver.covariance(self.inv)  # banded ordering -> graph order
+
+
+@dataclass(frozen=True)
+class _BandLayout:
+    """Where a graph's factors go in the block-tridiagonal storage of its banded ordering
+    (``_band_layout``); index tuples (block, row, column) per link."""
+
+    inv: np.ndarray  # [n] graph index -> banded position
+    block: int
+    nb: int
+    in_block: np.ndarray  # [e] link inside one diagonal block
+    in_lower: tuple  # its entry below the diagonal
+    in_upper: tuple  # and above
+    across: tuple  # a link between blocks k and k + 1: its entry of lower block k
+    diagonal: tuple  # every diagonal entry, in banded order
+
+
+_LAYOUTS: OrderedDict = OrderedDict()  # (n, grid shape, links) -> _BandLayout, most recent last
+_LAYOUTS_KEPT = 8  # a mission's lattices share one shape, so its layout is computed once
+
+
+def _band_layout(lf: LocalFactors, n: int) -> _BandLayout:
+    """The banded layout of ``lf``'s graph, remembered by its structure (which recurs from one
+    local graph to the next)."""
+    key = (n, lf.grid_shape, lf.edges.tobytes())
+    lay = _LAYOUTS.get(key)
+    if lay is not None:
+        _LAYOUTS.move_to_end(key)
+        return lay
+    _, inv, bw = _ordering(lf, n)
+    block = min(max(bw, 16), n)
+    nb = -(-n // block)
+    e = lf.edges
+    pa, pb = inv[e[:, 0]], inv[e[:, 1]]
+    hi, lo = np.maximum(pa, pb), np.minimum(pa, pb)
+    kh, kl = hi // block, lo // block
+    same = kh == kl
+    r = np.arange(nb * block)
+    lay = _BandLayout(inv, block, nb, same, (kh[same], hi[same] % block, lo[same] % block),
+                      (kh[same], lo[same] % block, hi[same] % block), (kl[~same], hi[~same] % block, lo[~same] % block),
+                      (r // block, r % block, r % block))
+    _LAYOUTS[key] = lay
+    if len(_LAYOUTS) > _LAYOUTS_KEPT:
+        _LAYOUTS.popitem(last=False)
+    return lay
 
 
 def _ordering(lf: LocalFactors, n: int):
