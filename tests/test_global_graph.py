@@ -14,7 +14,7 @@ from scipy.sparse.csgraph import dijkstra
 from test_world_belief import _mapped
 
 from seeker.world.roadmap import extract_path
-from seeker.world.roadmap_kernel import NEIGH8, path_nodes, window_graph
+from seeker.world.roadmap_kernel import DIR_INDEX, NEIGH8, dependent_edges, path_nodes, window_graph
 
 
 @pytest.mark.parametrize("start", [None, (3.0, 3.0), (14.0, 10.0), (9.0, 11.7)])
@@ -111,3 +111,30 @@ def test_path_nodes_walk_the_predecessors():
     assert extract_path(pred, 0, 0) == [0]
     assert extract_path(pred, 0, 4) == []
     np.testing.assert_array_equal(path_nodes(pred, 0, 2), [0, 1, 2])
+
+
+def _dependent_edges_numpy(cells, ny, nx):
+    """The numpy formulation: each cell's 8 edges and its blocks' anti-diagonals, stored from the
+    end that sees the other below or to the right, in bounds, by unique (cell, direction) code."""
+    diag = NEIGH8[[0, 2, 5, 7]]
+    src = np.concatenate([np.repeat(cells, 8, axis=0), (cells[:, None, :] + diag * (1, 0)).reshape(-1, 2)])
+    step = np.concatenate([np.tile(NEIGH8, (len(cells), 1)), np.tile(diag * (-1, 1), (len(cells), 1))])
+    dst = src + step
+    flip = (step[:, 0] < 0) | ((step[:, 0] == 0) & (step[:, 1] < 0))
+    src, dst = np.where(flip[:, None], dst, src), np.where(flip[:, None], src, dst)
+    inb = (src[:, 0] >= 0) & (src[:, 1] >= 0) & (src[:, 1] < nx) & (dst[:, 0] < ny) & (dst[:, 1] >= 0) & (dst[:, 1] < nx)
+    code = np.unique((src[inb, 0] * nx + src[inb, 1]) * 8 + DIR_INDEX[tuple((dst[inb] - src[inb] + 1).T)])
+    cy, cx, d = code // 8 // nx, code // 8 % nx, code % 8
+    return cy, cx, d, cy + NEIGH8[d, 0], cx + NEIGH8[d, 1]
+
+
+@pytest.mark.parametrize("ny, nx", [(1, 1), (1, 6), (5, 5), (40, 23)])
+def test_dependent_edges_equal_the_numpy_formulation(ny, nx):
+    rng = np.random.default_rng(ny * nx)
+    for m in (1, 3, 30):
+        cells = np.stack([rng.integers(0, ny, m), rng.integers(0, nx, m)], axis=1)
+        got, ref = dependent_edges(cells, ny, nx), _dependent_edges_numpy(cells, ny, nx)
+        for g, r in zip(got, ref, strict=True):
+            np.testing.assert_array_equal(g, r)
+        cy, cx, d, ty, tx = got
+        assert np.all((d >= 4) & (ty >= 0) & (ty < ny) & (tx >= 0) & (tx < nx))

@@ -19,11 +19,9 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from seeker.world.grid import OccupancyMap
-from seeker.world.roadmap_kernel import NEIGH8, node_graph, path_nodes, window_graph
+from seeker.world.roadmap_kernel import dependent_edges, node_graph, path_nodes, window_graph
 from seeker.world.scan_kernel import coarse_nodes, simplify_cells, windows_connected
 
-_DIR_INDEX = np.full((3, 3), -1, dtype=np.int64)  # [dy + 1, dx + 1] -> d (7 - d reverses d)
-_DIR_INDEX[tuple((NEIGH8 + 1).T)] = np.arange(8)
 _DETOUR = 1.4  # travel-time factor of an edge without a straight line between its nodes
 _SEGMENT_CACHE_SIZE = 4096  # refined segments remembered (emptied when full)
 
@@ -107,19 +105,7 @@ class GlobalRoadmap:
         cover all four cells of its block). Both directions are stored."""
         if len(cells) == 0:
             return
-        diag = NEIGH8[[0, 2, 5, 7]]  # [4, 2]
-        # own edges (cell, d), and the anti-diagonal of each block: from cell + (dy, 0) along (-dy, dx)
-        src = np.concatenate([np.repeat(cells, 8, axis=0), (cells[:, None, :] + diag * (1, 0)).reshape(-1, 2)])
-        step = np.concatenate([np.tile(NEIGH8, (len(cells), 1)), np.tile(diag * (-1, 1), (len(cells), 1))])
-        dst = src + step
-        # canonical form: stored from the end that sees the other below or to the right (d >= 4)
-        flip = (step[:, 0] < 0) | ((step[:, 0] == 0) & (step[:, 1] < 0))
-        src, dst = np.where(flip[:, None], dst, src), np.where(flip[:, None], src, dst)
-        ny, nx = self.cshape
-        inb = (src[:, 0] >= 0) & (src[:, 1] >= 0) & (src[:, 1] < nx) & (dst[:, 0] < ny) & (dst[:, 1] >= 0) & (dst[:, 1] < nx)
-        code = np.unique((src[inb, 0] * nx + src[inb, 1]) * 8 + _DIR_INDEX[tuple((dst[inb] - src[inb] + 1).T)])
-        cy, cx, d = code // 8 // nx, code // 8 % nx, code % 8
-        ny_, nx_ = cy + NEIGH8[d, 0], cx + NEIGH8[d, 1]
+        cy, cx, d, ny_, nx_ = dependent_edges(cells, *self.cshape)  # [E] each
         a, b = self.node_xy[cy, cx], self.node_xy[ny_, nx_]  # [E, 2]
         t = np.full(len(d), np.inf)
         both = ~np.isnan(a[:, 0]) & ~np.isnan(b[:, 0])

@@ -17,6 +17,8 @@ import numpy as np
 
 # 8-neighbour steps (dy, dx) in the flat (row-major) order of the cells they reach
 NEIGH8 = np.array([(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)], dtype=np.int64)  # [8, 2]
+DIR_INDEX = np.full((3, 3), -1, dtype=np.int64)  # [dy + 1, dx + 1] -> d (7 - d reverses d)
+DIR_INDEX[tuple((NEIGH8 + 1).T)] = np.arange(8)
 HALF_STRAIGHT, HALF_DIAGONAL = 0.5, math.hypot(1, 1) * 0.5  # half the length of a step, in cells
 
 
@@ -130,3 +132,32 @@ def path_nodes(pred, source, target):  # pragma: no cover - compiled
         if i:
             k = pred[k]
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def dependent_edges(cells, ny, nx):  # pragma: no cover - compiled
+    """The edges that depend on the coarse ``cells`` [M, 2] of an ny x nx roadmap, each once: a
+    cell's 8 edges and the anti-diagonal of each 2 x 2 block around it, stored from the end that
+    sees the other below or to the right, within the roadmap, by (cell, direction) code. Returns
+    (cy, cx, d, neighbour cy, neighbour cx) # [E] each."""
+    codes = np.empty(12 * len(cells), np.int64)
+    e = 0
+    for i in range(len(cells)):
+        y, x = cells[i, 0], cells[i, 1]
+        for k in range(12):
+            if k < 8:  # own edge along NEIGH8[k]
+                sy, sx, dy, dx = y, x, NEIGH8[k, 0], NEIGH8[k, 1]
+            else:  # the block's other diagonal: from (y + dy, x) along (-dy, dx)
+                q = (0, 2, 5, 7)[k - 8]
+                sy, sx, dy, dx = y + NEIGH8[q, 0], x, -NEIGH8[q, 0], NEIGH8[q, 1]
+            if dy < 0 or (dy == 0 and dx < 0):  # stored from the other end
+                sy, sx, dy, dx = sy + dy, sx + dx, -dy, -dx
+            ty, tx = sy + dy, sx + dx
+            if sy < 0 or sx < 0 or sx >= nx or ty >= ny or tx < 0 or tx >= nx:
+                continue
+            codes[e] = (sy * nx + sx) * 8 + DIR_INDEX[dy + 1, dx + 1]
+            e += 1
+    codes = np.unique(codes[:e])
+    d = codes % 8
+    cy, cx = codes // 8 // nx, codes // 8 % nx
+    return cy, cx, d, cy + NEIGH8[d, 0], cx + NEIGH8[d, 1]
