@@ -92,12 +92,17 @@ def integrate_rays(layers, counts, mark, pose, ranges, hit, directions, origin_x
             cx[nd], cy[nd] = ix, iy
             nd += (ix != lx) | (iy != ly)
             lx, ly = ix, iy
+        # branch-free too (whether a cell is new is unpredictable): a cell outside the map reads and
+        # rewrites a border cell unchanged; one not new is kept in ty, tx only until the next
         for i in range(nd):
             ix, iy = cx[i], cy[i]
-            if 0 <= iy < ny and 0 <= ix < nx and mark[iy, ix] == 0:
-                mark[iy, ix] = FREE
-                ty[n], tx[n] = iy, ix
-                n += 1
+            inside = (iy >= 0) & (iy < ny) & (ix >= 0) & (ix < nx)
+            jy, jx = min(max(iy, 0), ny - 1), min(max(ix, 0), nx - 1)
+            was = mark[jy, jx]
+            new = inside & (was == 0)
+            mark[jy, jx] = was | (FREE * new)
+            ty[n], tx[n] = iy, ix
+            n += new
     y0, y1, x0, x1 = ny, -1, nx, -1
     for j in range(n):
         iy, ix = ty[j], tx[j]
