@@ -14,7 +14,14 @@ from scipy.sparse.csgraph import dijkstra
 from test_world_belief import _mapped
 
 from seeker.world.roadmap import extract_path
-from seeker.world.roadmap_kernel import DIR_INDEX, NEIGH8, dependent_edges, path_nodes, window_graph
+from seeker.world.roadmap_kernel import (
+    DIR_INDEX,
+    NEIGH8,
+    clearance_mask,
+    dependent_edges,
+    path_nodes,
+    window_graph,
+)
 
 
 @pytest.mark.parametrize("start", [None, (3.0, 3.0), (14.0, 10.0), (9.0, 11.7)])
@@ -138,3 +145,18 @@ def test_dependent_edges_equal_the_numpy_formulation(ny, nx):
             np.testing.assert_array_equal(g, r)
         cy, cx, d, ty, tx = got
         assert np.all((d >= 4) & (ty >= 0) & (ty < ny) & (tx >= 0) & (tx < nx))
+
+
+def test_clearance_mask_equals_the_numpy_formulation():
+    rng = np.random.default_rng(5)
+    for h, w in ((1, 1), (3, 7), (30, 24)):
+        ok = rng.random((h, w)) < 0.8
+        dist = rng.choice([0.0, 0.1, 0.25, 0.5], (h, w))
+        for r in (1, 3):
+            sa, sb = (int(rng.integers(h)), int(rng.integers(w))), (int(rng.integers(h)), int(rng.integers(w)))
+            yy, xx = np.arange(h)[:, None], np.arange(w)[None, :]
+            disc = np.zeros((h, w), dtype=bool)
+            for cy, cx in (sa, sb):
+                disc |= (yy - cy) ** 2 + (xx - cx) ** 2 <= r * r
+            ref = ok & ((dist >= 0.25 - 1e-9) | disc)
+            np.testing.assert_array_equal(clearance_mask(ok, dist, 0.25 - 1e-9, np.array(sa), np.array(sb), r), ref)

@@ -60,8 +60,7 @@ class WorldBelief:
         if bounds is None:
             return None
         iy0, iy1, ix0, ix1 = bounds
-        lo = self.grid.cell_center(np.array([iy0]), np.array([ix0]))[0]
-        hi = self.grid.cell_center(np.array([iy1 - 1]), np.array([ix1 - 1]))[0]
+        lo, hi = self.grid.cell_center(np.array([iy0, iy1 - 1]), np.array([ix0, ix1 - 1]))
         return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
 
     def frontier_weight(self, xy_m: np.ndarray) -> np.ndarray:

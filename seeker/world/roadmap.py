@@ -19,7 +19,13 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from seeker.world.grid import OccupancyMap
-from seeker.world.roadmap_kernel import dependent_edges, node_graph, path_nodes, window_graph
+from seeker.world.roadmap_kernel import (
+    clearance_mask,
+    dependent_edges,
+    node_graph,
+    path_nodes,
+    window_graph,
+)
 from seeker.world.scan_kernel import coarse_nodes, simplify_cells, windows_connected
 
 _DETOUR = 1.4  # travel-time factor of an edge without a straight line between its nodes
@@ -173,7 +179,7 @@ class GlobalRoadmap:
         d_path = dist[cells[:, 0], cells[:, 1]]
         inner = d_path[2:-2] if len(d_path) > 4 else d_path
         floor = min(self.config.preferred_clearance_m, float(inner.min()) if len(inner) else 0.0)
-        mask = ok & ((dist >= floor - 1e-9) | _disc_around(ok.shape, (sa, sb), m))
+        mask = clearance_mask(ok, dist, floor - 1e-9, np.asarray(sa, dtype=np.int64), np.asarray(sb, dtype=np.int64), m)
         cells = cells[simplify_cells(mask, cells)]
         return g.cell_center(cells[:, 0] + y0, cells[:, 1] + x0)
 
@@ -264,15 +270,6 @@ class GlobalRoadmap:
         indptr = np.zeros(n + 1, dtype=np.int32)
         np.cumsum(counts[:n], out=indptr[1:])
         return csr_matrix((w, cols, indptr), shape=(n, n)), pos, fr, cidx
-
-
-def _disc_around(shape, centres, r: int) -> np.ndarray:
-    """Cells within r of any of the given (y, x) cells (start and goal may sit near walls)."""
-    yy, xx = np.arange(shape[0])[:, None], np.arange(shape[1])[None, :]
-    out = np.zeros(shape, dtype=bool)
-    for cy, cx in centres:
-        out |= (yy - cy) ** 2 + (xx - cx) ** 2 <= r * r
-    return out
 
 
 def _cheapest(ok: np.ndarray, dist: np.ndarray, sa, sb, pref_m: float) -> np.ndarray | None:

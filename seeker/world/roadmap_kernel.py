@@ -161,3 +161,17 @@ def dependent_edges(cells, ny, nx):  # pragma: no cover - compiled
     d = codes % 8
     cy, cx = codes // 8 // nx, codes // 8 % nx
     return cy, cx, d, cy + NEIGH8[d, 0], cx + NEIGH8[d, 1]
+
+
+@numba.njit(cache=True, nogil=True)
+def clearance_mask(ok, dist, min_dist, sa, sb, r):  # pragma: no cover - compiled
+    """The ``ok`` [h, w] cells with clearance ``dist`` >= ``min_dist`` or within r cells of cell
+    ``sa`` or ``sb`` ((y, x) each: start and goal may sit near walls) # [h, w] bool."""
+    h, w = ok.shape
+    out = np.zeros((h, w), np.bool_)
+    for y in range(h):
+        for x in range(w):
+            if ok[y, x]:
+                out[y, x] = (dist[y, x] >= min_dist or (y - sa[0]) ** 2 + (x - sa[1]) ** 2 <= r * r
+                             or (y - sb[0]) ** 2 + (x - sb[1]) ** 2 <= r * r)
+    return out
