@@ -38,7 +38,7 @@ class FactorGraphConfig(BaseModel):
     hypothetical_variance: Literal["prior", "measurement"] = Field("prior", description="variance of a hypothetical measurement's unary factor: the node's posterior variance before the hypotheticals (the paper's Algorithm 3) or meas_var")
     backend: Literal["native", "gtsam"] = Field("native", description="who solves: native (Kalman smoother for the global chain, banded block LDL^T + Woodbury for the local graph; no gtsam object at run time) or gtsam (ISAM2 global graph, GaussianFactorGraph elimination + marginals for the local graph); both give the same posterior")
     gtsam_flush_every: int = Field(64, ge=1, description="backend gtsam: new global factors are pushed into ISAM2 in batches of this many (and before every answer)")
-    kdtree_tail: int = Field(512, ge=1, description="global nodes added since the last KD-tree build are searched brute force until there are this many, then the tree is rebuilt")
+    kdtree_tail: int = Field(64, ge=1, description="global nodes added since the last KD-tree build are searched brute force until there are this many, then the tree is rebuilt")
 
 
 class GPConfig(BaseModel):
