@@ -1,5 +1,7 @@
-"""The local lattice's compiled doorway-snap scorer (seeker.world.lattice._snap_targets) against a
-reference built on scipy's exact Euclidean distance transform, one window at a time."""
+"""The local lattice's compiled doorway snap against references: the window scorer
+(seeker.world.lattice._snap_targets) against scipy's exact Euclidean distance transform, one window
+at a time; the joining of lattice parts (_join_parts) against its formulation on
+OccupancyMap.segment_clear."""
 
 import math
 
@@ -7,7 +9,15 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from seeker.world.lattice import _SNAP_CLEARANCE_CAP_M, _snap_targets
+from seeker.world import GridConfig
+from seeker.world.grid import OccupancyMap
+from seeker.world.lattice import (
+    _SNAP_CLEARANCE_CAP_M,
+    _components,
+    _join_parts,
+    _lattice_pairs,
+    _snap_targets,
+)
 
 
 def _reference(iy, ix, node_m, inflated, origin_m, res, pad, radius_m, cap_m):
@@ -59,3 +69,73 @@ def test_snap_targets_equal_distance_transform_reference(seed):
         assert keep[b] == (r is not None)
         if r is not None:
             assert (best[b, 0], best[b, 1]) == r
+
+
+def _join_reference(grid, blocked, best, pos, trav, lab, nbr_ptr, nbr_idx):
+    """The Python formulation: links of each candidate checked by OccupancyMap.segment_clear, all
+    sampled as finely as that candidate's longest link, then joined in order."""
+    lab = lab.copy()
+    nbs = [nbr_idx[nbr_ptr[i] : nbr_ptr[i + 1]] for i in blocked.tolist()]
+    nbs = [nb[trav[nb]] for nb in nbs]
+    links = []
+    for q, nb in zip(best, nbs, strict=True):
+        if len(nb) == 0:
+            links.append(np.zeros(0, dtype=bool))
+            continue
+        longest = np.linalg.norm(pos[nb] - q, axis=1).max()
+        k = int(np.ceil(longest / (0.5 * grid.resolution_m)) + 1)
+        links.append(grid.segment_clear(np.repeat(q[None], len(nb), 0), pos[nb], allow_unknown=True, n_samples=k))
+    pos = pos.copy()
+    new_edges = []
+    for i, q, nb, link in zip(blocked.tolist(), best, nbs, links, strict=True):
+        if len(set(lab[nb].tolist())) < 2:
+            continue
+        joined = sorted(set(lab[nb[link]].tolist()))
+        if len(joined) < 2:
+            continue
+        pos[i] = q
+        lab[np.isin(lab, joined)] = joined[0]
+        lab[i] = joined[0]
+        new_edges += [(min(i, j), max(i, j)) for j in nb[link].tolist()]
+    return pos, np.asarray(new_edges, dtype=np.int64).reshape(-1, 2), lab
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_join_parts_equals_segment_clear_reference(seed):
+    """Random clutter on a 12 x 12 lattice: the same snapped positions, added links and merged
+    labels as the segment_clear formulation, with several candidates joining parts."""
+    rng = np.random.default_rng(seed)
+    grid = OccupancyMap(GridConfig(half_extent_m=10.0), np.zeros(2))
+    inflated = rng.random(grid.shape) < 0.02
+    inflated = ndimage.binary_dilation(inflated, iterations=2)
+    for x_m in (-2.5, 0.5, 3.5):  # walls on lattice columns, each with a door between two rows
+        ix = int((x_m - grid.origin_m[0]) / grid.resolution_m)
+        inflated[:, ix - 1 : ix + 2] = True
+        door_m = -5.0 + float(rng.integers(0, 10))
+        iy = int((door_m - grid.origin_m[1]) / grid.resolution_m)
+        inflated[iy - 2 : iy + 2, ix - 1 : ix + 2] = False  # 0.8 m: no lattice node in it
+    grid.inflated[:] = inflated
+    rows = cols = 12
+    xs = (np.arange(cols) - 5.5) * 1.0
+    gx, gy = np.meshgrid(xs, xs)
+    pos = np.stack([gx.ravel(), gy.ravel()], axis=1)
+    e_all, nbr_ptr, nbr_idx = _lattice_pairs(rows, cols)
+    trav = grid.traversable_at(pos)
+    e = e_all[trav[e_all[:, 0]] & trav[e_all[:, 1]]]
+    e = e[grid.segment_clear(pos[e[:, 0]], pos[e[:, 1]], allow_unknown=True)]
+    lab = _components(len(pos), e)
+    blocked = np.flatnonzero(~trav)
+    iy, ix = grid.index(pos[blocked])
+    inside = (iy >= 6) & (ix >= 6) & (iy + 7 <= grid.shape[0]) & (ix + 7 <= grid.shape[1])
+    blocked, iy, ix = blocked[inside], iy[inside], ix[inside]
+    best, keep = _snap_targets(iy, ix, pos[blocked], grid.inflated, grid.origin_m, grid.resolution_m, 6, 2, 0.5, 0.4)
+    # the snap's targets, and random ones besides
+    best = np.where(keep[:, None], best, pos[blocked] + rng.uniform(-0.5, 0.5, (len(blocked), 2)))
+    want = _join_reference(grid, blocked, best, pos, trav, lab, nbr_ptr, nbr_idx)
+    got_lab = lab.copy()
+    got_pos, got_edges = _join_parts(blocked, best, pos, trav, got_lab, nbr_ptr, nbr_idx, grid.origin_m,
+                                     float(grid.resolution_m), grid.inflated)
+    assert np.array_equal(got_pos, want[0])
+    assert np.array_equal(got_edges, want[1])
+    assert np.array_equal(got_lab, want[2])
+    assert len(want[1]) > 0

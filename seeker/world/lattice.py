@@ -32,13 +32,13 @@ def build_local_roadmap(grid: OccupancyMap, robot_xy_m: np.ndarray, config: Road
     pos = np.stack([gx.ravel(), gy.ravel()], axis=1)  # [rows*cols, 2] row-major
     p_occ = grid.occupancy_probability_at(pos, half_width_m=0.25 * s)
     trav = grid.traversable_at(pos)
-    e_all, nbr = _lattice_pairs(rows, cols)
+    e_all, nbr_ptr, nbr_idx = _lattice_pairs(rows, cols)
     e = e_all[trav[e_all[:, 0]] & trav[e_all[:, 1]]]
     if len(e):
         e = e[grid.segment_clear(pos[e[:, 0]], pos[e[:, 1]], allow_unknown=True)]
     if config.snap_radius_frac > 0:
         lattice_pos = pos
-        pos, e = _snap_passages(grid, pos, trav, e, e_all, nbr, config.snap_radius_frac * s)
+        pos, e = _snap_passages(grid, pos, trav, e, e_all, nbr_ptr, nbr_idx, config.snap_radius_frac * s)
         moved = np.flatnonzero(np.any(pos != lattice_pos, axis=1))
         if len(moved):  # the occupancy of a node depends on its position only
             p_occ[moved] = grid.occupancy_probability_at(pos[moved], half_width_m=0.25 * s)
@@ -46,11 +46,12 @@ def build_local_roadmap(grid: OccupancyMap, robot_xy_m: np.ndarray, config: Road
 
 
 @functools.cache
-def _lattice_pairs(rows: int, cols: int) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+def _lattice_pairs(rows: int, cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The 8-neighbour pairs of a row-major ``rows`` x ``cols`` lattice, each once # [p, 2] (by
     direction (0, 1), (1, 0), (1, 1), (1, -1), row-major within each), and per node its
-    neighbours # [<= 8] in the order they appear in the pairs' first then second column.
-    Read-only (shared by every lattice of that shape)."""
+    neighbours in CSR form (node i's are ``nbr_idx[nbr_ptr[i]:nbr_ptr[i + 1]]``, in the order
+    they appear in the pairs' first then second column). Read-only (shared by every lattice of
+    that shape)."""
     idx = np.arange(rows * cols).reshape(rows, cols)
     pairs = []
     for dy, dx in [(0, 1), (1, 0), (1, 1), (1, -1)]:  # dy >= 0: each undirected pair once
@@ -61,12 +62,11 @@ def _lattice_pairs(rows: int, cols: int) -> tuple[np.ndarray, tuple[np.ndarray, 
     e = np.concatenate(pairs)
     src, dst = np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]])
     order = np.argsort(src, kind="stable")
-    bounds = np.searchsorted(src[order], np.arange(rows * cols + 1))
-    nbr = tuple(dst[order][bounds[i] : bounds[i + 1]] for i in range(rows * cols))
-    e.flags.writeable = False
-    for a in nbr:
+    nbr_ptr = np.searchsorted(src[order], np.arange(rows * cols + 1))
+    nbr_idx = dst[order]
+    for a in (e, nbr_ptr, nbr_idx):
         a.flags.writeable = False
-    return e, nbr
+    return e, nbr_ptr, nbr_idx
 
 
 @numba.njit(cache=True, nogil=True)
@@ -132,12 +132,12 @@ def _snap_targets(iy, ix, node_m, inflated, origin_m, res, pad, gap, radius_m, c
 
 
 def _snap_passages(grid: OccupancyMap, pos: np.ndarray, trav: np.ndarray, e: np.ndarray, e_all: np.ndarray,
-                   nbr: tuple[np.ndarray, ...], radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+                   nbr_ptr: np.ndarray, nbr_idx: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Doorway-aware lattice: a lattice node inside an obstacle margin is moved (within
     ``radius_m``) to the free cell of most clearance near it, but only where that joins lattice
     parts that are not connected otherwise (a 1.2 m door between two lattice columns has no node
     of the world-aligned lattice in its free gap, so the local policy could never pass it; next to
-    a plain wall nothing moves). ``nbr``: each node's lattice neighbours (``_lattice_pairs``).
+    a plain wall nothing moves). ``nbr_ptr``, ``nbr_idx``: the lattice neighbours (``_lattice_pairs``).
     Returns (positions [n, 2], edges [e, 2])."""
     n = len(pos)
     blocked = np.nonzero(~trav)[0]
@@ -167,40 +167,89 @@ def _snap_passages(grid: OccupancyMap, pos: np.ndarray, trav: np.ndarray, e: np.
     blocked, best = blocked[keep], best[keep]
     if len(blocked) == 0:
         return pos, e
-    nbs = [nb[trav[nb]] for nb in (nbr[i] for i in blocked.tolist())]
-    links = _links_clear(grid, best, pos, nbs)
-    pos = pos.copy()
-    new_edges = []
-    for i, q, nb, link in zip(blocked.tolist(), best, nbs, links, strict=True):
-        if len(set(lab[nb].tolist())) < 2:
-            continue  # nothing to join (any more)
-        joined = sorted(set(lab[nb[link]].tolist()))
-        if len(joined) < 2:
-            continue
-        pos[i] = q
-        lab[np.isin(lab, joined)] = joined[0]
-        lab[i] = joined[0]
-        new_edges += [(min(i, j), max(i, j)) for j in nb[link].tolist()]
-    if new_edges:
-        e = np.concatenate([e, np.asarray(new_edges, dtype=e.dtype).reshape(-1, 2)])
+    pos, new_edges = _join_parts(blocked, best, pos, trav, lab, nbr_ptr, nbr_idx, grid.origin_m, float(res), grid.inflated)
+    if len(new_edges):
+        e = np.concatenate([e, new_edges.astype(e.dtype)])
     return pos, e
 
 
-def _links_clear(grid: OccupancyMap, q: np.ndarray, pos: np.ndarray, nbs: list[np.ndarray]) -> list[np.ndarray]:
-    """Per snapped position q[b] (# [B, 2]): which segments q[b] -> pos[nbs[b]] are clear, each
-    node's segments sampled as ``segment_clear`` samples them in one call of their own (every half
-    cell of the longest), in one call per sample count."""
-    n = len(q)
-    starts = np.repeat(q, [len(nb) for nb in nbs], axis=0)  # [L, 2]
-    ends = pos[np.concatenate(nbs)]
-    owner = np.repeat(np.arange(n), [len(nb) for nb in nbs])
-    length = np.linalg.norm(ends - starts, axis=1)
-    longest = np.zeros(n)
-    np.maximum.at(longest, owner, length)
-    n_samples = (np.ceil(longest / (0.5 * grid.resolution_m)) + 1).astype(int)[owner]
-    clear = np.zeros(len(owner), dtype=bool)
-    for k in np.unique(n_samples):
-        sel = n_samples == k
-        clear[sel] = grid.segment_clear(starts[sel], ends[sel], allow_unknown=True, n_samples=int(k))
-    ends_at = np.cumsum([len(nb) for nb in nbs]).tolist()
-    return [clear[a:b] for a, b in zip([0, *ends_at[:-1]], ends_at, strict=True)]
+@numba.njit(cache=True, nogil=True)
+def _join_parts(blocked, best, pos, trav, lab, nbr_ptr, nbr_idx, origin_m, res, inflated):  # pragma: no cover - compiled
+    """Snap candidates ``blocked`` # [B] (in order) to ``best`` # [B, 2] where the clear straight
+    links from there to their traversable lattice neighbours join two or more components of
+    ``lab`` # [n] (updated as parts merge, each to its smallest label). A link is clear when
+    every sample of it, evenly spaced at most half a cell apart along the longest link of that
+    candidate (``numpy.linspace``'s points, as ``OccupancyMap.segment_clear`` samples it), lies
+    in the grid and outside ``inflated`` (unknown space counts as traversable). Returns
+    (positions [n, 2], a copy; the links added [m, 2], (min, max) node pairs)."""
+    ny, nx = inflated.shape
+    ox, oy = origin_m[0], origin_m[1]
+    lattice = pos  # links run to the lattice positions (no neighbour of a candidate moves)
+    pos = pos.copy()
+    out = np.empty((0, 2), dtype=np.int64)
+    nb = np.empty(8, dtype=np.int64)
+    link = np.empty(8, dtype=np.bool_)
+    for c in range(len(blocked)):
+        i = blocked[c]
+        m = 0
+        for t in range(nbr_ptr[i], nbr_ptr[i + 1]):
+            if trav[nbr_idx[t]]:
+                nb[m] = nbr_idx[t]
+                m += 1
+        qx, qy = best[c, 0], best[c, 1]
+        longest = 0.0
+        for t in range(m):
+            dx, dy = lattice[nb[t], 0] - qx, lattice[nb[t], 1] - qy
+            longest = max(longest, math.sqrt(dx * dx + dy * dy))
+        n_s = max(int(math.ceil(longest / (0.5 * res))) + 1, 2)
+        step = 1.0 / (n_s - 1)
+        for t in range(m):
+            dx, dy = lattice[nb[t], 0] - qx, lattice[nb[t], 1] - qy
+            ok = True
+            for k in range(n_s):
+                u = 1.0 if k == n_s - 1 else k * step + 0.0
+                ix = int(math.floor((qx + dx * u - ox) / res))
+                iy = int(math.floor((qy + dy * u - oy) / res))
+                if not (0 <= iy < ny and 0 <= ix < nx) or inflated[iy, ix]:
+                    ok = False
+                    break
+            link[t] = ok
+        # join only where the neighbours span two components and the clear links reach two
+        first, many = -1, False
+        for t in range(m):
+            if first < 0:
+                first = lab[nb[t]]
+            elif lab[nb[t]] != first:
+                many = True
+        if not many:
+            continue
+        lo, hi = -1, -1
+        for t in range(m):
+            if link[t]:
+                lt = lab[nb[t]]
+                lo = lt if lo < 0 else min(lo, lt)
+                hi = max(hi, lt)
+        if lo == hi:
+            continue
+        joined = np.zeros(len(lab), dtype=np.bool_)  # labels being merged, by label value
+        for t in range(m):
+            if link[t]:
+                joined[lab[nb[t]]] = True
+        pos[i, 0], pos[i, 1] = qx, qy
+        for v in range(len(lab)):
+            if joined[lab[v]]:
+                lab[v] = lo
+        lab[i] = lo
+        grow = 0
+        for t in range(m):
+            if link[t]:
+                grow += 1
+        add = np.empty((out.shape[0] + grow, 2), dtype=np.int64)
+        add[: out.shape[0]] = out
+        r = out.shape[0]
+        for t in range(m):
+            if link[t]:
+                add[r, 0], add[r, 1] = min(i, nb[t]), max(i, nb[t])
+                r += 1
+        out = add
+    return pos, out
