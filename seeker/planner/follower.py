@@ -286,8 +286,10 @@ class PathFollower:
             prev, t0 = self._sent
             dt = max(time_s - t0, 0.0)
             # per component in plain floats: numpy's clip, operation for operation, without its call overhead
-            self.base_twist = np.array([b + min(max(p - b, -(a * dt)), a * dt) for b, p, a in zip(self.base_twist.tolist(), prev, self._accel_list, strict=True)])
-        self._sent = ([float(c) for c in cmd_sent], float(time_s))
+            (bx, by, bw), (px, py, pw), (ax, ay, aw) = self.base_twist.tolist(), prev, self._accel_list
+            self.base_twist = np.array([bx + min(max(px - bx, -(ax * dt)), ax * dt), by + min(max(py - by, -(ay * dt)), ay * dt),
+                                        bw + min(max(pw - bw, -(aw * dt)), aw * dt)])
+        self._sent = (np.asarray(cmd_sent, dtype=float).tolist(), float(time_s))
         self._now_s = float(time_s)
         if not self._stopped:
             self._stopped_since_s = None

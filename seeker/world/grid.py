@@ -151,8 +151,8 @@ class OccupancyMap:
         inflated and (``allow_unknown`` or known free). Samples every half cell of the longest
         segment, or ``n_samples`` evenly per segment; the first ``skip_start_m`` of each segment
         is not checked (the robot may start inside the margin). Out-of-map cells are blocked."""
-        a = np.ascontiguousarray(np.atleast_2d(np.asarray(a_m, dtype=float)))
-        b = np.ascontiguousarray(np.atleast_2d(np.asarray(b_m, dtype=float)))
+        a, b = np.ascontiguousarray(a_m, dtype=float), np.ascontiguousarray(b_m, dtype=float)
+        a, b = (a[None] if a.ndim == 1 else a), (b[None] if b.ndim == 1 else b)  # one point: one segment
         if len(a) == 0:
             return np.zeros(0, dtype=bool)
         if n_samples is None:
