@@ -8,7 +8,8 @@ time per 20 Hz control step of each stage (``env`` = ``env.step``; the seeker's 
 timing record, ``Seeker.timer``), and the physics-only real-time factor of the same scene: the
 same commands replayed into a fresh environment, measured in the same run, so the ratio of the
 two holds on a loaded machine. The replans' process CPU time is reported next to their wall time:
-other jobs on the machine inflate the wall time, much less the CPU time.
+other jobs on the machine inflate the wall time, much less the CPU time. A short untimed mission
+per base runs first, so that compiling the numba kernels is not timed.
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ BASES = ("legged", "planar")
 OVERRIDES = ("seeker.model=fg", "seeker.planner=hierarchical", "seeker.planner_params.latency=zero")
 BUDGET_S = 600.0
 QUICK_BUDGET_S = 60.0
+WARMUP_S = 30.0  # an untimed mission per base first: the seeker's and the trot's numba kernels
+# compile on their first call in a process (from the on-disk cache after a machine's first run)
 
 
 def _percentiles_ms(samples_s: list[float]) -> dict:
@@ -104,6 +107,8 @@ def run_mission_bench(quick: bool = False, bases: tuple[str, ...] = BASES, budge
     ``budget_s`` overrides either."""
     budget = budget_s if budget_s is not None else (QUICK_BUDGET_S if quick else BUDGET_S)
     out: dict = {"scenario": SCENARIO, "budget_s": budget, "overrides": list(OVERRIDES)}
+    for base in bases:
+        _closed_loop(base, min(WARMUP_S, budget))
     for base in bases:
         res, commands = _closed_loop(base, budget)
         res["physics_real_time_factor"] = _physics_only(base, budget, commands)
