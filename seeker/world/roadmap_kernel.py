@@ -1,5 +1,6 @@
 """The roadmaps' compiled graph builders (numba): the global roadmap's node graph and a refined
-segment's fine-cell window graph, as CSR arrays for scipy's Dijkstra, and predecessor walks.
+segment's fine-cell window graph, as CSR arrays for scipy's Dijkstra, predecessor walks, the
+edges a roadmap sync recomputes and a refined segment's simplification mask.
 
 Why compiled: each replan builds the node graph (~500 nodes) and a few window graphs (~250
 cells each); numpy needs ~20 passes and temporaries for each (~250 us per node graph, ~80 us
