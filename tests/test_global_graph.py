@@ -20,6 +20,7 @@ from seeker.world.roadmap_kernel import (
     clearance_mask,
     dependent_edges,
     path_nodes,
+    store_changes,
     window_graph,
 )
 
@@ -160,3 +161,18 @@ def test_clearance_mask_equals_the_numpy_formulation():
                 disc |= (yy - cy) ** 2 + (xx - cx) ** 2 <= r * r
             ref = ok & ((dist >= 0.25 - 1e-9) | disc)
             np.testing.assert_array_equal(clearance_mask(ok, dist, 0.25 - 1e-9, np.array(sa), np.array(sb), r), ref)
+
+
+def test_store_changes_equals_the_numpy_formulation():
+    rng = np.random.default_rng(8)
+    for (ny, nx), k in (((7, 9), 2), ((40, 40), 4), ((40, 37), 5)):
+        known = rng.random((ny, nx)) < 0.5
+        fy0, fx0 = int(rng.integers(0, 3)) * k, int(rng.integers(0, 3)) * k
+        ncy, ncx = -(-(ny - fy0) // k), -(-(nx - fx0) // k)  # coarse cells to the grid's edge
+        ok = known[fy0:, fx0:] ^ (rng.random((ny - fy0, nx - fx0)) < 0.05)
+        diff = ok != known[fy0:, fx0:]
+        ref = np.pad(diff, ((0, ncy * k - ok.shape[0]), (0, ncx * k - ok.shape[1]))).reshape(ncy, k, ncx, k).any(axis=(1, 3))
+        got = store_changes(ok, known, fy0, fx0, k, ncy, ncx)
+        np.testing.assert_array_equal(got, ref)
+        np.testing.assert_array_equal(known[fy0:, fx0:], ok)
+        assert ref.any() and not ref.all()

@@ -24,6 +24,7 @@ from seeker.world.roadmap_kernel import (
     dependent_edges,
     node_graph,
     path_nodes,
+    store_changes,
     window_graph,
 )
 from seeker.world.scan_kernel import coarse_nodes, simplify_cells, windows_connected
@@ -86,13 +87,11 @@ class GlobalRoadmap:
         cx0, cx1 = max((ix0 - m) // k, 0), min((ix1 + m - 1) // k + 1, self.cshape[1])
         fy0, fy1, fx0, fx1 = cy0 * k, min(cy1 * k, g.shape[0]), cx0 * k, min(cx1 * k, g.shape[1])
         ok = g.known_traversable((fy0, fy1, fx0, fx1))
-        diff = ok != self._ok[fy0:fy1, fx0:fx1]
-        self._ok[fy0:fy1, fx0:fx1] = ok
+        changed = store_changes(ok, self._ok, fy0, fx0, k, cy1 - cy0, cx1 - cx0)  # [cy, cx]
         pad = ((0, (cy1 - cy0) * k - ok.shape[0]), (0, (cx1 - cx0) * k - ok.shape[1]))
         if pad[0][1] or pad[1][1]:  # the window ends at the grid's edge inside a coarse cell
-            ok, diff = np.pad(ok, pad), np.pad(diff, pad)
+            ok = np.pad(ok, pad)
         self._update_nodes(cy0, cy1, cx0, cx1, ok)
-        changed = diff.reshape(cy1 - cy0, k, cx1 - cx0, k).any(axis=(1, 3))  # [cy, cx]
         self._update_edges(np.argwhere(changed) + (cy0, cx0))
 
     def _update_nodes(self, cy0, cy1, cx0, cx1, ok: np.ndarray) -> None:

@@ -1,6 +1,6 @@
 """The roadmaps' compiled graph builders (numba): the global roadmap's node graph and a refined
 segment's fine-cell window graph, as CSR arrays for scipy's Dijkstra, predecessor walks, the
-edges a roadmap sync recomputes and a refined segment's simplification mask.
+cells and edges a roadmap sync recomputes and a refined segment's simplification mask.
 
 Why compiled: each replan builds the node graph (~500 nodes) and a few window graphs (~250
 cells each); numpy needs ~20 passes and temporaries for each (~250 us per node graph, ~80 us
@@ -176,3 +176,18 @@ def clearance_mask(ok, dist, min_dist, sa, sb, r):  # pragma: no cover - compile
                 out[y, x] = (dist[y, x] >= min_dist or (y - sa[0]) ** 2 + (x - sa[1]) ** 2 <= r * r
                              or (y - sb[0]) ** 2 + (x - sb[1]) ** 2 <= r * r)
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def store_changes(ok, known, fy0, fx0, k, ncy, ncx):  # pragma: no cover - compiled
+    """Store the window's known-traversable cells ``ok`` [h, w] into ``known`` at (fy0, fx0) (in
+    place); returns which of the window's ncy x ncx coarse cells (k x k fine cells each, from
+    (fy0, fx0)) had a cell change # [ncy, ncx] bool."""
+    changed = np.zeros((ncy, ncx), np.bool_)
+    h, w = ok.shape
+    for y in range(h):
+        for x in range(w):
+            if ok[y, x] != known[fy0 + y, fx0 + x]:
+                known[fy0 + y, fx0 + x] = ok[y, x]
+                changed[y // k, x // k] = True
+    return changed
