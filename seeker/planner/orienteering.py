@@ -5,9 +5,11 @@ Greedy insertion from the empty tour and from the best single visits, each follo
 improvement (2-opt segment reversal, drop, relocation, swap for an unvisited candidate,
 insertion) until no move beats the tour by ``MIN_GAIN``. Every round scans its moves in a fixed
 order and takes each that beats the best so far, so the result is that of the plain
-visit-by-visit search; the single visits and every start run in one compiled call (numba). Why compiled: a replan
-runs about 70 rounds of 100-200 moves each, and scoring them with numpy cost ~40 us of call
-overhead per round. Arrival times and values accumulate left to right along the tour.
+visit-by-visit search. A start whose greedy tour repeats an earlier start's skips its
+improvement: it would end where that one did (about two starts in three do in the garage
+missions). The single visits and every start run in one compiled call (numba). Why compiled: a
+replan runs about 70 rounds of 100-200 moves each, and scoring them with numpy cost ~40 us of
+call overhead per round. Arrival times and values accumulate left to right along the tour.
 """
 
 from __future__ import annotations
@@ -38,6 +40,14 @@ def _search(seq0, val, lo, first, max_rounds, t0, tt, reward, budget_s, tau_s): 
     """Greedy insertion into ``seq0`` (value ``val``) at positions >= ``lo``, then up to
     ``max_rounds`` rounds of local improvement keeping ``first`` (>= 0) as the first visit;
     returns (tour [m], value)."""
+    seq, n, val = _greedy(seq0, val, lo, t0, tt, reward, budget_s, tau_s)
+    return _improve(seq, n, val, first, max_rounds, t0, tt, reward, budget_s, tau_s)
+
+
+@numba.njit(cache=True, nogil=True)
+def _greedy(seq0, val, lo, t0, tt, reward, budget_s, tau_s):  # pragma: no cover - compiled
+    """Greedy insertion into ``seq0`` (value ``val``) at positions >= ``lo`` until no insertion
+    beats the tour by ``MIN_GAIN``: (buffer [C] holding the tour in its first n, n, value)."""
     c = len(reward)
     seq = np.empty(c, np.int64)
     n = len(seq0)
@@ -67,6 +77,20 @@ def _search(seq0, val, lo, first, max_rounds, t0, tt, reward, budget_s, tau_s): 
         visited[:] = False
         for i in range(n):
             visited[seq[i]] = True
+    return seq, n, val
+
+
+@numba.njit(cache=True, nogil=True)
+def _improve(seq, n, val, first, max_rounds, t0, tt, reward, budget_s, tau_s):  # pragma: no cover - compiled
+    """Up to ``max_rounds`` rounds of local improvement of the tour ``seq[:n]`` (value ``val``;
+    ``seq`` a buffer [C], overwritten) keeping ``first`` (>= 0) as the first visit; returns
+    (tour [m], value)."""
+    c = len(reward)
+    cand = np.empty(c + 1, np.int64)
+    best = np.empty(c + 1, np.int64)
+    visited = np.zeros(c, np.bool_)
+    for i in range(n):
+        visited[seq[i]] = True
     for _ in range(max_rounds):
         nb = -1
         for i in range(n):
@@ -150,12 +174,25 @@ def _best_of_starts(starts, single, max_rounds, t0, tt, reward, budget_s, tau_s)
     none beats it)."""
     best_seq, best_val = np.empty(0, np.int64), 0.0
     st = np.empty(1, np.int64)
+    # a start whose greedy tour equals an earlier start's would improve it the same way to the
+    # same (tour, value), which cannot beat that one: its improvement is skipped
+    seen = np.empty((len(starts) + 1, len(reward)), np.int64)
+    seen_n = np.empty(len(starts) + 1, np.int64)
     for s in range(len(starts) + 1):
         if s == 0:
-            seq, val = _search(st[:0], 0.0, 0, -1, max_rounds, t0, tt, reward, budget_s, tau_s)
+            seq, n, val = _greedy(st[:0], 0.0, 0, t0, tt, reward, budget_s, tau_s)
         else:
             st[0] = starts[s - 1]
-            seq, val = _search(st, single[st[0]], 0, -1, max_rounds, t0, tt, reward, budget_s, tau_s)
+            seq, n, val = _greedy(st, single[st[0]], 0, t0, tt, reward, budget_s, tau_s)
+        repeat = False
+        for r in range(s):
+            if seen_n[r] == n and np.array_equal(seen[r, :n], seq[:n]):
+                repeat = True
+                break
+        seen[s, :n], seen_n[s] = seq[:n], n
+        if repeat:
+            continue
+        seq, val = _improve(seq, n, val, -1, max_rounds, t0, tt, reward, budget_s, tau_s)
         if val > best_val + MIN_GAIN:
             best_seq, best_val = seq, val
     return best_seq, best_val
