@@ -171,16 +171,16 @@ def test_the_sweep_starts_clear_of_the_robot_and_stops_at_the_check_length():
     assert Footprint(FootprintConfig(plan_check_length_m=8.0)).path_collisions(far, long_path) > 0
 
 
-def test_motion_clearance_kernel_equals_the_dense_clearance():
+def test_box_clearance_kernel_equals_the_dense_clearance():
     """The compiled per-pose minimum over the returns is the dense [P, M] clearance's row minimum,
     to the bit (points inside, on the edges and outside the box)."""
-    from seeker.world.footprint import _min_clearance
+    from seeker.world.footprint import box_clearance
 
     fp = Footprint()
     rng = np.random.default_rng(2)
     poses = np.column_stack([rng.normal(0, 0.5, (300, 2)), rng.uniform(-4, 4, 300)])
     for pts in (rng.normal(0.0, 0.8, (8, 2)), np.array([[HL, 0.0], [0.0, HW], [-HL, -HW]]), rng.normal(0, 1.0, (400, 2))):
-        got = _min_clearance(poses[:, 0], poses[:, 1], np.cos(poses[:, 2]), np.sin(poses[:, 2]), pts, HL, HW)
+        got = np.array([box_clearance(x, y, np.cos(t), np.sin(t), pts, HL, HW) for x, y, t in poses])
         ref = fp.clearance(poses, pts).min(axis=1)
         np.testing.assert_array_equal(got, ref)
         if len(pts) == 8:

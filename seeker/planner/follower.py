@@ -81,7 +81,7 @@ def _motion_velocities(twists, current, ramp_limit, brake, dt):  # pragma: no co
 
 @numba.njit(cache=True, nogil=True)
 def _motion_clearances(u, phi, cos_mid, sin_mid, cos_phi, sin_phi, dt, circumradius, points, half_length, half_width):  # pragma: no cover - compiled
-    """``Footprint.motion_clearance`` of ``_motion_velocities``' motions: their poses by midpoint
+    """The footprint's clearance (``box_clearance``) along ``_motion_velocities``' motions: their poses by midpoint
     integration (the headings' cosines and sines at the midpoints and at the steps from numpy),
     no box point moving more than ``dt`` times the fastest box point's speed between two; per
     motion # [C] (a lower bound on the clearance [m] to the points # [M, 2] over the motion, the
@@ -389,7 +389,7 @@ class PathFollower:
         return r[1], r[2], r[3]
 
     def _motion_clearance(self, twists: np.ndarray, current: np.ndarray, points_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``Footprint.motion_clearance`` [C] each of the robot's motions (body frame now) commanded
+        """The footprint's clearance [C] along each of the robot's motions (body frame now) commanded
         each twist # [C, 3] for ``safety_hold_s``, then zero, each velocity component ramping at
         the base's acceleration from ``current`` [3] until it stops, sampled ``safety_samples``
         times (midpoint integration), against the points # [M, 2] (centre frame)."""

@@ -105,16 +105,6 @@ def box_clearance(x, y, c, s, points, half_length, half_width):  # pragma: no co
 
 
 @numba.njit(cache=True, nogil=True)
-def _min_clearance(x, y, cos_yaw, sin_yaw, points, half_length, half_width):  # pragma: no cover - compiled
-    """Per pose p (x, y, cos and sin of the yaw, # [P] each): ``box_clearance`` to the points
-    # [M, 2] -> [P], without ``Footprint.clearance``'s [P, M] temporaries."""
-    out = np.empty(len(x))
-    for i in range(len(x)):
-        out[i] = box_clearance(x[i], y[i], cos_yaw[i], sin_yaw[i], points, half_length, half_width)
-    return out
-
-
-@numba.njit(cache=True, nogil=True)
 def _turn_yaws(yaw_from, step, n_piece):  # pragma: no cover - compiled
     """The headings # [sum(n + 1)] of the boxes along each turn # [T]: ``yaw_from + step * j`` for
     j = 0 .. n (``n_piece``) per turn, in turn order."""
@@ -170,8 +160,9 @@ def _prism(polygon: np.ndarray) -> fcl.Convex:
 
 
 class Footprint:
-    """The robot's oriented box (``FootprintConfig``): ``clearance`` / ``motion_clearance`` for
-    the follower, ``sweep`` / ``path_collisions`` for candidate plans."""
+    """The robot's oriented box (``FootprintConfig``): ``clearance`` (and the compiled
+    ``box_clearance``) for the follower's motion check, ``sweep`` / ``path_collisions`` for
+    candidate plans."""
 
     def __init__(self, config: FootprintConfig | None = None):
         self.config = config or FootprintConfig()
@@ -191,21 +182,6 @@ class Footprint:
         ex = np.abs(c * dx + s * dy) - self.half_length_m  # [P, M] outside the box along its x
         ey = np.abs(-s * dx + c * dy) - self.half_width_m
         return np.hypot(np.maximum(ex, 0.0), np.maximum(ey, 0.0)) + np.minimum(np.maximum(ex, ey), 0.0)
-
-    def motion_clearance(self, poses: np.ndarray, step_m: np.ndarray, points_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """For motions sampled as poses # [C, T, 3] (the first the start), no box point moving more
-        than ``step_m`` # [C] between two samples, and points # [M, 2] in the same frame: (a lower
-        bound on the box's clearance over the whole motion [C], the smallest clearance at the
-        samples after the start [C]) [m]; +inf without points."""
-        poses = np.asarray(poses, dtype=float)
-        n_motions = poses.shape[0]
-        if len(points_m) == 0:
-            return np.full(n_motions, np.inf), np.full(n_motions, np.inf)
-        p = poses.reshape(-1, 3)
-        c = _min_clearance(p[:, 0], p[:, 1], np.cos(p[:, 2]), np.sin(p[:, 2]), np.ascontiguousarray(points_m, dtype=float),
-                           self.half_length_m, self.half_width_m).reshape(n_motions, -1)  # [C, T]
-        # a box point between two samples is within half a step of its place at the nearer one
-        return c.min(axis=1) - 0.5 * np.asarray(step_m, dtype=float), c[:, 1:].min(axis=1)
 
     # ---- candidate plans: the sweep against the occupancy grid --------------------------------
     def sweep(self, waypoints_m: np.ndarray, skip_m: float = 0.0) -> tuple[list[tuple[float, float, float, float, float]], list[np.ndarray]]:
