@@ -20,6 +20,20 @@ def _raise_interrupt(signum, frame) -> None:
     raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
+def caused_by_interrupt(exc: BaseException) -> bool:
+    """True when a ``KeyboardInterrupt`` is in ``exc``'s chain (causes and contexts): a signal that
+    lands in a Python callback of a compiled library comes back as that library's error (numba
+    loading a cached kernel raises ``SystemError`` from the interrupt)."""
+    seen: set[int] = set()
+    e: BaseException | None = exc
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return False
+
+
 @contextmanager
 def stop_signals_interrupt() -> Iterator[None]:
     """Within the block, SIGTERM and SIGHUP raise ``KeyboardInterrupt`` like Ctrl-C (main thread

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scenarios.interrupts import signals_deferred, stop_signals_interrupt
+from scenarios.interrupts import caused_by_interrupt, signals_deferred, stop_signals_interrupt
 from scenarios.loader import scenario_to_yaml
 from scenarios.metrics import MetricsRecorder
 from scenarios.run_folder import (
@@ -152,7 +152,10 @@ def _run_locked(scenario: Scenario, out: Path, tmp: Path, video: bool, rerun: bo
     except KeyboardInterrupt:
         end, interrupted = EndReason.interrupted, True
     except Exception as e:  # noqa: BLE001 - recorded in the run folder, then re-raised
-        end, error = EndReason.error, (e, traceback.format_exc())
+        if caused_by_interrupt(e):
+            end, interrupted = EndReason.interrupted, True
+        else:
+            end, error = EndReason.error, (e, traceback.format_exc())
     wall = (time.perf_counter() - wall0, time.perf_counter() - loop0)
     summary = None
     try:

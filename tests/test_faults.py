@@ -151,6 +151,31 @@ def test_second_writer_refused_and_stop_signals_behave_like_ctrl_c(tmp_path, tin
     assert not tmp.exists()
 
 
+def _chain(outer: type[BaseException], inner: BaseException, cause: bool) -> BaseException:
+    try:
+        try:
+            raise inner
+        except BaseException as e:
+            if cause:
+                raise outer("wrapped") from e
+            raise outer("while handling")  # noqa: B904 - the implicit context is what is tested
+    except BaseException as e:  # noqa: BLE001
+        return e
+
+
+def test_a_stop_signal_inside_a_compiled_librarys_callback_counts_as_an_interrupt():
+    """A signal that lands while numba loads a cached kernel comes back as a SystemError raised
+    from the KeyboardInterrupt; the run loop treats any exception with an interrupt in its chain
+    as the interrupt (and a plain error as an error)."""
+    from scenarios.interrupts import caused_by_interrupt
+
+    assert caused_by_interrupt(_chain(SystemError, KeyboardInterrupt("SIGHUP"), cause=True))
+    assert caused_by_interrupt(_chain(SystemError, _chain(SystemError, KeyboardInterrupt(), cause=True), cause=True))
+    assert caused_by_interrupt(_chain(RuntimeError, KeyboardInterrupt(), cause=False))
+    assert not caused_by_interrupt(_chain(SystemError, ValueError("bad"), cause=True))
+    assert not caused_by_interrupt(ValueError("plain"))
+
+
 def test_kill_9_leaves_a_readable_partial_series(tmp_path, tiny, cache_dir):
     out = tmp_path / "run"
     proc = _spawn("run", tiny, "--out", out, "-q", "--set", "mission.time_budget_s=3600", cache=cache_dir)
