@@ -5,6 +5,7 @@ Positions are 2-D world coordinates [m]; values are in model units (see ``SnrSca
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -66,6 +67,33 @@ class LocalRoadmap:
         if not (np.all(np.isfinite(self.positions_m)) and np.all(np.isfinite(self.p_occ))):
             raise BeliefInputError("LocalRoadmap: non-finite positions or occupancy probabilities")
 
+
+GRID_NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))  # (drow, dcol): each undirected 8-neighbour pair once
+
+
+@functools.cache
+def grid_links(rows: int, cols: int) -> np.ndarray:
+    """The 8-neighbour links of a row-major ``rows`` x ``cols`` grid, each undirected pair once,
+    by ``GRID_NEIGHBOURS`` (row-major within each) # [e, 2] (read-only: shared by every roadmap of
+    that shape)."""
+    grid = np.arange(rows * cols).reshape(rows, cols)
+    pairs = []
+    for dr, dc in GRID_NEIGHBOURS:
+        c0, c1 = max(0, -dc), cols - max(0, dc)
+        pairs.append(np.stack([grid[: rows - dr, c0:c1].ravel(), grid[dr:, c0 + dc : c1 + dc].ravel()], axis=1))
+    e = np.concatenate(pairs)
+    e.flags.writeable = False
+    return e
+
+
+def neighbours_csr(n: int, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each node's neighbours over the undirected ``edges`` # [e, 2] (int) of ``n`` nodes, CSR:
+    node i's are ``idx[ptr[i]:ptr[i + 1]]`` (ptr # [n + 1], idx # [2 e]), in the order they appear
+    in the first column, then the second."""
+    src = np.concatenate([edges[:, 0], edges[:, 1]])
+    dst = np.concatenate([edges[:, 1], edges[:, 0]])
+    order = np.argsort(src, kind="stable")
+    return np.searchsorted(src[order], np.arange(n + 1)), dst[order]
 
 @dataclass(frozen=True)
 class Prediction:

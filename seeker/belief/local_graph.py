@@ -32,7 +32,6 @@ columns solved once per local graph and kept; the tests check it against a re-so
 
 from __future__ import annotations
 
-import functools
 from abc import ABC, abstractmethod
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -45,12 +44,10 @@ from scipy.sparse.csgraph import connected_components, reverse_cuthill_mckee
 from scipy.spatial import cKDTree
 
 from seeker.belief._linalg import BlockTridiagonal
-from seeker.belief.base import LocalRoadmap
+from seeker.belief.base import LocalRoadmap, grid_links
 from seeker.belief.config import FactorGraphConfig
 from seeker.belief.global_chain import sigma2_dist
 from seeker.belief.local_kernel import woodbury_condition
-
-GRID_NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))  # (drow, dcol), each undirected pair once
 
 
 @dataclass(frozen=True)
@@ -79,20 +76,6 @@ def _link_var(cfg: FactorGraphConfig, pos: np.ndarray, p_occ: np.ndarray, a: np.
     return sigma2_dist(cfg, d) + cfg.alpha_occ * (p_occ[a] + p_occ[b])
 
 
-@functools.cache
-def _grid_links(rows: int, cols: int) -> np.ndarray:
-    """The links of a row-major ``rows`` x ``cols`` grid, each undirected pair once, by
-    ``GRID_NEIGHBOURS`` # [e, 2] (read-only: shared by every roadmap of that shape)."""
-    grid = np.arange(rows * cols).reshape(rows, cols)
-    pairs = []
-    for dr, dc in GRID_NEIGHBOURS:
-        c0, c1 = max(0, -dc), cols - max(0, dc)
-        pairs.append(np.stack([grid[: rows - dr, c0:c1].ravel(), grid[dr:, c0 + dc : c1 + dc].ravel()], axis=1))
-    e = np.concatenate(pairs)
-    e.flags.writeable = False
-    return e
-
-
 def signal_links(cfg: FactorGraphConfig, rm: LocalRoadmap):
     """(graph nodes [n] as roadmap indices, links [e, 2] in graph indices, link variances [e],
     graph grid shape or None, full_map [N] or None) for ``rm`` (see the module docstring)."""
@@ -103,7 +86,7 @@ def signal_links(cfg: FactorGraphConfig, rm: LocalRoadmap):
     rows, cols = rm.shape
     k = cfg.local_subsample
     if k == 1:
-        e = _grid_links(rows, cols)
+        e = grid_links(rows, cols)
         return np.arange(rows * cols), e, _link_var(cfg, pos, po, e[:, 0], e[:, 1]), (rows, cols), None
     grid = np.arange(rows * cols).reshape(rows, cols)
     kr, kc = np.arange(0, rows, k), np.arange(0, cols, k)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from seeker.belief.base import LocalRoadmap
+from seeker.belief.base import LocalRoadmap, neighbours_csr
 from seeker.planner.acquisition import expected_improvement, front_loading
 from seeker.planner.base import Plan, PlanContext, PlannerConfig, exploiting
 from seeker.planner.beam_kernel import expand_beams
@@ -34,14 +34,8 @@ class Adjacency:
 
 def adjacency(roadmap: LocalRoadmap) -> Adjacency:
     """Neighbour lists of every node from the undirected edge list."""
-    n = len(roadmap.positions_m)
-    e = roadmap.edges
-    if e.size == 0:
-        return Adjacency(np.zeros(n + 1, dtype=np.int64), np.zeros(0, dtype=np.int64))
-    src = np.concatenate([e[:, 0], e[:, 1]])
-    dst = np.concatenate([e[:, 1], e[:, 0]])
-    order = np.argsort(src, kind="stable")
-    return Adjacency(np.searchsorted(src[order], np.arange(n + 1)), dst[order])
+    edges = np.asarray(roadmap.edges, dtype=np.int64).reshape(-1, 2)
+    return Adjacency(*neighbours_csr(len(roadmap.positions_m), edges))
 
 
 def start_node(ctx: PlanContext, roadmap: LocalRoadmap, adj: Adjacency) -> int | None:

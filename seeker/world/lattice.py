@@ -12,7 +12,7 @@ import math
 import numba
 import numpy as np
 
-from seeker.belief.base import LocalRoadmap
+from seeker.belief.base import LocalRoadmap, grid_links, neighbours_csr
 from seeker.world.grid import OccupancyMap
 from seeker.world.roadmap import RoadmapConfig
 
@@ -47,25 +47,12 @@ def build_local_roadmap(grid: OccupancyMap, robot_xy_m: np.ndarray, config: Road
 
 @functools.cache
 def _lattice_pairs(rows: int, cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The 8-neighbour pairs of a row-major ``rows`` x ``cols`` lattice, each once # [p, 2] (by
-    direction (0, 1), (1, 0), (1, 1), (1, -1), row-major within each), and per node its
-    neighbours in CSR form (node i's are ``nbr_idx[nbr_ptr[i]:nbr_ptr[i + 1]]``, in the order
-    they appear in the pairs' first then second column). Read-only (shared by every lattice of
-    that shape)."""
-    idx = np.arange(rows * cols).reshape(rows, cols)
-    pairs = []
-    for dy, dx in [(0, 1), (1, 0), (1, 1), (1, -1)]:  # dy >= 0: each undirected pair once
-        xa = slice(0, cols - dx) if dx >= 0 else slice(-dx, cols)
-        xb = slice(dx, cols) if dx >= 0 else slice(0, cols + dx)
-        a, b = idx[0 : rows - dy, xa], idx[dy:rows, xb]
-        pairs.append(np.stack([a.ravel(), b.ravel()], axis=1))
-    e = np.concatenate(pairs)
-    src, dst = np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]])
-    order = np.argsort(src, kind="stable")
-    nbr_ptr = np.searchsorted(src[order], np.arange(rows * cols + 1))
-    nbr_idx = dst[order]
-    for a in (e, nbr_ptr, nbr_idx):
-        a.flags.writeable = False
+    """The 8-neighbour pairs of a row-major ``rows`` x ``cols`` lattice (``grid_links``) and per
+    node its neighbours in CSR form (``neighbours_csr``: node i's are
+    ``nbr_idx[nbr_ptr[i]:nbr_ptr[i + 1]]``). Read-only (shared by every lattice of that shape)."""
+    e = grid_links(rows, cols)
+    nbr_ptr, nbr_idx = neighbours_csr(rows * cols, e)
+    nbr_ptr.flags.writeable = nbr_idx.flags.writeable = False
     return e, nbr_ptr, nbr_idx
 
 
