@@ -183,6 +183,15 @@ def _join_parts(blocked, best, pos, trav, lab, nbr_ptr, nbr_idx, origin_m, res, 
             if trav[nbr_idx[t]]:
                 nb[m] = nbr_idx[t]
                 m += 1
+        # join only where the neighbours span two components and the clear links reach two
+        first, many = -1, False
+        for t in range(m):
+            if first < 0:
+                first = lab[nb[t]]
+            elif lab[nb[t]] != first:
+                many = True
+        if not many:
+            continue
         qx, qy = best[c, 0], best[c, 1]
         longest = 0.0
         for t in range(m):
@@ -201,15 +210,6 @@ def _join_parts(blocked, best, pos, trav, lab, nbr_ptr, nbr_idx, origin_m, res, 
                     ok = False
                     break
             link[t] = ok
-        # join only where the neighbours span two components and the clear links reach two
-        first, many = -1, False
-        for t in range(m):
-            if first < 0:
-                first = lab[nb[t]]
-            elif lab[nb[t]] != first:
-                many = True
-        if not many:
-            continue
         lo, hi = -1, -1
         for t in range(m):
             if link[t]:
