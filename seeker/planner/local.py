@@ -92,12 +92,13 @@ def plan_local(ctx: PlanContext, cfg: PlannerConfig, name: str = "local") -> Pla
     use_bonus = grad_bonus is not None
     bonus = grad_bonus if use_bonus else w_node  # (unread without the bonus)
     # beams of one depth, as arrays (all beams of a depth have the same length, so one batched
-    # prediction answers them all): paths [B, k+1], hypothetical values there [B, k+1], scores
-    # [B], per-step predicted (mean, var) [B, k]
+    # prediction answers them all): paths [B, k+1], hypothetical values there [B, k+1] (the start
+    # node's prior mean, then each step's predicted mean), scores [B], the steps' predicted
+    # variances [B, k]
     paths = np.array([[s]], dtype=np.int64)
     hyps = base.mean[paths]
     score = np.zeros(1)
-    step_mean = step_var = np.zeros((1, 0))
+    step_var = np.zeros((1, 0))
     finished = []  # (score, path, step means, step vars) of beams that ran out of nodes
     n_calls = 0
     for k in range(cfg.horizon_steps):
@@ -105,16 +106,15 @@ def plan_local(ctx: PlanContext, cfg: PlannerConfig, name: str = "local") -> Pla
         n_calls += len(paths)
         parent, node, child_score, dead = expand_beams(paths, score, adj.ptr, adj.idx, pred.mean, pred.var, cfg.beta, bonus,
                                                         use_bonus, w_node, cfg.gamma**k, cfg.beam_width)
-        finished += [(float(score[b]), paths[b], step_mean[b], step_var[b]) for b in np.flatnonzero(dead).tolist()]
+        finished += [(float(score[b]), paths[b], hyps[b, 1:], step_var[b]) for b in np.flatnonzero(dead).tolist()]
         if len(node) == 0:
             break
         mu, v = pred.mean[parent, node], pred.var[parent, node]
         paths = np.concatenate([paths[parent], node[:, None]], axis=1)
         hyps = np.concatenate([hyps[parent], mu[:, None]], axis=1)
-        step_mean = np.concatenate([step_mean[parent], mu[:, None]], axis=1)
         step_var = np.concatenate([step_var[parent], v[:, None]], axis=1)
         score = child_score
-    pool = [(float(score[b]), paths[b], step_mean[b], step_var[b]) for b in range(len(paths))] + finished
+    pool = [(float(score[b]), paths[b], hyps[b, 1:], step_var[b]) for b in range(len(paths))] + finished
     pool = [b for b in pool if len(b[1]) > 1]
     if not pool:
         return None
