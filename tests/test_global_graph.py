@@ -10,10 +10,11 @@ import math
 import numpy as np
 import pytest
 from scipy.sparse import coo_matrix, csr_matrix
+from scipy.sparse import random as sparse_random
 from scipy.sparse.csgraph import dijkstra
 from test_world_belief import _mapped
 
-from seeker.world.roadmap import extract_path
+from seeker.world.roadmap import extract_path, travel_times
 from seeker.world.roadmap_kernel import (
     DIR_INDEX,
     NEIGH8,
@@ -111,6 +112,33 @@ def test_window_graph_searches_as_scipys_undirected_search_over_the_pairs(h, w):
         d2, p2 = dijkstra(upper, directed=False, indices=src, return_predecessors=True)
         np.testing.assert_array_equal(d1, d2)
         np.testing.assert_array_equal(p1, p2)
+
+
+@pytest.mark.parametrize("weights", ["integer", "tenths", "uniform"])
+def test_travel_times_are_scipys_distances(weights):
+    """The early-stopping pairwise search gives scipy's Dijkstra distances bit for bit on random
+    directed and symmetric graphs, many with equal-length paths (a few distinct weights),
+    unreachable pairs included."""
+    rng = np.random.default_rng(len(weights))
+    for trial in range(300):
+        n = int(rng.integers(2, 120))
+        mat = sparse_random(n, n, density=rng.uniform(0.005, 0.15), random_state=rng, format="csr")
+        mat.data = {"integer": rng.integers(1, 4, mat.nnz).astype(float), "tenths": rng.integers(1, 4, mat.nnz) * 0.1,
+                    "uniform": rng.uniform(0.01, 3.0, mat.nnz)}[weights]
+        if trial % 2:
+            mat = (mat + mat.T).tocsr()
+        nodes = rng.choice(n, int(rng.integers(1, n + 1)), replace=False)
+        ref = dijkstra(mat, directed=True, indices=nodes)[:, nodes]
+        np.testing.assert_array_equal(travel_times(mat, nodes), ref)
+
+
+@pytest.mark.parametrize("start", [(3.0, 3.0), (14.0, 10.0)])
+def test_travel_times_on_the_roadmap_graph(start):
+    w = _mapped([(3.0, 3.0, 0.0), (5.0, 10.0, 0.0), (14.0, 10.0, 0.0), (15.0, 4.0, 0.0)])
+    mat, pos, fr, _ = w.roadmap.graph(np.array(start))
+    nodes = np.append(np.arange(0, len(pos) - 1, 5), len(pos) - 1)  # a spread of nodes and the start
+    assert len(nodes) > 10
+    np.testing.assert_array_equal(travel_times(mat, nodes), dijkstra(mat, directed=True, indices=nodes)[:, nodes])
 
 
 def test_path_nodes_walk_the_predecessors():

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from seeker.planner.orienteering import orienteer, sequence_value
+from seeker.planner.orienteering import MIN_GAIN, orienteer, sequence_value, worth_visiting
 
 
 # ---- reference: the visit-by-visit search ------------------------------------------------------
@@ -125,3 +125,21 @@ def test_sequence_value_matches_the_scalar_value():
         np.testing.assert_array_equal(np.isinf(got), np.isinf(ref))
         np.testing.assert_allclose(got[np.isfinite(ref)], ref[np.isfinite(ref)], rtol=1e-13, atol=0)
         assert np.any(np.isinf(ref)) == (budget < math.inf)  # the budget check is exercised
+
+
+@pytest.mark.parametrize("scale", [1.0, 1e-9, 1e-13, 0.0])
+def test_worth_visiting_means_a_non_empty_sequence(scale):
+    """``worth_visiting`` is True exactly where some single visit's value exceeds ``MIN_GAIN``
+    (the direct formula), and then the unconstrained search returns a non-empty sequence."""
+    rng = np.random.default_rng(int(scale * 1e12) % 97)
+    for _ in range(50):
+        c = int(rng.integers(1, 12))
+        t0 = rng.uniform(0, 40, c)
+        tt = rng.uniform(1, 20, (c, c))
+        reward = rng.uniform(0, 1, c) * scale
+        budget, tau = 30.0, 25.0
+        single = np.where(t0 <= budget, np.exp(-t0 / tau) * reward, -np.inf)
+        worth = worth_visiting(t0, reward, budget, tau)
+        assert worth == bool(np.any(single > MIN_GAIN))
+        if worth:
+            assert orienteer(t0, tt, reward, budget, tau)[0]

@@ -13,8 +13,8 @@ from scipy.sparse.csgraph import dijkstra
 from seeker.belief.arrays import farther_than
 from seeker.planner.acquisition import expected_improvement, front_loading
 from seeker.planner.base import Plan, PlanContext, PlannerConfig, exploiting
-from seeker.planner.orienteering import orienteer
-from seeker.world.roadmap import extract_path
+from seeker.planner.orienteering import orienteer, worth_visiting
+from seeker.world.roadmap import extract_path, travel_times
 
 
 def frontier_graph(ctx: PlanContext):
@@ -62,20 +62,26 @@ def plan_global(ctx: PlanContext, cfg: PlannerConfig, name: str = "global", comm
         if jp not in keep:
             keep = np.append(keep[: cfg.max_frontiers - 1], jp)
     cand, ei = cand[keep], ei[keep]
-    dall = dijkstra(mat, directed=True, indices=cand)  # [C, N] (symmetric graph: see frontier_graph)
-    tt = dall[:, cand]
-    seq, val = orienteer(d[cand], tt, ei, budget, cfg.front_loading_tau_s)
-    if not seq:
-        return None
+    tt = travel_times(mat, cand)  # [C, C] (symmetric graph: see frontier_graph)
+    t0, tau_s = d[cand], cfg.front_loading_tau_s
     # target commitment: while ``commit_m`` is given (the first frontier of the active global
     # plan, still a frontier), the sequence must start there
+    kseq: list[int] = []
     if commit_m is not None:
         dist = np.linalg.norm(pos[cand] - commit_m, axis=1)
         jc = int(np.argmin(dist))
         if dist[jc] <= 1.3 * ctx.world.config.roadmap.node_spacing_m:
-            kseq, kval = orienteer(d[cand], tt, ei, budget, cfg.front_loading_tau_s, first=jc)
-            if kseq:
-                seq, val = kseq, kval
+            kseq, kval = orienteer(t0, tt, ei, budget, tau_s, first=jc)
+    # the unconstrained sequence counts only where it is empty (no plan), which it cannot be
+    # where some single visit is worth visiting
+    if kseq and worth_visiting(t0, ei, budget, tau_s):
+        seq, val = kseq, kval
+    else:
+        seq, val = orienteer(t0, tt, ei, budget, tau_s)
+        if not seq:
+            return None
+        if kseq:
+            seq, val = kseq, kval
     first = int(cand[seq[0]])
     nodes = extract_path(pred, s, first)
     if not nodes:

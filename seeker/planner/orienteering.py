@@ -20,6 +20,7 @@ import numba
 import numpy as np
 
 MIN_GAIN = 1e-12  # a move must beat the best tour so far by this much (model units)
+_EMPTY_TT = np.zeros((0, 0))  # one-visit tours read no candidate-to-candidate time
 
 
 @numba.njit(cache=True, nogil=True)
@@ -210,6 +211,14 @@ def sequence_value(seq: list[int], t0, tt, reward, budget_s: float, tau_s: float
     t0, tt, reward = _instance(t0, tt, reward)
     s = np.asarray(seq, dtype=np.int64).reshape(-1)
     return float(_tour_value(s, len(s), t0, tt, reward, float(budget_s), float(tau_s)))
+
+
+def worth_visiting(t0: np.ndarray, reward: np.ndarray, budget_s: float, tau_s: float) -> bool:
+    """Whether some single visit (``t0`` [C] start->candidate times [s], ``reward`` [C]) is worth
+    more than ``MIN_GAIN``; then the unconstrained ``orienteer`` returns a non-empty sequence
+    (its greedy insertion from the empty tour takes such a visit, and improvement only gains)."""
+    t0, _, reward = _instance(t0, _EMPTY_TT, reward)
+    return bool(np.any(_single_values(t0, _EMPTY_TT, reward, float(budget_s), float(tau_s)) > MIN_GAIN))
 
 
 def orienteer(t0: np.ndarray, tt: np.ndarray, reward: np.ndarray, budget_s: float, tau_s: float,

@@ -23,6 +23,7 @@ from seeker.world.roadmap_kernel import (
     clearance_mask,
     dependent_edges,
     node_graph,
+    pair_times,
     path_nodes,
     store_changes,
     window_graph,
@@ -287,3 +288,10 @@ def _cheapest(ok: np.ndarray, dist: np.ndarray, sa, sb, pref_m: float) -> np.nda
 def extract_path(pred: np.ndarray, source: int, target: int) -> list[int]:
     """Node sequence source..target from a predecessor array ([] if unreachable)."""
     return path_nodes(pred, int(source), int(target)).tolist()
+
+
+def travel_times(graph: csr_matrix, nodes: np.ndarray) -> np.ndarray:
+    """Shortest travel times between the distinct ``nodes`` [C] of a ``GlobalRoadmap.graph`` # [C, C]
+    (inf where unreachable): scipy's Dijkstra's numbers, from searches that stop once every one
+    of ``nodes`` is reached (``pair_times``)."""
+    return pair_times(graph.indptr, graph.indices, graph.data, np.asarray(nodes, dtype=np.int64))

@@ -191,3 +191,81 @@ def store_changes(ok, known, fy0, fx0, k, ncy, ncx):  # pragma: no cover - compi
                 known[fy0 + y, fx0 + x] = ok[y, x]
                 changed[y // k, x // k] = True
     return changed
+
+
+@numba.njit(cache=True, nogil=True)
+def pair_times(indptr, cols, w, sources):  # pragma: no cover - compiled
+    """Shortest-path lengths between the distinct ``sources`` [C] of the CSR graph (``indptr`` [N + 1],
+    ``cols`` [E], non-negative ``w`` [E]; row i lists i's out-edges) # [C, C], inf where unreachable.
+
+    A binary-heap Dijkstra from each source that stops once every source is settled. Why the
+    same floats as scipy's: with non-negative weights, every correct label-setting search ends
+    with d[v] = min over v's in-neighbours u settled before it of (d[u] + w), one IEEE sum each,
+    which holds for a single labelling whatever order ties are settled in."""
+    n, c = len(indptr) - 1, len(sources)
+    slot = np.full(n, -1, np.int64)  # node -> its index among the sources
+    for j in range(c):
+        slot[sources[j]] = j
+    out = np.full((c, c), np.inf)
+    dist = np.empty(n)
+    done = np.empty(n, np.bool_)
+    heap_d = np.empty(len(cols) + 1)  # lazy deletion: one entry per successful relaxation at most
+    heap_v = np.empty(len(cols) + 1, np.int64)
+    for i in range(c):
+        dist[:] = np.inf
+        done[:] = False
+        dist[sources[i]] = 0.0
+        heap_d[0], heap_v[0] = 0.0, sources[i]
+        size, left = 1, c
+        while size and left:
+            du, u = heap_d[0], heap_v[0]
+            size -= 1
+            _sift_down(heap_d, heap_v, size)
+            if done[u]:
+                continue
+            done[u] = True
+            if slot[u] >= 0:
+                out[i, slot[u]] = du
+                left -= 1
+            for e in range(indptr[u], indptr[u + 1]):
+                v = cols[e]
+                dv = du + w[e]
+                if dv < dist[v] and not done[v]:
+                    dist[v] = dv
+                    _push(heap_d, heap_v, size, dv, v)
+                    size += 1
+    return out
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _push(heap_d, heap_v, size, d, v):  # pragma: no cover - compiled
+    """Add (d, v) to the binary min-heap of ``size`` entries."""
+    k = size
+    while k:
+        parent = (k - 1) >> 1
+        if heap_d[parent] <= d:
+            break
+        heap_d[k], heap_v[k] = heap_d[parent], heap_v[parent]
+        k = parent
+    heap_d[k], heap_v[k] = d, v
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _sift_down(heap_d, heap_v, size):  # pragma: no cover - compiled
+    """Restore the heap after its root was taken: the entry at ``size`` (the old last) moves down
+    from the root."""
+    if size == 0:
+        return
+    d, v = heap_d[size], heap_v[size]
+    k = 0
+    while True:
+        child = 2 * k + 1
+        if child >= size:
+            break
+        if child + 1 < size and heap_d[child + 1] < heap_d[child]:
+            child += 1
+        if heap_d[child] >= d:
+            break
+        heap_d[k], heap_v[k] = heap_d[child], heap_v[child]
+        k = child
+    heap_d[k], heap_v[k] = d, v
