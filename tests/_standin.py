@@ -61,6 +61,9 @@ class TinyGP:
         rows = [self.predict_local(h, v) for h, v in zip(hypothetical_m, hypothetical_values, strict=True)]
         return Prediction(np.stack([p.mean for p in rows]), np.stack([p.var for p in rows]))
 
+    def predict_local_at_nodes(self, nodes, hypothetical_values):
+        return self.predict_local_batch(self._local.positions_m[np.asarray(nodes)], hypothetical_values)
+
     @property
     def stats(self):
         return self._stats

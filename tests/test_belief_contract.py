@@ -186,6 +186,51 @@ def test_batched_local_prediction_equals_one_set_at_a_time(name, seed):
 
 
 @pytest.mark.parametrize("name", MODELS)
+@pytest.mark.parametrize("seed", range(3))
+def test_prediction_at_roadmap_nodes_equals_the_batch_at_their_positions(name, seed):
+    """``predict_local_at_nodes(nodes, vals)`` answers what ``predict_local_batch`` answers with
+    the hypotheticals at those nodes' positions (to the bit: the same nearest graph nodes, the same
+    cache), on models fed alike, and the cache counts agree."""
+    rng = np.random.default_rng(seed)
+    rm = grid(rows=7, cols=8, origin=(rng.uniform(-1, 3), rng.uniform(-1, 3)), p=rng.uniform(0, 1, 56) * (rng.uniform(size=56) < 0.3))
+    h, n_sets = int(rng.integers(0, 6)), int(rng.integers(1, 9))
+    nodes = rng.integers(0, 56, (n_sets, h))
+    vals = rng.uniform(0, 1, (n_sets, h))
+    if n_sets > 1:
+        nodes[-1], vals[-1] = nodes[0], vals[0]  # a repeated set: a cache hit for both
+    by_node, by_pos = fed(name), fed(name)
+    by_node.set_local_roadmap(rm)
+    by_pos.set_local_roadmap(rm)
+    got = by_node.predict_local_at_nodes(nodes, vals)
+    ref = by_pos.predict_local_batch(rm.positions_m[nodes], vals)
+    np.testing.assert_array_equal(got.mean, ref.mean)
+    np.testing.assert_array_equal(got.var, ref.var)
+    if name == "fg":
+        assert (by_node.stats.cache_hits, by_node.stats.cache_misses) == (by_pos.stats.cache_hits, by_pos.stats.cache_misses)
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_prediction_at_roadmap_nodes_rejects_bad_input(name):
+    m = fed(name)
+    with pytest.raises(BeliefInputError, match="local roadmap"):
+        m.predict_local_at_nodes(np.zeros((1, 1), dtype=int), np.zeros((1, 1)))
+    m.set_local_roadmap(grid())
+    n = len(grid().positions_m)
+    before = m.predict_local()
+    for nodes, vals, match in ((np.zeros(2, dtype=int), np.zeros(2), r"nodes must have shape \[B, H\]"),
+                               (np.zeros((0, 1), dtype=int), np.zeros((0, 1)), "B >= 1"),
+                               (np.zeros((1, 2)), np.zeros((1, 2)), "integer roadmap indices"),
+                               (np.zeros((2, 3), dtype=int), np.zeros((2, 2)), "hypothetical_values shape"),
+                               (np.array([[0, n]]), np.zeros((1, 2)), f"index the roadmap's {n} nodes"),
+                               (np.array([[-1, 0]]), np.zeros((1, 2)), "index the roadmap"),
+                               (np.zeros((1, 2), dtype=int), np.array([[0.5, np.nan]]), "hypothetical_values contains non-finite")):
+        with pytest.raises(BeliefInputError, match=match):
+            m.predict_local_at_nodes(nodes, vals)
+    assert m.stats.rejected_inputs == 7
+    np.testing.assert_array_equal(m.predict_local().mean, before.mean)
+
+
+@pytest.mark.parametrize("name", MODELS)
 def test_batched_local_prediction_rejects_bad_input(name):
     m = fed(name)
     with pytest.raises(BeliefInputError, match="local roadmap"):

@@ -165,5 +165,12 @@ class SignalModel(Protocol):
         ``hypothetical_values`` [B, H] -> ``mean``, ``var`` [B, n]; row b is what
         ``predict_local(hypothetical_m[b], hypothetical_values[b])`` answers (up to round-off)."""
 
+    def predict_local_at_nodes(self, nodes: np.ndarray, hypothetical_values: np.ndarray) -> Prediction:
+        """``predict_local_batch`` with every hypothetical on a node of the local roadmap (what a
+        lattice planner conditions on): ``nodes`` [B, H] int indices into its ``positions_m``,
+        ``hypothetical_values`` [B, H] -> ``mean``, ``var`` [B, n]; the same answer as
+        ``predict_local_batch(positions_m[nodes], hypothetical_values)``. Raises
+        ``BeliefInputError`` for an index outside the roadmap, a bad value, or no roadmap."""
+
     @property
     def stats(self) -> ModelStats: ...

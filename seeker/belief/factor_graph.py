@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import time
 from collections import OrderedDict
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -32,6 +32,7 @@ from seeker.belief.validation import (
     check_hypothetical_batch,
     check_hypothetical_inputs,
     check_measurement,
+    check_node_batch,
     check_points,
     check_prediction_inputs,
     check_roadmap,
@@ -48,7 +49,7 @@ class _Local:
     solver: BandedSolve | GtsamSolve
     tree: cKDTree  # over the graph nodes
     full_tree: cKDTree  # over every roadmap node
-    nearest: dict = field(default_factory=dict)  # point bytes -> nearest graph node (``_nearest_node``), the roadmap's nodes from the start
+    node_of: np.ndarray  # [n_roadmap] the graph node nearest each roadmap node (what lattice planners condition on)
 
 
 class FactorGraphModel:
@@ -134,10 +135,8 @@ class FactorGraphModel:
         solver = make_solver(c, lf)
         full_tree = tree if lf.full_map is None else cKDTree(rm.positions_m)
         # planners condition on the roadmap's own nodes: their nearest graph nodes in one query
-        pts = np.ascontiguousarray(rm.positions_m, dtype=float)
-        raw = pts.tobytes()
-        nearest = dict(zip((raw[16 * i : 16 * i + 16] for i in range(len(pts))), tree.query(pts)[1].tolist(), strict=True))
-        self._local = _Local(lf, solver, tree, full_tree, nearest)
+        node_of = np.asarray(tree.query(rm.positions_m)[1], dtype=np.int64)
+        self._local = _Local(lf, solver, tree, full_tree, node_of)
         self._cache[b""] = self._finish(solver.mean, solver.var)
         self._stats.local_solves += 1
         self._stats.solves += 1
@@ -173,28 +172,18 @@ class FactorGraphModel:
         return [ib[r : r + w] + vb[r : r + w] for r in range(0, len(ib), w)]
 
     def _nearest_node(self, pts: np.ndarray) -> np.ndarray:
-        """Nearest local graph node of each point (# [..., 2] -> [...]); the points a planner
-        conditions on recur (path prefixes), so each answer is remembered per local graph."""
-        flat = np.ascontiguousarray(pts).reshape(-1, 2)
-        raw = flat.tobytes()
-        memo = self._local.nearest
-        out = [memo.get(raw[i : i + 16], -1) for i in range(0, len(raw), 16)]
-        if -1 in out:
-            ask = [i for i, j in enumerate(out) if j < 0]
-            found = np.asarray(self._local.tree.query(flat[ask])[1], dtype=int).reshape(-1).tolist()
-            for i, j in zip(ask, found, strict=True):
-                out[i] = memo[raw[16 * i : 16 * i + 16]] = j
-        return np.asarray(out, dtype=int).reshape(pts.shape[:-1])
-
-    def _local_conditioned(self, hyp: np.ndarray, vals: np.ndarray) -> list[Prediction]:
-        """Algorithm 3 on the local graph with the cache, for B sets at once (hyp [B, H, 2],
-        vals [B, H]): one prediction per set, the sets not cached conditioned in one batch."""
-        n_sets, h = vals.shape
+        """Nearest local graph node of each point # [B, H, 2] -> [B, H]."""
+        b, h = pts.shape[:2]
         if h == 0:
-            keys, node = [b""] * n_sets, None
-        else:
-            node = self._nearest_node(hyp)  # [B, H] nearest graph node per hypothetical
-            keys = self._set_keys(node, vals)
+            return np.zeros((b, 0), dtype=np.int64)
+        return np.asarray(self._local.tree.query(pts.reshape(-1, 2))[1], dtype=np.int64).reshape(b, h)
+
+    def _local_conditioned(self, node: np.ndarray, vals: np.ndarray) -> list[Prediction]:
+        """Algorithm 3 on the local graph with the cache, for B sets at once (``node`` [B, H] the
+        graph node of each hypothetical, ``vals`` [B, H]): one prediction per set, the sets not
+        cached conditioned in one batch."""
+        n_sets, h = vals.shape
+        keys = [b""] * n_sets if h == 0 else self._set_keys(node, vals)
         cache = self._cache
         out: list[Prediction | None] = [None] * n_sets
         miss: dict[bytes, list[int]] = {}  # key -> the sets asking for it, in order
@@ -209,7 +198,7 @@ class FactorGraphModel:
         self._stats.cache_misses += len(miss)
         if miss:
             first = [sets[0] for sets in miss.values()]
-            idx = np.zeros((len(first), 0), dtype=int) if node is None else node[first]
+            idx = node[first]
             solver = self._local.solver
             noise = solver.var[idx] if self.config.hypothetical_variance == "prior" else np.full(idx.shape, self.config.meas_var)
             done = self._finish(*solver.condition(idx, vals[first], noise), fresh=True)  # [M, n] each
@@ -230,7 +219,7 @@ class FactorGraphModel:
         t0 = time.perf_counter()
         hyp, vals = check_hypothetical_inputs(self._stats, hypothetical_m, hypothetical_values)
         self._require_local()
-        out = self._local_conditioned(hyp[None], vals[None])[0]
+        out = self._local_conditioned(self._nearest_node(hyp[None]), vals[None])[0]
         self._stats.predict_calls += 1
         self._stats.predict_time_s += time.perf_counter() - t0
         return out
@@ -243,7 +232,23 @@ class FactorGraphModel:
         t0 = time.perf_counter()
         hyp, vals = check_hypothetical_batch(self._stats, hypothetical_m, hypothetical_values)
         self._require_local()
-        rows = self._local_conditioned(hyp, vals)
+        rows = self._local_conditioned(self._nearest_node(hyp), vals)
+        out = Prediction(np.array([p.mean for p in rows]), np.array([p.var for p in rows]))  # (np.stack: 3x the cost)
+        self._stats.predict_calls += len(rows)
+        self._stats.predict_time_s += time.perf_counter() - t0
+        return out
+
+    def predict_local_at_nodes(self, nodes, hypothetical_values) -> Prediction:
+        """``predict_local_batch`` with the hypotheticals on roadmap nodes (``nodes`` [B, H] int,
+        ``hypothetical_values`` [B, H] -> mean, var [B, n]), through the same cache and with the
+        same answers (a roadmap node's nearest graph node is looked up once per local graph).
+        Raises ``BeliefInputError`` on bad input or when no local roadmap is set."""
+        t0 = time.perf_counter()
+        if self._roadmap is None:
+            raise BeliefInputError("predict_local needs a local roadmap (set_local_roadmap)")
+        idx, vals = check_node_batch(self._stats, nodes, hypothetical_values, len(self._roadmap.positions_m))
+        self._ensure_local()
+        rows = self._local_conditioned(self._local.node_of[idx], vals)
         out = Prediction(np.array([p.mean for p in rows]), np.array([p.var for p in rows]))  # (np.stack: 3x the cost)
         self._stats.predict_calls += len(rows)
         self._stats.predict_time_s += time.perf_counter() - t0
@@ -268,7 +273,7 @@ class FactorGraphModel:
             d, i = self._local.full_tree.query(q)
             inside = d <= self.config.local_snap_m
             if np.any(inside):
-                loc = self._local_conditioned(hyp[None], vals[None])[0]
+                loc = self._local_conditioned(self._nearest_node(hyp[None]), vals[None])[0]
                 mean[inside] = loc.mean[i[inside]]
                 var[inside] = loc.var[i[inside]]
             outside = ~inside

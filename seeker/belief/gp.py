@@ -26,6 +26,7 @@ from seeker.belief.validation import (
     check_hypothetical_batch,
     check_hypothetical_inputs,
     check_measurement,
+    check_node_batch,
     check_points,
     check_prediction_inputs,
     check_roadmap,
@@ -215,6 +216,13 @@ class GPModel:
         self._stats.predict_calls += len(vals)
         self._stats.predict_time_s += time.perf_counter() - t0
         return Prediction(mean, var)
+
+    def predict_local_at_nodes(self, nodes, hypothetical_values) -> Prediction:
+        """``predict_local_batch`` with the hypotheticals on roadmap nodes (``nodes`` [B, H] int,
+        ``hypothetical_values`` [B, H] -> mean, var [B, n]). Raises if no roadmap is set."""
+        pos = self._local_nodes()
+        idx, vals = check_node_batch(self._stats, nodes, hypothetical_values, len(pos))
+        return self.predict_local_batch(pos[idx], vals)
 
     def _local_nodes(self) -> np.ndarray:
         if self._roadmap is None:

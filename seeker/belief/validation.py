@@ -75,6 +75,26 @@ def check_hypothetical_batch(stats: ModelStats, hyp_m, hyp_values) -> tuple[np.n
     return pts, vals
 
 
+def check_node_batch(stats: ModelStats, nodes, values, n_nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    """B hypothetical sets of H roadmap nodes each: indices [B, H] into ``n_nodes`` nodes (B >= 1,
+    H may be 0) and values [B, H] as ``check_values``; a rejected call is counted in
+    ``stats.rejected_inputs``."""
+    with counted(stats):
+        idx = np.asarray(nodes)
+        vals = np.asarray(values, dtype=float)
+        if idx.ndim != 2 or len(idx) == 0:
+            raise BeliefInputError(f"nodes must have shape [B, H] with B >= 1, got {idx.shape}")
+        if idx.size and not np.issubdtype(idx.dtype, np.integer):
+            raise BeliefInputError(f"nodes must be integer roadmap indices, got dtype {idx.dtype}")
+        if vals.shape != idx.shape:
+            raise BeliefInputError(f"hypothetical_values shape {vals.shape} does not match nodes {idx.shape}")
+        if idx.size and not (0 <= idx.min() and idx.max() < n_nodes):
+            bad = idx[(idx < 0) | (idx >= n_nodes)]
+            raise BeliefInputError(f"nodes must index the roadmap's {n_nodes} nodes, got {bad[:3].tolist()}")
+        check_values("hypothetical_values", vals.reshape(-1), vals.size)
+    return idx.astype(np.int64, copy=False), vals
+
+
 def check_prediction_inputs(stats: ModelStats, query_m, hyp_m, hyp_values) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A query's inputs: (query [Q, 2], hypotheticals [H, 2], values [H]); a rejected call is
     counted in ``stats.rejected_inputs`` before the error propagates."""

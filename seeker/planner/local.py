@@ -3,7 +3,7 @@
 Reward of visiting node ``n`` at step k: ``gamma^(k-1) * UCB(n | hypothetical measurements at the
 path's earlier nodes)``; hypothetical values are the predicted means there, so a path collects
 little for information it has already gathered (non-myopic). Each depth of the search costs one
-``model.predict_local_batch(prefix positions, prefix values)`` over all its beams, which scores
+``model.predict_local_at_nodes(prefix nodes, prefix values)`` over all its beams, which scores
 every child at once; repeated prefixes are answered from the model's cache. Nodes are not
 revisited within a path.
 """
@@ -102,7 +102,7 @@ def plan_local(ctx: PlanContext, cfg: PlannerConfig, name: str = "local") -> Pla
     finished = []  # (score, path, step means, step vars) of beams that ran out of nodes
     n_calls = 0
     for k in range(cfg.horizon_steps):
-        pred = model.predict_local_batch(pos[paths], hyps)  # [B, n]
+        pred = model.predict_local_at_nodes(paths, hyps)  # [B, n]
         n_calls += len(paths)
         parent, node, child_score, dead = expand_beams(paths, score, adj.ptr, adj.idx, pred.mean, pred.var, cfg.beta, bonus,
                                                         use_bonus, w_node, cfg.gamma**k, cfg.beam_width)
