@@ -12,6 +12,7 @@ never exceeds the true one.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import fcl
@@ -39,6 +40,7 @@ class FootprintConfig(BaseModel):
     plan_collision_risk: float = Field(0.25, ge=0, le=1, description="failure probability a plan gets per segment or turn whose sweep overlaps an occupied cell (1: such plans are never preferred); a preference only: the follower keeps the body clear")
 
 
+_NO_PIECES = np.zeros((0, 8, 2))  # the turn pieces of a sweep without turns
 _CORNER_SIGNS = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])  # [4, 2] counter-clockwise
 
 
@@ -147,16 +149,24 @@ def _transform(x: float, y: float, yaw: float = 0.0) -> fcl.Transform:
     return fcl.Transform(np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]), np.array([x, y, 0.0]))
 
 
-def _prism(polygon: np.ndarray) -> fcl.Convex:
-    """fcl convex prism over a convex counter-clockwise polygon # [k, 2]."""
-    k = len(polygon)
-    z = 0.5 * _BOX_HEIGHT_M
-    verts = np.vstack([np.column_stack([polygon, np.full(k, -z)]), np.column_stack([polygon, np.full(k, z)])])  # [2k, 3]
+@functools.cache
+def _prism_faces(k: int) -> np.ndarray:
+    """fcl face list of a prism over a k-gon (``_prism``'s vertex order): the bottom (reversed),
+    the top, then one quad per side."""
     faces = [k, *range(k - 1, -1, -1), k, *range(k, 2 * k)]
     for i in range(k):
         j = (i + 1) % k
         faces += [4, i, j, k + j, k + i]
-    return fcl.Convex(verts, k + 2, np.array(faces, dtype=np.int64))
+    return np.array(faces, dtype=np.int64)
+
+
+def _prism(polygon: np.ndarray) -> fcl.Convex:
+    """fcl convex prism over a convex counter-clockwise polygon # [k, 2]."""
+    k = len(polygon)
+    z = 0.5 * _BOX_HEIGHT_M
+    verts = np.empty((2 * k, 3))  # the polygon at -z, then at +z
+    verts[:k, :2], verts[k:, :2], verts[:k, 2], verts[k:, 2] = polygon, polygon, -z, z
+    return fcl.Convex(verts, k + 2, _prism_faces(k))
 
 
 class Footprint:
@@ -188,6 +198,11 @@ class Footprint:
         """The box swept along the polyline # [k, 2], its centre from arc length ``skip_m`` to
         ``plan_check_length_m``: (one box per segment (cx, cy, yaw, length, width), one set of
         convex pieces # [n, 8, 2] per turning waypoint), all grown by ``plan_margin_m``."""
+        boxes, pieces, n_piece = self._sweep(waypoints_m, skip_m)
+        return boxes, np.split(pieces, np.cumsum(n_piece)[:-1]) if n_piece else []
+
+    def _sweep(self, waypoints_m: np.ndarray, skip_m: float) -> tuple[list[tuple[float, float, float, float, float]], np.ndarray, list[int]]:
+        """``sweep`` with the turns' pieces in one array: (boxes, pieces # [sum n, 8, 2], n per turn)."""
         cfg = self.config
         w = np.asarray(waypoints_m, dtype=float).reshape(-1, 2)
         seg = np.diff(w, axis=0)
@@ -213,11 +228,12 @@ class Footprint:
                               2 * (self.half_width_m + m)))
             if i > 0 and skip_m <= arc_l[i] and abs(math.remainder(heading_l[i] - heading_l[i - 1], 2 * math.pi)) > 1e-6:
                 turns.append(i)
-        return boxes, self._turn_pieces(w[turns], heading[[i - 1 for i in turns]], heading[turns])
+        return boxes, *self._turn_pieces(w[turns], heading[[i - 1 for i in turns]], heading[turns])
 
-    def _turn_pieces(self, xy: np.ndarray, yaw_from: np.ndarray, yaw_to: np.ndarray) -> list[np.ndarray]:
+    def _turn_pieces(self, xy: np.ndarray, yaw_from: np.ndarray, yaw_to: np.ndarray) -> tuple[np.ndarray, list[int]]:
         """Per turn in place at ``xy`` # [T, 2] from one heading to the other # [T] each (the
-        shorter way), the convex pieces # [n, 8, 2] covering the turning box; all in one batch."""
+        shorter way), the convex pieces covering the turning box, all in one batch: (pieces
+        # [sum n, 8, 2], n per turn)."""
         cfg = self.config
         n_piece, step, grow = [], [], []
         for a, b in zip(yaw_from.tolist(), yaw_to.tolist(), strict=True):
@@ -228,30 +244,28 @@ class Footprint:
             # a corner's arc leaves the chord between its end positions by at most R (1 - cos(step / 2))
             grow.append(cfg.plan_margin_m + (self.circumradius_m + cfg.plan_margin_m) * (1 - math.cos(0.5 * step[-1])))
         if not n_piece:
-            return []
+            return _NO_PIECES, n_piece
         n_piece_a, grow_a = np.asarray(n_piece), np.asarray(grow)  # [T]
         yaw = _turn_yaws(np.ascontiguousarray(yaw_from, dtype=float), np.asarray(step), n_piece_a)  # [P] each box's heading
         pairs, d = _turn_corner_pairs(np.ascontiguousarray(xy, dtype=float), n_piece_a, np.cos(yaw), np.sin(yaw),
                                       self.half_length_m + grow_a, self.half_width_m + grow_a)  # [sum n, 8, 2] each
         # both boxes' corners lie on one circle around xy, so all eight are hull vertices: sorted by
         # angle they are the hull, counter-clockwise
-        order = np.argsort(np.arctan2(d[..., 1], d[..., 0]), axis=1)
-        pieces = np.take_along_axis(pairs, order[..., None], axis=1)
-        return np.split(pieces, np.cumsum(n_piece)[:-1])
+        order = np.argsort(np.arctan2(d[..., 1], d[..., 0]), axis=1)  # [sum n, 8]
+        return pairs[np.arange(len(pairs))[:, None], order], n_piece
 
     def path_collisions(self, grid: OccupancyMap, waypoints_m: np.ndarray, skip_m: float | None = None) -> int:
         """Number of segments and turns of the sweep (``sweep``) along the polyline # [k, 2] that
         overlap an occupied cell of ``grid`` (fcl). ``skip_m`` defaults to the half length: the
         robot turns or slides clear of where it stands under the follower's own check."""
-        boxes, turns = self.sweep(waypoints_m, self.half_length_m if skip_m is None else skip_m)
-        if not boxes and not turns:
+        boxes, t, n_piece = self._sweep(waypoints_m, self.half_length_m if skip_m is None else skip_m)  # t: [T, 8, 2] all turn pieces
+        if not boxes and not n_piece:
             return 0
         b = np.array(boxes).reshape(-1, 5)  # [B, 5] cx, cy, yaw, length, width
         ex = 0.5 * (np.abs(np.cos(b[:, 2])) * b[:, 3] + np.abs(np.sin(b[:, 2])) * b[:, 4])  # [B] half extents
         ey = 0.5 * (np.abs(np.sin(b[:, 2])) * b[:, 3] + np.abs(np.cos(b[:, 2])) * b[:, 4])
-        t = np.concatenate(turns) if turns else np.zeros((0, 8, 2))  # [T, 8, 2] all turn pieces
         # which segment or turn each piece belongs to
-        event = np.concatenate([np.arange(len(boxes)), len(boxes) + np.repeat(np.arange(len(turns)), [len(x) for x in turns])]).astype(int)
+        event = np.concatenate([np.arange(len(boxes)), len(boxes) + np.repeat(np.arange(len(n_piece)), n_piece)]).astype(int)
         aabbs = np.vstack([np.column_stack([b[:, 0] - ex, b[:, 1] - ey, b[:, 0] + ex, b[:, 1] + ey]),
                            np.hstack([t.min(axis=1), t.max(axis=1)])])  # [P, 4] x0, y0, x1, y1
         rects = self._rectangles(grid, aabbs)  # [Q, 4] world x0, y0, x1, y1
@@ -260,7 +274,8 @@ class Footprint:
         overlap = ((aabbs[:, None, 0] < rects[None, :, 2]) & (rects[None, :, 0] < aabbs[:, None, 2])
                    & (aabbs[:, None, 1] < rects[None, :, 3]) & (rects[None, :, 1] < aabbs[:, None, 3]))  # [P, Q]
         request = fcl.CollisionRequest()
-        hit = np.zeros(len(boxes) + len(turns), dtype=bool)
+        hit = np.zeros(len(boxes) + len(n_piece), dtype=bool)
+        cells: dict[int, fcl.CollisionObject] = {}  # rectangle -> its solid, built when first tested
         for p in np.flatnonzero(overlap.any(axis=1)):
             if hit[event[p]]:
                 continue
@@ -269,9 +284,11 @@ class Footprint:
                 piece = fcl.CollisionObject(fcl.Box(length, width, _BOX_HEIGHT_M), _transform(cx, cy, yaw))
             else:
                 piece = fcl.CollisionObject(_prism(t[p - len(boxes)]), _transform(0.0, 0.0))
-            for q in np.flatnonzero(overlap[p]):
-                x0, y0, x1, y1 = rects[q]
-                cell = fcl.CollisionObject(fcl.Box(x1 - x0, y1 - y0, _BOX_HEIGHT_M), _transform(0.5 * (x0 + x1), 0.5 * (y0 + y1)))
+            for q in np.flatnonzero(overlap[p]).tolist():
+                cell = cells.get(q)
+                if cell is None:
+                    x0, y0, x1, y1 = rects[q]
+                    cell = cells[q] = fcl.CollisionObject(fcl.Box(x1 - x0, y1 - y0, _BOX_HEIGHT_M), _transform(0.5 * (x0 + x1), 0.5 * (y0 + y1)))
                 if fcl.collide(piece, cell, request, fcl.CollisionResult()):
                     hit[event[p]] = True
                     break
