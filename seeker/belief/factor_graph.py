@@ -166,10 +166,11 @@ class FactorGraphModel:
         values sorted, so the same set in another order is a hit."""
         order = np.lexsort((vals, idx), axis=1)
         row = np.arange(len(order))[:, None]
-        ib = idx[row, order].astype(np.int64).tobytes()
-        vb = vals[row, order].tobytes()
-        w = 8 * idx.shape[1]
-        return [ib[r : r + w] + vb[r : r + w] for r in range(0, len(ib), w)]
+        s, h = idx.shape
+        ib = idx[row, order].astype(np.int64).view(np.uint8).reshape(s, 8 * h)
+        vb = np.ascontiguousarray(vals[row, order], dtype=np.float64).view(np.uint8).reshape(s, 8 * h)
+        # each row's node bytes then value bytes, one bytes object per row (a void view's tolist)
+        return np.concatenate((ib, vb), axis=1).view(np.dtype((np.void, 16 * h))).ravel().tolist()
 
     def _nearest_node(self, pts: np.ndarray) -> np.ndarray:
         """Nearest local graph node of each point # [B, H, 2] -> [B, H]."""
@@ -178,40 +179,54 @@ class FactorGraphModel:
             return np.zeros((b, 0), dtype=np.int64)
         return np.asarray(self._local.tree.query(pts.reshape(-1, 2))[1], dtype=np.int64).reshape(b, h)
 
-    def _local_conditioned(self, node: np.ndarray, vals: np.ndarray) -> list[Prediction]:
+    def _local_conditioned(self, node: np.ndarray, vals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Algorithm 3 on the local graph with the cache, for B sets at once (``node`` [B, H] the
-        graph node of each hypothetical, ``vals`` [B, H]): one prediction per set, the sets not
-        cached conditioned in one batch."""
+        graph node of each hypothetical, ``vals`` [B, H]): the posterior per set, mean and var
+        [B, n] (read-only), the sets not cached conditioned in one batch."""
         n_sets, h = vals.shape
         keys = [b""] * n_sets if h == 0 else self._set_keys(node, vals)
         cache = self._cache
-        out: list[Prediction | None] = [None] * n_sets
+        hits: dict[int, Prediction] = {}  # set -> its cached posterior
         miss: dict[bytes, list[int]] = {}  # key -> the sets asking for it, in order
         for b, key in enumerate(keys):
             hit = cache.get(key)
             if hit is not None:
                 cache.move_to_end(key)
-                out[b] = hit
+                hits[b] = hit
             else:
                 miss.setdefault(key, []).append(b)
         self._stats.cache_hits += n_sets - len(miss)
         self._stats.cache_misses += len(miss)
-        if miss:
-            first = [sets[0] for sets in miss.values()]
-            idx = node[first]
-            solver = self._local.solver
-            noise = solver.var[idx] if self.config.hypothetical_variance == "prior" else np.full(idx.shape, self.config.meas_var)
-            done = self._finish(*solver.condition(idx, vals[first], noise), fresh=True)  # [M, n] each
-            size = self.config.cache_size
-            for r, (key, sets) in enumerate(miss.items()):
-                pred = Prediction(done.mean[r], done.var[r])
-                for b in sets:
-                    out[b] = pred
-                cache[key] = pred
-                if len(cache) > size:
-                    cache.popitem(last=False)
-            self._stats.solves += len(miss)
-        return out
+        if not miss:
+            return self._stacked([hits[b] for b in range(n_sets)])
+        first = [sets[0] for sets in miss.values()]
+        idx = node[first]
+        solver = self._local.solver
+        noise = solver.var[idx] if self.config.hypothetical_variance == "prior" else np.full(idx.shape, self.config.meas_var)
+        done = self._finish(*solver.condition(idx, vals[first], noise), fresh=True)  # [M, n] each
+        size = self.config.cache_size
+        rows: list[Prediction | None] = [None] * n_sets
+        for r, (key, sets) in enumerate(miss.items()):
+            pred = Prediction(done.mean[r], done.var[r])
+            for b in sets:
+                rows[b] = pred
+            cache[key] = pred
+            if len(cache) > size:
+                cache.popitem(last=False)
+        self._stats.solves += len(miss)
+        if len(first) == n_sets:  # every set its own miss, in order (the usual batch): done is the answer
+            return done.mean, done.var
+        for b, pred in hits.items():
+            rows[b] = pred
+        return self._stacked(rows)
+
+    @staticmethod
+    def _stacked(rows: list[Prediction]) -> tuple[np.ndarray, np.ndarray]:
+        """Per-set posteriors [n] each as (mean, var) [B, n], read-only."""
+        mean, var = np.array([p.mean for p in rows]), np.array([p.var for p in rows])  # (np.stack: 3x the cost)
+        mean.flags.writeable = False
+        var.flags.writeable = False
+        return mean, var
 
     def predict_local(self, hypothetical_m=None, hypothetical_values=None) -> Prediction:
         """Posterior at every roadmap node (read-only arrays [n]), conditioned on hypotheticals.
@@ -219,7 +234,8 @@ class FactorGraphModel:
         t0 = time.perf_counter()
         hyp, vals = check_hypothetical_inputs(self._stats, hypothetical_m, hypothetical_values)
         self._require_local()
-        out = self._local_conditioned(self._nearest_node(hyp[None]), vals[None])[0]
+        mean, var = self._local_conditioned(self._nearest_node(hyp[None]), vals[None])
+        out = Prediction(mean[0], var[0])
         self._stats.predict_calls += 1
         self._stats.predict_time_s += time.perf_counter() - t0
         return out
@@ -232,9 +248,8 @@ class FactorGraphModel:
         t0 = time.perf_counter()
         hyp, vals = check_hypothetical_batch(self._stats, hypothetical_m, hypothetical_values)
         self._require_local()
-        rows = self._local_conditioned(self._nearest_node(hyp), vals)
-        out = Prediction(np.array([p.mean for p in rows]), np.array([p.var for p in rows]))  # (np.stack: 3x the cost)
-        self._stats.predict_calls += len(rows)
+        out = Prediction(*self._local_conditioned(self._nearest_node(hyp), vals))
+        self._stats.predict_calls += len(vals)
         self._stats.predict_time_s += time.perf_counter() - t0
         return out
 
@@ -248,9 +263,8 @@ class FactorGraphModel:
             raise BeliefInputError("predict_local needs a local roadmap (set_local_roadmap)")
         idx, vals = check_node_batch(self._stats, nodes, hypothetical_values, len(self._roadmap.positions_m))
         self._ensure_local()
-        rows = self._local_conditioned(self._local.node_of[idx], vals)
-        out = Prediction(np.array([p.mean for p in rows]), np.array([p.var for p in rows]))  # (np.stack: 3x the cost)
-        self._stats.predict_calls += len(rows)
+        out = Prediction(*self._local_conditioned(self._local.node_of[idx], vals))
+        self._stats.predict_calls += len(vals)
         self._stats.predict_time_s += time.perf_counter() - t0
         return out
 
@@ -273,9 +287,9 @@ class FactorGraphModel:
             d, i = self._local.full_tree.query(q)
             inside = d <= self.config.local_snap_m
             if np.any(inside):
-                loc = self._local_conditioned(self._nearest_node(hyp[None]), vals[None])[0]
-                mean[inside] = loc.mean[i[inside]]
-                var[inside] = loc.var[i[inside]]
+                loc_mean, loc_var = self._local_conditioned(self._nearest_node(hyp[None]), vals[None])
+                mean[inside] = loc_mean[0, i[inside]]
+                var[inside] = loc_var[0, i[inside]]
             outside = ~inside
         if np.any(outside):
             mean[outside], var[outside] = predict_through_global(self._global, q[outside], hyp, vals)

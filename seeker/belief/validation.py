@@ -84,7 +84,7 @@ def check_node_batch(stats: ModelStats, nodes, values, n_nodes: int) -> tuple[np
         vals = np.asarray(values, dtype=float)
         if idx.ndim != 2 or len(idx) == 0:
             raise BeliefInputError(f"nodes must have shape [B, H] with B >= 1, got {idx.shape}")
-        if idx.size and not np.issubdtype(idx.dtype, np.integer):
+        if idx.size and idx.dtype.kind not in "iu":
             raise BeliefInputError(f"nodes must be integer roadmap indices, got dtype {idx.dtype}")
         if vals.shape != idx.shape:
             raise BeliefInputError(f"hypothetical_values shape {vals.shape} does not match nodes {idx.shape}")
