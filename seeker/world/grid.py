@@ -14,7 +14,13 @@ import math
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from seeker.world.scan_kernel import integrate_rays, longest_segment, polyline_cells, segments_clear
+from seeker.world.scan_kernel import (
+    integrate_rays,
+    longest_segment,
+    polyline_cells,
+    segments_clear,
+    traversable_frontier,
+)
 
 
 class GridConfig(BaseModel):
@@ -144,6 +150,11 @@ class OccupancyMap:
         lo = self.log_odds[a0:a1, b0:b1]
         f = obs & (lo < self.config.free_log_odds) & ~self.inflated[a0:a1, b0:b1] & adj
         return f[iy0 - a0 : iy1 - a0, ix0 - b0 : ix1 - b0]
+
+    def traversable_and_frontier(self, window: tuple[int, int, int, int]) -> tuple[np.ndarray, np.ndarray]:
+        """``known_traversable`` and ``frontier_cells`` of the window (iy0, iy1, ix0, ix1) in one
+        compiled pass # ([h, w] bool, [h, w] bool)."""
+        return traversable_frontier(self.observed, self.log_odds, self.inflated, self._free_log_odds, *window)
 
     def segment_clear(self, a_m: np.ndarray, b_m: np.ndarray, allow_unknown: bool = True, skip_start_m: float = 0.0,
                       n_samples: int | None = None) -> np.ndarray:

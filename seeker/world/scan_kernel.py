@@ -1,6 +1,7 @@
 """The occupancy grid's compiled loops (numba): a scan's integration (ray traversal, log-odds
-update and the derived layers of the cells whose occupancy flipped), segment checks, window
-connectivity, and the line-of-sight simplification of fine-cell paths.
+update and the derived layers of the cells whose occupancy flipped), a window's traversable and
+frontier cells, segment checks, window connectivity, and the line-of-sight simplification of
+fine-cell paths.
 
 Why compiled: a 360-ray scan visits ~20,000-30,000 half-cell samples; numpy needs a dozen
 passes over them and over the touched window (about 0.8 ms per scan on a 2-core machine), the
@@ -163,6 +164,23 @@ def segments_clear(a_xy, b_xy, u, skip_start_m, origin_xy, res, inflated, observ
                 out[i] = False
                 break
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def traversable_frontier(observed, log_odds, inflated, free_log_odds, iy0, iy1, ix0, ix1):  # pragma: no cover - compiled
+    """The window (iy0, iy1, ix0, ix1)'s known-traversable cells (observed, log-odds below
+    ``free_log_odds`` (f32), not inflated) and, of those, the frontier ones (a 4-neighbour inside
+    the grid unobserved) # ([h, w] bool, [h, w] bool)."""
+    ny, nx = observed.shape
+    ok = np.zeros((iy1 - iy0, ix1 - ix0), np.bool_)
+    fr = np.zeros((iy1 - iy0, ix1 - ix0), np.bool_)
+    for y in range(iy0, iy1):
+        for x in range(ix0, ix1):
+            if observed[y, x] and log_odds[y, x] < free_log_odds and not inflated[y, x]:
+                ok[y - iy0, x - ix0] = True
+                fr[y - iy0, x - ix0] = ((y > 0 and not observed[y - 1, x]) or (y + 1 < ny and not observed[y + 1, x])
+                                        or (x > 0 and not observed[y, x - 1]) or (x + 1 < nx and not observed[y, x + 1]))
+    return ok, fr
 
 
 @numba.njit(cache=True, nogil=True)
