@@ -66,6 +66,17 @@ def test_global_graph_is_scipys_canonical_csr_and_symmetric(start):
     np.testing.assert_array_equal(p1, p2)
 
 
+def test_global_graph_start_out_of_reach_is_an_isolated_last_node():
+    w = _mapped([(3.0, 3.0, 0.0), (5.0, 10.0, 0.0)])
+    plain = w.roadmap.graph(None)[0]
+    mat, pos, _, _ = w.roadmap.graph(np.array([-80.0, -80.0]))
+    n = plain.shape[0]
+    assert mat.shape == (n + 1, n + 1) and mat.indptr[-1] == mat.indptr[-2] == plain.nnz
+    np.testing.assert_array_equal(pos[-1], [-80.0, -80.0])
+    for a in ("indices", "data"):
+        np.testing.assert_array_equal(getattr(mat, a), getattr(plain, a))
+
+
 def _upper_pairs(h: int, w: int):
     """Every 8-neighbour pair of an h x w window once (flat a < b) and its step length."""
     a, b, step = [], [], []

@@ -27,6 +27,7 @@ from seeker.world.roadmap_kernel import (
     path_nodes,
     store_changes,
     window_graph,
+    with_start,
 )
 from seeker.world.scan_kernel import coarse_nodes, simplify_cells, windows_connected
 
@@ -87,22 +88,20 @@ class GlobalRoadmap:
         cy0, cy1 = max((iy0 - m) // k, 0), min((iy1 + m - 1) // k + 1, self.cshape[0])
         cx0, cx1 = max((ix0 - m) // k, 0), min((ix1 + m - 1) // k + 1, self.cshape[1])
         fy0, fy1, fx0, fx1 = cy0 * k, min(cy1 * k, g.shape[0]), cx0 * k, min(cx1 * k, g.shape[1])
-        ok = g.known_traversable((fy0, fy1, fx0, fx1))
+        ok, fr = g.traversable_and_frontier((fy0, fy1, fx0, fx1))  # [h, w] each
         changed = store_changes(ok, self._ok, fy0, fx0, k, cy1 - cy0, cx1 - cx0)  # [cy, cx]
         pad = ((0, (cy1 - cy0) * k - ok.shape[0]), (0, (cx1 - cx0) * k - ok.shape[1]))
         if pad[0][1] or pad[1][1]:  # the window ends at the grid's edge inside a coarse cell
             ok = np.pad(ok, pad)
-        self._update_nodes(cy0, cy1, cx0, cx1, ok)
+        self._update_nodes(cy0, cx0, ok, fr)
         self._update_edges(np.argwhere(changed) + (cy0, cx0))
 
-    def _update_nodes(self, cy0, cy1, cx0, cx1, ok: np.ndarray) -> None:
-        """Nodes and frontier flags of coarse cells [cy0, cy1) x [cx0, cx1); ``ok`` is their
-        known-traversable fine mask, zero-padded to whole coarse cells."""
-        g, k = self.grid, self.k
-        fy0, fy1 = cy0 * k, min(cy1 * k, g.shape[0])
-        fx0, fx1 = cx0 * k, min(cx1 * k, g.shape[1])
-        fr = g.frontier_cells((fy0, fy1, fx0, fx1))
-        coarse_nodes(ok, fr, k, self._offs, cy0, cx0, g.origin_m, float(g.resolution_m), self.config.min_frontier_cells,
+    def _update_nodes(self, cy0, cx0, ok: np.ndarray, fr: np.ndarray) -> None:
+        """Nodes and frontier flags of the coarse cells from (cy0, cx0) that ``ok`` covers: their
+        known-traversable fine mask, zero-padded to whole coarse cells, and ``fr`` their frontier
+        cells (not padded)."""
+        g = self.grid
+        coarse_nodes(ok, fr, self.k, self._offs, cy0, cx0, g.origin_m, float(g.resolution_m), self.config.min_frontier_cells,
                      self.node_xy, self.frontier)
 
     def _update_edges(self, cells: np.ndarray) -> None:
@@ -251,24 +250,19 @@ class GlobalRoadmap:
             s = np.asarray(start_xy_m, dtype=float)[:2]
             dist = np.linalg.norm(pos - s, axis=1) if n else np.zeros(0)
             cand = np.nonzero(dist <= self.config.start_link_radius_m)[0]
+            links = cand
             if len(cand):
                 clear = self.grid.segment_clear(np.repeat(s[None], len(cand), 0), pos[cand], allow_unknown=True, skip_start_m=self.grid.config.robot_radius_m + 0.1)
-                cand_ok = cand[clear]  # ascending
-                if len(cand_ok) == 0:  # fall back to the nearest node so the robot is never cut off
-                    cand_ok = cand[np.argsort(dist[cand])[:1]]
-                tt = dist[cand_ok] / self.config.nominal_speed_mps + 1e-3
-                # the start (index N, the largest) ends each linked node's row, and its own row
-                # (the last) lists the linked nodes in order
-                at = np.cumsum(counts)[cand_ok]
-                cols = np.concatenate([np.insert(cols, at, n), cand_ok.astype(np.int32)])
-                w = np.concatenate([np.insert(w, at, tt), tt])
-                counts[cand_ok] += 1
-                counts[n] = len(cand_ok)
+                links = cand[clear]  # ascending
+                if len(links) == 0:  # fall back to the nearest node so the robot is never cut off
+                    links = cand[np.argsort(dist[cand])[:1]]
+            indptr, cols, w = with_start(counts, cols, w, links, dist[links] / self.config.nominal_speed_mps + 1e-3)
             pos = np.vstack([pos, s[None]])
             fr = np.append(fr, False)
             n += 1
-        indptr = np.zeros(n + 1, dtype=np.int32)
-        np.cumsum(counts[:n], out=indptr[1:])
+        else:
+            indptr = np.zeros(n + 1, dtype=np.int32)
+            np.cumsum(counts[:n], out=indptr[1:])
         return csr_matrix((w, cols, indptr), shape=(n, n)), pos, fr, cidx
 
 

@@ -67,6 +67,34 @@ def node_graph(node_xy, edge_time, frontier, blocked):  # pragma: no cover - com
 
 
 @numba.njit(cache=True, nogil=True)
+def with_start(counts, cols, w, links, link_w):  # pragma: no cover - compiled
+    """The node graph's CSR arrays (``node_graph``: ``counts`` [N + 1], ``cols`` [E], ``w`` [E])
+    with a start node N linked both ways to the ascending ``links`` [L] at times ``link_w`` [L]:
+    N ends each linked row, and its own row lists the links in order (the canonical order).
+    Returns (indptr int32 [N + 2], columns int32 [E + 2L], times [E + 2L])."""
+    n, nl = len(counts) - 1, len(links)
+    indptr = np.zeros(n + 2, np.int32)
+    out_c = np.empty(len(cols) + 2 * nl, np.int32)
+    out_w = np.empty(len(cols) + 2 * nl)
+    e, src, j = 0, 0, 0
+    for i in range(n):
+        for _ in range(counts[i]):
+            out_c[e], out_w[e] = cols[src], w[src]
+            e += 1
+            src += 1
+        if j < nl and links[j] == i:
+            out_c[e], out_w[e] = n, link_w[j]
+            e += 1
+            j += 1
+        indptr[i + 1] = e
+    for j in range(nl):
+        out_c[e], out_w[e] = links[j], link_w[j]
+        e += 1
+    indptr[n + 1] = e
+    return indptr, out_c, out_w
+
+
+@numba.njit(cache=True, nogil=True)
 def window_graph(ok, dist, pref_m):  # pragma: no cover - compiled
     """The fine-cell graph of a window: the ``ok`` [h, w] cells, numbered row-major, each linked to
     its ``ok`` 8-neighbours at cost step length x (1 + 3 * clearance deficit / pref) averaged over
