@@ -40,6 +40,7 @@ class FootprintConfig(BaseModel):
     plan_collision_risk: float = Field(0.25, ge=0, le=1, description="failure probability a plan gets per segment or turn whose sweep overlaps an occupied cell (1: such plans are never preferred); a preference only: the follower keeps the body clear")
 
 
+_TWO_PI = 2 * math.pi
 _NO_PIECES = np.zeros((0, 8, 2))  # the turn pieces of a sweep without turns
 _CORNER_SIGNS = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])  # [4, 2] counter-clockwise
 
@@ -145,6 +146,64 @@ def _turn_corner_pairs(xy, n_piece, cos_yaw, sin_yaw, half_length, half_width): 
     return pairs, about
 
 
+@numba.njit(cache=True, nogil=True)
+def _polyline(w):  # pragma: no cover - compiled
+    """The polyline # [k, 2] without its segments of 1e-9 m or less: (waypoints [k', 2], their
+    segments as they were # [k' - 1, 2], lengths [k' - 1], arc length at each waypoint [k']);
+    numpy's diff, 2-long norm (sqrt of x * x + y * y) and cumsum arithmetic."""
+    k = len(w)
+    keep_w = np.empty((k, 2))
+    seg = np.empty((max(k - 1, 0), 2))
+    lens = np.empty(max(k - 1, 0))
+    arc = np.empty(k)
+    if k == 0:
+        return keep_w, seg, lens, arc
+    keep_w[0, 0], keep_w[0, 1], arc[0] = w[0, 0], w[0, 1], 0.0
+    n = 0
+    for i in range(k - 1):
+        sx, sy = w[i + 1, 0] - w[i, 0], w[i + 1, 1] - w[i, 1]
+        ln = math.sqrt(sx * sx + sy * sy)
+        if ln > 1e-9:
+            seg[n, 0], seg[n, 1], lens[n] = sx, sy, ln
+            keep_w[n + 1, 0], keep_w[n + 1, 1] = w[i + 1, 0], w[i + 1, 1]
+            arc[n + 1] = arc[n] + ln
+            n += 1
+    return keep_w[: n + 1], seg[:n], lens[:n], arc[: n + 1]
+
+
+@numba.njit(cache=True, nogil=True)
+def _sweep_boxes(w, seg, lens, arc, heading, skip_m, end_m, box_length_m, box_width_m):  # pragma: no cover - compiled
+    """``Footprint.sweep``'s per-segment pass over ``_polyline``'s arrays and the segments'
+    ``heading`` [k - 1]: (boxes [B, 5] cx, cy, yaw, length, width (``box_length_m`` added to the
+    covered arc), the indices of the turning waypoints [T])."""
+    m = len(seg)
+    boxes = np.empty((m, 5))
+    turns = np.empty(m, np.int64)
+    nb, nt = 0, 0
+    for i in range(m):
+        if arc[i] > end_m:
+            break  # this segment and the ones after start beyond the checked length: no box, no turn
+        a, b = max(arc[i], skip_m), min(arc[i + 1], end_m)
+        if b > a:
+            t = 0.5 * (a + b) - arc[i]
+            boxes[nb, 0], boxes[nb, 1] = w[i, 0] + seg[i, 0] / lens[i] * t, w[i, 1] + seg[i, 1] / lens[i] * t
+            boxes[nb, 2], boxes[nb, 3], boxes[nb, 4] = heading[i], (b - a) + box_length_m, box_width_m
+            nb += 1
+        if i > 0 and skip_m <= arc[i]:
+            # |remainder(d, 2 pi)| of a heading change d in [-2 pi, 2 pi]: |d| up to pi, else
+            # 2 pi - |d| (exact there: Sterbenz), as math.remainder gives it
+            d = abs(heading[i] - heading[i - 1])
+            if min(d, _TWO_PI - d) > 1e-6:
+                turns[nt] = i
+                nt += 1
+    return boxes[:nb], turns[:nt]
+
+
+def _per_turn(pieces: np.ndarray, n_piece: list[int]) -> list[np.ndarray]:
+    """A batch of turn pieces # [sum n, 8, 2] split per turn (``n_piece``) # [n, 8, 2] each."""
+    return np.split(pieces, np.cumsum(n_piece)[:-1]) if n_piece else []
+
+
 def _transform(x: float, y: float, yaw: float = 0.0) -> fcl.Transform:
     return fcl.Transform(np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]), np.array([x, y, 0.0]))
 
@@ -199,41 +258,24 @@ class Footprint:
         ``plan_check_length_m``: (one box per segment (cx, cy, yaw, length, width), one set of
         convex pieces # [n, 8, 2] per turning waypoint), all grown by ``plan_margin_m``."""
         boxes, pieces, n_piece = self._sweep(waypoints_m, skip_m)
-        return boxes, np.split(pieces, np.cumsum(n_piece)[:-1]) if n_piece else []
+        return [tuple(b) for b in boxes.tolist()], _per_turn(pieces, n_piece)
 
-    def _sweep(self, waypoints_m: np.ndarray, skip_m: float) -> tuple[list[tuple[float, float, float, float, float]], np.ndarray, list[int]]:
-        """``sweep`` with the turns' pieces in one array: (boxes, pieces # [sum n, 8, 2], n per turn)."""
-        cfg = self.config
-        w = np.asarray(waypoints_m, dtype=float).reshape(-1, 2)
-        seg = np.diff(w, axis=0)
-        lens = np.linalg.norm(seg, axis=1)
-        keep = lens > 1e-9
-        w = np.vstack([w[:1], w[1:][keep]]) if len(w) else w
-        seg, lens = seg[keep], lens[keep]
+    def _sweep(self, waypoints_m: np.ndarray, skip_m: float) -> tuple[np.ndarray, np.ndarray, list[int]]:
+        """``sweep`` as arrays: (boxes # [B, 5], the turns' pieces # [sum n, 8, 2], n per turn)."""
+        m = self.config.plan_margin_m
+        w, seg, lens, arc = _polyline(np.ascontiguousarray(np.asarray(waypoints_m, dtype=float).reshape(-1, 2)))
         heading = np.arctan2(seg[:, 1], seg[:, 0])  # [k-1]
-        arc = np.concatenate([[0.0], np.cumsum(lens)])
-        end = cfg.plan_check_length_m
-        m = cfg.plan_margin_m
-        boxes, turns = [], []
-        # the per-segment work in plain floats (the same operations as on numpy scalars)
-        arc_l, heading_l, w_l, seg_l, lens_l = arc.tolist(), heading.tolist(), w.tolist(), seg.tolist(), lens.tolist()
-        for i in range(len(seg_l)):
-            if arc_l[i] > end:
-                break  # this segment and the ones after start beyond the checked length: no box, no turn
-            a, b = max(arc_l[i], skip_m), min(arc_l[i + 1], end)
-            if b > a:
-                t = 0.5 * (a + b) - arc_l[i]
-                (wx, wy), (sx, sy) = w_l[i], seg_l[i]
-                boxes.append((wx + sx / lens_l[i] * t, wy + sy / lens_l[i] * t, heading_l[i], (b - a) + 2 * (self.half_length_m + m),
-                              2 * (self.half_width_m + m)))
-            if i > 0 and skip_m <= arc_l[i] and abs(math.remainder(heading_l[i] - heading_l[i - 1], 2 * math.pi)) > 1e-6:
-                turns.append(i)
-        return boxes, *self._turn_pieces(w[turns], heading[[i - 1 for i in turns]], heading[turns])
+        boxes, turns = _sweep_boxes(w, seg, lens, arc, heading, float(skip_m), float(self.config.plan_check_length_m),
+                                    2 * (self.half_length_m + m), 2 * (self.half_width_m + m))
+        return boxes, *self._turn_piece_batch(w[turns], heading[turns - 1], heading[turns])
 
-    def _turn_pieces(self, xy: np.ndarray, yaw_from: np.ndarray, yaw_to: np.ndarray) -> tuple[np.ndarray, list[int]]:
+    def _turn_pieces(self, xy: np.ndarray, yaw_from: np.ndarray, yaw_to: np.ndarray) -> list[np.ndarray]:
         """Per turn in place at ``xy`` # [T, 2] from one heading to the other # [T] each (the
-        shorter way), the convex pieces covering the turning box, all in one batch: (pieces
-        # [sum n, 8, 2], n per turn)."""
+        shorter way), the convex pieces # [n, 8, 2] covering the turning box."""
+        return _per_turn(*self._turn_piece_batch(xy, yaw_from, yaw_to))
+
+    def _turn_piece_batch(self, xy: np.ndarray, yaw_from: np.ndarray, yaw_to: np.ndarray) -> tuple[np.ndarray, list[int]]:
+        """``_turn_pieces`` in one batch: (pieces # [sum n, 8, 2], n per turn)."""
         cfg = self.config
         n_piece, step, grow = [], [], []
         for a, b in zip(yaw_from.tolist(), yaw_to.tolist(), strict=True):
@@ -258,10 +300,10 @@ class Footprint:
         """Number of segments and turns of the sweep (``sweep``) along the polyline # [k, 2] that
         overlap an occupied cell of ``grid`` (fcl). ``skip_m`` defaults to the half length: the
         robot turns or slides clear of where it stands under the follower's own check."""
-        boxes, t, n_piece = self._sweep(waypoints_m, self.half_length_m if skip_m is None else skip_m)  # t: [T, 8, 2] all turn pieces
-        if not boxes and not n_piece:
+        b, t, n_piece = self._sweep(waypoints_m, self.half_length_m if skip_m is None else skip_m)  # [B, 5], [T, 8, 2] all turn pieces
+        if not len(b) and not n_piece:
             return 0
-        b = np.array(boxes).reshape(-1, 5)  # [B, 5] cx, cy, yaw, length, width
+        boxes = b.tolist()  # cx, cy, yaw, length, width
         ex = 0.5 * (np.abs(np.cos(b[:, 2])) * b[:, 3] + np.abs(np.sin(b[:, 2])) * b[:, 4])  # [B] half extents
         ey = 0.5 * (np.abs(np.sin(b[:, 2])) * b[:, 3] + np.abs(np.cos(b[:, 2])) * b[:, 4])
         # which segment or turn each piece belongs to
