@@ -20,6 +20,7 @@ from seeker.world.scan_kernel import (
     polyline_cells,
     segments_clear,
     traversable_frontier,
+    window_max,
 )
 
 
@@ -85,6 +86,11 @@ class OccupancyMap:
         ij = np.floor((xy - self.origin_m) / self.resolution_m).astype(np.int64)
         return ij[:, 1], ij[:, 0]
 
+    def cell(self, x_m: float, y_m: float) -> tuple[int, int]:
+        """(iy, ix) of one point, in plain floats (``index``'s arithmetic)."""
+        ox, oy = self.origin_m.tolist()
+        return math.floor((y_m - oy) / self.resolution_m), math.floor((x_m - ox) / self.resolution_m)
+
     @property
     def inflate_cells(self) -> int:
         """Radius of the obstacle margin (``inflated``) in cells: every cell within
@@ -105,8 +111,7 @@ class OccupancyMap:
 
     def known_traversable(self, window: tuple[int, int, int, int]) -> np.ndarray:
         """Known-free cells outside every obstacle margin in the window (iy0, iy1, ix0, ix1) # [h, w] bool."""
-        iy0, iy1, ix0, ix1 = window
-        return self.observed[iy0:iy1, ix0:ix1] & (self.log_odds[iy0:iy1, ix0:ix1] < self.config.free_log_odds) & ~self.inflated[iy0:iy1, ix0:ix1]
+        return traversable_frontier(self.observed, self.log_odds, self.inflated, self._free_log_odds, *self._clipped(window), False)[0]
 
     # ---- integration --------------------------------------------------------------------------
     def integrate_scan(self, pose: np.ndarray, ranges_m: np.ndarray, hit: np.ndarray, directions: np.ndarray) -> tuple[int, int, int, int] | None:
@@ -154,7 +159,17 @@ class OccupancyMap:
     def traversable_and_frontier(self, window: tuple[int, int, int, int]) -> tuple[np.ndarray, np.ndarray]:
         """``known_traversable`` and ``frontier_cells`` of the window (iy0, iy1, ix0, ix1) in one
         compiled pass # ([h, w] bool, [h, w] bool)."""
-        return traversable_frontier(self.observed, self.log_odds, self.inflated, self._free_log_odds, *window)
+        return traversable_frontier(self.observed, self.log_odds, self.inflated, self._free_log_odds, *self._clipped(window), True)
+
+    def _clipped(self, window: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
+        """The window (iy0, iy1, ix0, ix1) cut to the grid as slicing cuts it; raises ValueError
+        for a negative start (which slicing would count from the end)."""
+        iy0, iy1, ix0, ix1 = window
+        if iy0 < 0 or ix0 < 0:
+            raise ValueError(f"grid window {window} starts outside the grid")
+        ny, nx = self.shape
+        iy1, ix1 = min(iy1, ny), min(ix1, nx)
+        return iy0, max(iy1, iy0), ix0, max(ix1, ix0)
 
     def segment_clear(self, a_m: np.ndarray, b_m: np.ndarray, allow_unknown: bool = True, skip_start_m: float = 0.0,
                       n_samples: int | None = None) -> np.ndarray:
@@ -202,15 +217,6 @@ class OccupancyMap:
     def occupancy_probability_at(self, xy_m: np.ndarray, half_width_m: float = 0.0) -> np.ndarray:
         """Max occupancy probability in a square of half width around each point # [N, 2] -> [N]
         (0.5 for unobserved cells, 1 outside the map)."""
-        xy = np.atleast_2d(np.asarray(xy_m, dtype=float))
-        k = int(round(half_width_m / self.resolution_m))
-        iy, ix = self.index(xy)
-        offs = np.arange(-k, k + 1)
-        ys = iy[:, None, None] + offs[None, :, None]
-        xs = ix[:, None, None] + offs[None, None, :]
-        ys, xs = np.broadcast_arrays(ys, xs)
-        ok = self.inside(ys, xs)
-        lo = np.full(ys.shape, np.inf)
-        lo[ok] = self.log_odds[ys[ok], xs[ok]]
-        lo = lo.reshape(len(xy), -1).max(axis=1)
+        iy, ix = self.index(xy_m)
+        lo = window_max(self.log_odds, iy, ix, int(round(half_width_m / self.resolution_m)))  # [N], inf off the map
         return 1.0 / (1.0 + np.exp(-np.minimum(lo, 50.0)))

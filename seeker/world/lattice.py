@@ -28,8 +28,7 @@ def build_local_roadmap(grid: OccupancyMap, robot_xy_m: np.ndarray, config: Road
     c = np.round(np.asarray(robot_xy_m, dtype=float)[:2] / s) * s
     xs = c[0] + (np.arange(cols) - (cols - 1) / 2) * s
     ys = c[1] + (np.arange(rows) - (rows - 1) / 2) * s
-    gx, gy = np.meshgrid(xs, ys)
-    pos = np.stack([gx.ravel(), gy.ravel()], axis=1)  # [rows*cols, 2] row-major
+    pos = np.column_stack([np.tile(xs, rows), np.repeat(ys, cols)])  # [rows*cols, 2] row-major
     p_occ = grid.occupancy_probability_at(pos, half_width_m=0.25 * s)
     trav = grid.traversable_at(pos)
     e_all, nbr_ptr, nbr_idx = _lattice_pairs(rows, cols)

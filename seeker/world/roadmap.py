@@ -144,7 +144,7 @@ class GlobalRoadmap:
         coarse cells of a and b), a's and b's cell in it, the window's known-traversable mask # [h, w],
         the occupied cells of the window grown by ``_clearance_cells`` # [h', w'])."""
         g, k = self.grid, self.k
-        (ay, by), (ax, bx) = g.index(np.stack([a_xy, b_xy]))
+        (ay, ax), (by, bx) = g.cell(*a_xy.tolist()), g.cell(*b_xy.tolist())
         y0 = (min(ay, by) // k) * k
         x0 = (min(ax, bx) // k) * k
         y1 = min((max(ay, by) // k + 1) * k, g.shape[0])

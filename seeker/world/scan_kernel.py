@@ -1,6 +1,6 @@
 """The occupancy grid's compiled loops (numba): a scan's integration (ray traversal, log-odds
 update and the derived layers of the cells whose occupancy flipped), a window's traversable and
-frontier cells, segment checks, window connectivity, and the line-of-sight simplification of
+frontier cells, windowed maxima, segment checks, window connectivity, and the line-of-sight simplification of
 fine-cell paths.
 
 Why compiled: a 360-ray scan visits ~20,000-30,000 half-cell samples; numpy needs a dozen
@@ -167,10 +167,10 @@ def segments_clear(a_xy, b_xy, u, skip_start_m, origin_xy, res, inflated, observ
 
 
 @numba.njit(cache=True, nogil=True)
-def traversable_frontier(observed, log_odds, inflated, free_log_odds, iy0, iy1, ix0, ix1):  # pragma: no cover - compiled
+def traversable_frontier(observed, log_odds, inflated, free_log_odds, iy0, iy1, ix0, ix1, frontier):  # pragma: no cover - compiled
     """The window (iy0, iy1, ix0, ix1)'s known-traversable cells (observed, log-odds below
     ``free_log_odds`` (f32), not inflated) and, of those, the frontier ones (a 4-neighbour inside
-    the grid unobserved) # ([h, w] bool, [h, w] bool)."""
+    the grid unobserved; all False unless ``frontier``) # ([h, w] bool, [h, w] bool)."""
     ny, nx = observed.shape
     ok = np.zeros((iy1 - iy0, ix1 - ix0), np.bool_)
     fr = np.zeros((iy1 - iy0, ix1 - ix0), np.bool_)
@@ -178,9 +178,30 @@ def traversable_frontier(observed, log_odds, inflated, free_log_odds, iy0, iy1, 
         for x in range(ix0, ix1):
             if observed[y, x] and log_odds[y, x] < free_log_odds and not inflated[y, x]:
                 ok[y - iy0, x - ix0] = True
-                fr[y - iy0, x - ix0] = ((y > 0 and not observed[y - 1, x]) or (y + 1 < ny and not observed[y + 1, x])
+                fr[y - iy0, x - ix0] = frontier and ((y > 0 and not observed[y - 1, x]) or (y + 1 < ny and not observed[y + 1, x])
                                         or (x > 0 and not observed[y, x - 1]) or (x + 1 < nx and not observed[y, x + 1]))
     return ok, fr
+
+
+@numba.njit(cache=True, nogil=True)
+def window_max(layer, iy, ix, k):  # pragma: no cover - compiled
+    """Per cell (``iy``, ``ix`` # [N] each) the maximum of ``layer`` over its (2k + 1)^2 window,
+    inf where the window leaves the grid # [N] float64."""
+    ny, nx = layer.shape
+    out = np.empty(len(iy))
+    for i in range(len(iy)):
+        y0, x0 = iy[i] - k, ix[i] - k
+        if y0 < 0 or x0 < 0 or y0 + 2 * k >= ny or x0 + 2 * k >= nx:
+            out[i] = np.inf
+            continue
+        top = -np.inf
+        for y in range(y0, y0 + 2 * k + 1):
+            for x in range(x0, x0 + 2 * k + 1):
+                v = np.float64(layer[y, x])
+                if v > top:
+                    top = v
+        out[i] = top
+    return out
 
 
 @numba.njit(cache=True, nogil=True)
