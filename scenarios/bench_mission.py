@@ -9,7 +9,9 @@ timing record, ``Seeker.timer``), and the physics-only real-time factor of the s
 same commands replayed into a fresh environment, measured in the same run, so the ratio of the
 two holds on a loaded machine. The replans' process CPU time is reported next to their wall time:
 other jobs on the machine inflate the wall time, much less the CPU time. A short untimed mission
-per base runs first, so that compiling the numba kernels is not timed.
+per base runs first, so that compiling the numba kernels is not timed. The full bench runs
+``RUNS`` missions per base, interleaved by base (a drift of the machine's speed hits both), and
+reports each figure's median over them, with every run's figures under ``runs``.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ BASES = ("legged", "planar")
 OVERRIDES = ("seeker.model=fg", "seeker.planner=hierarchical", "seeker.planner_params.latency=zero")
 BUDGET_S = 600.0
 QUICK_BUDGET_S = 60.0
+RUNS = 3  # the full bench's missions per base: its figures are their medians
 WARMUP_S = 30.0  # an untimed mission per base first: the seeker's and the trot's numba kernels
 # compile on their first call in a process (from the on-disk cache after a machine's first run)
 
@@ -102,16 +105,39 @@ def _physics_only(base: str, budget_s: float, commands: list[np.ndarray]) -> flo
     return (float(ts.observation["time_s"]) - t_start) / (time.perf_counter() - t0)
 
 
-def run_mission_bench(quick: bool = False, bases: tuple[str, ...] = BASES, budget_s: float | None = None) -> dict:
-    """Figures per base (see the module docstring); ``quick``: a 60 s mission instead of 600 s;
-    ``budget_s`` overrides either."""
+def _medians(runs: list[dict]) -> dict:
+    """Per figure of the runs' dicts (nested alike): the median of the numbers, the value where
+    every run has the same one, else every run's value in a list."""
+    out = {}
+    for key, first in runs[0].items():
+        vals = [r[key] for r in runs]
+        if isinstance(first, dict):
+            out[key] = _medians(vals)
+        elif all(isinstance(v, int | float) and not isinstance(v, bool) for v in vals):
+            out[key] = float(np.median(vals))
+        else:
+            out[key] = first if all(v == first for v in vals) else vals
+    return out
+
+
+def run_mission_bench(quick: bool = False, bases: tuple[str, ...] = BASES, budget_s: float | None = None,
+                      runs: int | None = None) -> dict:
+    """Figures per base (see the module docstring); ``quick``: one 60 s mission per base instead of
+    ``RUNS`` of 600 s; ``budget_s`` and ``runs`` (>= 1) override either."""
     budget = budget_s if budget_s is not None else (QUICK_BUDGET_S if quick else BUDGET_S)
-    out: dict = {"scenario": SCENARIO, "budget_s": budget, "overrides": list(OVERRIDES)}
+    n_runs = runs if runs is not None else (1 if quick else RUNS)
+    if n_runs < 1:
+        raise ValueError(f"runs must be >= 1, got {n_runs}")
+    out: dict = {"scenario": SCENARIO, "budget_s": budget, "overrides": list(OVERRIDES), "runs": n_runs}
     for base in bases:
         _closed_loop(base, min(WARMUP_S, budget))
-    for base in bases:
-        res, commands = _closed_loop(base, budget)
-        res["physics_real_time_factor"] = _physics_only(base, budget, commands)
-        res["loop_to_physics_ratio"] = res["real_time_factor"] / res["physics_real_time_factor"]
-        out[base] = res
+    per_base: dict[str, list[dict]] = {base: [] for base in bases}
+    for _ in range(n_runs):
+        for base in bases:
+            res, commands = _closed_loop(base, budget)
+            res["physics_real_time_factor"] = _physics_only(base, budget, commands)
+            res["loop_to_physics_ratio"] = res["real_time_factor"] / res["physics_real_time_factor"]
+            per_base[base].append(res)
+    for base, results in per_base.items():
+        out[base] = results[0] if n_runs == 1 else {**_medians(results), "runs": results}
     return out

@@ -28,7 +28,7 @@ def test_stage_times_are_exclusive_when_nested(monkeypatch):
 
 @pytest.mark.slow
 def test_mission_bench_reports_every_figure():
-    res = run_mission_bench(bases=("planar",), budget_s=4.0)
+    res = run_mission_bench(bases=("planar",), budget_s=4.0, runs=1)
     r = res["planar"]
     assert r["sim_time_s"] == pytest.approx(4.0, abs=0.06)
     assert r["n_steps"] == 80  # 20 Hz
@@ -40,3 +40,18 @@ def test_mission_bench_reports_every_figure():
     assert r["status"] in ("reached", "not reached", "fallen")
     assert r["real_time_factor"] > 0 and r["physics_real_time_factor"] > 0
     assert r["loop_to_physics_ratio"] == pytest.approx(r["real_time_factor"] / r["physics_real_time_factor"])
+
+
+@pytest.mark.slow
+def test_mission_bench_medians_over_runs():
+    """With several runs every figure is the median over them (numbers), or the common value."""
+    res = run_mission_bench(bases=("planar",), budget_s=3.0, runs=3)
+    r = res["planar"]
+    assert res["runs"] == 3 and len(r["runs"]) == 3
+    for key in ("real_time_factor", "physics_real_time_factor", "loop_to_physics_ratio"):
+        assert r[key] == sorted(x[key] for x in r["runs"])[1]
+    assert r["replan_ms"]["p95"] == sorted(x["replan_ms"]["p95"] for x in r["runs"])[1]
+    assert r["per_step_ms"]["env"] == sorted(x["per_step_ms"]["env"] for x in r["runs"])[1]
+    assert r["n_steps"] == 60 and r["status"] == r["runs"][0]["status"]  # the same in every run
+    with pytest.raises(ValueError, match="runs must be >= 1"):
+        run_mission_bench(bases=("planar",), budget_s=1.0, runs=0)
