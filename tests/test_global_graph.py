@@ -20,6 +20,7 @@ from seeker.world.roadmap_kernel import (
     NEIGH8,
     clearance_mask,
     dependent_edges,
+    pair_windows,
     path_nodes,
     store_changes,
     window_graph,
@@ -215,3 +216,23 @@ def test_store_changes_equals_the_numpy_formulation():
         np.testing.assert_array_equal(got, ref)
         np.testing.assert_array_equal(known[fy0:, fx0:], ok)
         assert ref.any() and not ref.all()
+
+
+def test_pair_windows_equal_the_numpy_formulation():
+    """Cells by ``OccupancyMap.index`` and the coarse-cell windows spanning each pair, cut at the
+    grid's far edges, as numpy's elementwise minimum / maximum / floor division give them."""
+    w = _mapped([(3.0, 3.0, 0.0)])
+    g, k = w.grid, w.roadmap.k
+    rng = np.random.default_rng(2)
+    lo, hi = g.origin_m, g.origin_m + np.array(g.shape[::-1]) * g.resolution_m
+    a = rng.uniform(lo, hi, (500, 2))
+    b = np.clip(a + rng.normal(scale=3.0, size=a.shape), lo, hi - 1e-9)
+    a_c, b_c, win = pair_windows(a, b, g.origin_m, float(g.resolution_m), k, *g.shape)
+    ay, ax = g.index(a)
+    by, bx = g.index(b)
+    ref = np.stack([(np.minimum(ay, by) // k) * k, np.minimum((np.maximum(ay, by) // k + 1) * k, g.shape[0]),
+                    (np.minimum(ax, bx) // k) * k, np.minimum((np.maximum(ax, bx) // k + 1) * k, g.shape[1])], axis=1)
+    np.testing.assert_array_equal(a_c, np.column_stack([ay, ax]))
+    np.testing.assert_array_equal(b_c, np.column_stack([by, bx]))
+    np.testing.assert_array_equal(win, ref)
+    assert np.any(win[:, 1] == g.shape[0]) or np.any(win[:, 3] == g.shape[1])  # some cut at the far edge

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from seeker.world.grid import GridConfig, OccupancyMap
+from seeker.world.scan_kernel import polyline_lengths
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -77,3 +78,23 @@ def test_cell_equals_index():
     iy, ix = g.index(xy)
     got = np.array([g.cell(x, y) for x, y in xy.tolist()])
     np.testing.assert_array_equal(got, np.column_stack([iy, ix]))
+
+
+def test_cell_center_xy_equals_cell_center():
+    g = OccupancyMap(GridConfig(resolution_m=0.1), np.array([0.37, -1.2]))
+    rng = np.random.default_rng(4)
+    iy, ix = rng.integers(-10, g.shape[0] + 10, 500), rng.integers(-10, g.shape[1] + 10, 500)
+    got = np.array([g.cell_center_xy(a, b) for a, b in zip(iy.tolist(), ix.tolist(), strict=True)])
+    np.testing.assert_array_equal(got, g.cell_center(iy, ix))
+
+
+def test_polyline_lengths_equal_numpys_diff_norm_cumsum():
+    rng = np.random.default_rng(5)
+    for k in (1, 2, 3, 17, 200):
+        w = np.cumsum(rng.normal(scale=rng.uniform(0.01, 5.0), size=(k, 2)), axis=0)
+        seg, lens, cum = polyline_lengths(w)
+        ref_seg = np.diff(w, axis=0)
+        ref_lens = np.linalg.norm(ref_seg, axis=1)
+        np.testing.assert_array_equal(seg, ref_seg)
+        np.testing.assert_array_equal(lens, ref_lens)
+        np.testing.assert_array_equal(cum, np.concatenate([[0.0], np.cumsum(ref_lens)]))

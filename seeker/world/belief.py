@@ -60,8 +60,8 @@ class WorldBelief:
         if bounds is None:
             return None
         iy0, iy1, ix0, ix1 = bounds
-        lo, hi = self.grid.cell_center(np.array([iy0, iy1 - 1]), np.array([ix0, ix1 - 1]))
-        return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+        (x0, y0), (x1, y1) = self.grid.cell_center_xy(iy0, ix0), self.grid.cell_center_xy(iy1 - 1, ix1 - 1)
+        return x0, y0, x1, y1
 
     def frontier_weight(self, xy_m: np.ndarray) -> np.ndarray:
         """Prior weight per point # [N, 2] -> [N]: 1 inside the obstacle bounding box (grown by

@@ -18,6 +18,7 @@ from seeker.world.scan_kernel import (
     integrate_rays,
     longest_segment,
     polyline_cells,
+    polyline_lengths,
     segments_clear,
     traversable_frontier,
     window_max,
@@ -103,6 +104,11 @@ class OccupancyMap:
     def cell_center(self, iy, ix) -> np.ndarray:
         """World coordinates of cell centres # [N, 2]."""
         return self.origin_m + (np.stack([np.asarray(ix), np.asarray(iy)], axis=-1) + 0.5) * self.resolution_m
+
+    def cell_center_xy(self, iy: int, ix: int) -> tuple[float, float]:
+        """World (x, y) of one cell's centre, in plain floats (``cell_center``'s arithmetic)."""
+        ox, oy = self.origin_m.tolist()
+        return ox + (ix + 0.5) * self.resolution_m, oy + (iy + 0.5) * self.resolution_m
 
     @property
     def free(self) -> np.ndarray:
@@ -196,10 +202,8 @@ class OccupancyMap:
         out: (samples kept (up to the first blocked one), any of them outside the map or inflated,
         distinct unobserved cells, distinct observed ones)."""
         w = np.ascontiguousarray(waypoints_m, dtype=float)
-        seg = np.diff(w, axis=0)
-        lens = np.linalg.norm(seg, axis=1)
-        cum = np.concatenate([[0.0], np.cumsum(lens)])
-        total = float(lens.sum())
+        seg, lens, cum = polyline_lengths(w)  # [k - 1, 2], [k - 1], [k]
+        total = float(lens.sum())  # numpy's pairwise sum, not cum[-1]
         if total <= 0:
             return 0, False, 0, 0
         n = int(math.ceil(total / spacing_m)) + 1

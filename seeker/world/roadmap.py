@@ -24,6 +24,7 @@ from seeker.world.roadmap_kernel import (
     dependent_edges,
     node_graph,
     pair_times,
+    pair_windows,
     path_nodes,
     store_changes,
     window_graph,
@@ -132,12 +133,10 @@ class GlobalRoadmap:
     def _windows_connected(self, a_xy: np.ndarray, b_xy: np.ndarray) -> np.ndarray:
         """Per pair of neighbouring nodes (# [E, 2] each): are they 8-connected through
         known-traversable cells inside the fine window of their coarse cells?"""
-        g, k = self.grid, self.k
-        ay, ax = g.index(a_xy)
-        by, bx = g.index(b_xy)
-        windows = np.stack([(np.minimum(ay, by) // k) * k, np.minimum((np.maximum(ay, by) // k + 1) * k, g.shape[0]),
-                            (np.minimum(ax, bx) // k) * k, np.minimum((np.maximum(ax, bx) // k + 1) * k, g.shape[1])], axis=1)  # [E, 4]
-        return windows_connected(self._ok, np.stack([ay, ax], axis=1), np.stack([by, bx], axis=1), windows)
+        g = self.grid
+        a_cells, b_cells, windows = pair_windows(np.ascontiguousarray(a_xy, dtype=float), np.ascontiguousarray(b_xy, dtype=float),
+                                                 g.origin_m, float(g.resolution_m), self.k, *g.shape)
+        return windows_connected(self._ok, a_cells, b_cells, windows)
 
     def _segment_cells(self, a_xy: np.ndarray, b_xy: np.ndarray):
         """What a refined segment a -> b reads of the grid: (iy0, ix0 of its fine-cell window (the

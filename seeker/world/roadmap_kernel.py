@@ -1,6 +1,8 @@
-"""The roadmaps' compiled graph builders (numba): the global roadmap's node graph and a refined
-segment's fine-cell window graph, as CSR arrays for scipy's Dijkstra, predecessor walks, the
-cells and edges a roadmap sync recomputes and a refined segment's simplification mask.
+"""The roadmaps' compiled graph builders (numba): the global roadmap's node graph (and its start
+node's links) and a refined segment's fine-cell window graph, as CSR arrays for scipy's
+Dijkstra, shortest times between chosen nodes (``pair_times``), predecessor walks, the cells,
+edges and bent edges' windows a roadmap sync recomputes and a refined segment's simplification
+mask.
 
 Why compiled: each replan builds the node graph (~500 nodes) and a few window graphs (~250
 cells each); numpy needs ~20 passes and temporaries for each (~250 us per node graph, ~80 us
@@ -190,6 +192,23 @@ def dependent_edges(cells, ny, nx):  # pragma: no cover - compiled
     d = codes % 8
     cy, cx = codes // 8 // nx, codes // 8 % nx
     return cy, cx, d, cy + NEIGH8[d, 0], cx + NEIGH8[d, 1]
+
+
+@numba.njit(cache=True, nogil=True)
+def pair_windows(a_xy, b_xy, origin_xy, res, k, ny, nx):  # pragma: no cover - compiled
+    """Per pair of points (# [E, 2] each): their cells (iy, ix) # [E, 2] each (``OccupancyMap.index``'s
+    floor((xy - origin) / res)) and the half-open fine window (iy0, iy1, ix0, ix1) # [E, 4] of the
+    k x k coarse cells spanning both, cut at the ny x nx grid's far edges."""
+    m = len(a_xy)
+    a_c, b_c = np.empty((m, 2), np.int64), np.empty((m, 2), np.int64)
+    win = np.empty((m, 4), np.int64)
+    for e in range(m):
+        ay, ax = math.floor((a_xy[e, 1] - origin_xy[1]) / res), math.floor((a_xy[e, 0] - origin_xy[0]) / res)
+        by, bx = math.floor((b_xy[e, 1] - origin_xy[1]) / res), math.floor((b_xy[e, 0] - origin_xy[0]) / res)
+        a_c[e, 0], a_c[e, 1], b_c[e, 0], b_c[e, 1] = ay, ax, by, bx
+        win[e, 0], win[e, 1] = (min(ay, by) // k) * k, min((max(ay, by) // k + 1) * k, ny)
+        win[e, 2], win[e, 3] = (min(ax, bx) // k) * k, min((max(ax, bx) // k + 1) * k, nx)
+    return a_c, b_c, win
 
 
 @numba.njit(cache=True, nogil=True)

@@ -265,6 +265,22 @@ def windows_connected(ok, a_cells, b_cells, windows):  # pragma: no cover - comp
 
 
 @numba.njit(cache=True, nogil=True)
+def polyline_lengths(w):  # pragma: no cover - compiled
+    """Segments of the polyline # [k, 2]: (w[i + 1] - w[i] # [k - 1, 2], their lengths (numpy's
+    2-long norm: sqrt(x * x + y * y)) # [k - 1], the running arc length from 0 # [k])."""
+    k = len(w)
+    seg = np.empty((max(k - 1, 0), 2))
+    lens = np.empty(max(k - 1, 0))
+    cum = np.zeros(max(k, 1))
+    for i in range(k - 1):
+        sx, sy = w[i + 1, 0] - w[i, 0], w[i + 1, 1] - w[i, 1]
+        seg[i, 0], seg[i, 1] = sx, sy
+        lens[i] = math.sqrt(sx * sx + sy * sy)
+        cum[i + 1] = cum[i] + lens[i]
+    return seg, lens, cum
+
+
+@numba.njit(cache=True, nogil=True)
 def polyline_cells(w, seg, lens, cum, total, n, skip_m, origin_xy, res, inflated, observed, mark):  # pragma: no cover - compiled
     """The distinct cells that ``n`` evenly spaced samples of the polyline ``w`` # [k, 2] read
     beyond arc length ``skip_m`` (``seg``, ``lens`` [k-1] its segments and their lengths, ``cum``
