@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from test_step_speed_refs import _sweep_boxes_reference
 
-from seeker.world.footprint import Footprint, FootprintConfig
+from seeker.world.footprint import Footprint, FootprintConfig, _overlaps, _sweep_bounds
 
 
 def _polyline(headings_rad) -> np.ndarray:
@@ -52,3 +52,26 @@ def test_sweep_cases_exercise_both_branches():
         changes.extend(np.abs(np.diff(np.arctan2(seg[:, 1], seg[:, 0]))).tolist())
     changes = np.array(changes)
     assert np.any(changes > math.pi) and np.any((changes > 1e-6) & (changes < 1e-3)) and np.any(changes < 1e-6)
+
+
+def test_sweep_bounds_and_overlaps_equal_the_numpy_formulation():
+    """Bounds of boxes then pieces (numpy's column_stack / min / max), and the pieces' strict
+    overlaps with rectangles (numpy's [P, Q] comparison matrix, row by row), edges touching
+    exactly included."""
+    rng = np.random.default_rng(9)
+    for _ in range(50):
+        nb, npc, nq = int(rng.integers(0, 6)), int(rng.integers(0, 9)), int(rng.integers(0, 40))
+        b = rng.integers(-20, 20, (nb, 5)) * 0.25
+        ex, ey = rng.integers(1, 8, nb) * 0.25, rng.integers(1, 8, nb) * 0.25
+        t = rng.integers(-40, 40, (npc, 8, 2)) * 0.25
+        got = _sweep_bounds(b, ex, ey, t)
+        ref = np.vstack([np.column_stack([b[:, 0] - ex, b[:, 1] - ey, b[:, 0] + ex, b[:, 1] + ey]).reshape(-1, 4),
+                         np.hstack([t.min(axis=1), t.max(axis=1)]).reshape(-1, 4)])
+        np.testing.assert_array_equal(got, ref)
+        lo = rng.integers(-40, 40, (nq, 2)) * 0.25  # quarter-metre grid: many exactly touching edges
+        rects = np.hstack([lo, lo + rng.integers(1, 6, (nq, 2)) * 0.25])
+        ptr, near = _overlaps(got, rects)
+        dense = ((got[:, None, 0] < rects[None, :, 2]) & (rects[None, :, 0] < got[:, None, 2])
+                 & (got[:, None, 1] < rects[None, :, 3]) & (rects[None, :, 1] < got[:, None, 3]))
+        for p in range(len(got)):
+            np.testing.assert_array_equal(near[ptr[p] : ptr[p + 1]], np.flatnonzero(dense[p]))

@@ -199,6 +199,43 @@ def _sweep_boxes(w, seg, lens, arc, heading, skip_m, end_m, box_length_m, box_wi
     return boxes[:nb], turns[:nt]
 
 
+@numba.njit(cache=True, nogil=True)
+def _sweep_bounds(boxes, ex, ey, pieces):  # pragma: no cover - compiled
+    """Axis-aligned bounds (x0, y0, x1, y1) # [B + P, 4] of the sweep's boxes (centres
+    ``boxes[:, :2]`` # [B, 5], half extents ``ex``, ``ey`` # [B]), then of its turn pieces' corners
+    # [P, 8, 2] (their minima and maxima)."""
+    nb = len(boxes)
+    out = np.empty((nb + len(pieces), 4))
+    for i in range(nb):
+        out[i, 0], out[i, 1] = boxes[i, 0] - ex[i], boxes[i, 1] - ey[i]
+        out[i, 2], out[i, 3] = boxes[i, 0] + ex[i], boxes[i, 1] + ey[i]
+    for j in range(len(pieces)):
+        x0 = x1 = pieces[j, 0, 0]
+        y0 = y1 = pieces[j, 0, 1]
+        for v in range(1, pieces.shape[1]):
+            x0, x1 = min(x0, pieces[j, v, 0]), max(x1, pieces[j, v, 0])
+            y0, y1 = min(y0, pieces[j, v, 1]), max(y1, pieces[j, v, 1])
+        out[nb + j, 0], out[nb + j, 1], out[nb + j, 2], out[nb + j, 3] = x0, y0, x1, y1
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _overlaps(aabbs, rects):  # pragma: no cover - compiled
+    """Per bound p # [P, 4] the rectangles q # [Q, 4] (x0, y0, x1, y1 each) whose interiors overlap
+    it (strict inequalities), ascending: CSR (ptr [P + 1], q [K])."""
+    ptr = np.zeros(len(aabbs) + 1, np.int64)
+    idx = np.empty(len(aabbs) * len(rects), np.int64)
+    k = 0
+    for p in range(len(aabbs)):
+        for q in range(len(rects)):
+            if (aabbs[p, 0] < rects[q, 2] and rects[q, 0] < aabbs[p, 2]
+                    and aabbs[p, 1] < rects[q, 3] and rects[q, 1] < aabbs[p, 3]):
+                idx[k] = q
+                k += 1
+        ptr[p + 1] = k
+    return ptr, idx[:k]
+
+
 def _per_turn(pieces: np.ndarray, n_piece: list[int]) -> list[np.ndarray]:
     """A batch of turn pieces # [sum n, 8, 2] split per turn (``n_piece``) # [n, 8, 2] each."""
     return np.split(pieces, np.cumsum(n_piece)[:-1]) if n_piece else []
@@ -307,26 +344,25 @@ class Footprint:
         ex = 0.5 * (np.abs(np.cos(b[:, 2])) * b[:, 3] + np.abs(np.sin(b[:, 2])) * b[:, 4])  # [B] half extents
         ey = 0.5 * (np.abs(np.sin(b[:, 2])) * b[:, 3] + np.abs(np.cos(b[:, 2])) * b[:, 4])
         # which segment or turn each piece belongs to
-        event = np.concatenate([np.arange(len(boxes)), len(boxes) + np.repeat(np.arange(len(n_piece)), n_piece)]).astype(int)
-        aabbs = np.vstack([np.column_stack([b[:, 0] - ex, b[:, 1] - ey, b[:, 0] + ex, b[:, 1] + ey]),
-                           np.hstack([t.min(axis=1), t.max(axis=1)])])  # [P, 4] x0, y0, x1, y1
+        event = [*range(len(boxes)), *(len(boxes) + i for i, n in enumerate(n_piece) for _ in range(n))]
+        aabbs = _sweep_bounds(b, ex, ey, t)  # [P, 4] x0, y0, x1, y1
         rects = self._rectangles(grid, aabbs)  # [Q, 4] world x0, y0, x1, y1
         if len(rects) == 0:
             return 0
-        overlap = ((aabbs[:, None, 0] < rects[None, :, 2]) & (rects[None, :, 0] < aabbs[:, None, 2])
-                   & (aabbs[:, None, 1] < rects[None, :, 3]) & (rects[None, :, 1] < aabbs[:, None, 3]))  # [P, Q]
+        ptr, near = _overlaps(aabbs, rects)  # per piece, the rectangles its bounds overlap
+        ptr, near = ptr.tolist(), near.tolist()
         request = fcl.CollisionRequest()
-        hit = np.zeros(len(boxes) + len(n_piece), dtype=bool)
+        hit = [False] * (len(boxes) + len(n_piece))
         cells: dict[int, fcl.CollisionObject] = {}  # rectangle -> its solid, built when first tested
-        for p in np.flatnonzero(overlap.any(axis=1)):
-            if hit[event[p]]:
+        for p in range(len(aabbs)):
+            if ptr[p] == ptr[p + 1] or hit[event[p]]:
                 continue
             if p < len(boxes):
                 cx, cy, yaw, length, width = boxes[p]
                 piece = fcl.CollisionObject(fcl.Box(length, width, _BOX_HEIGHT_M), _transform(cx, cy, yaw))
             else:
                 piece = fcl.CollisionObject(_prism(t[p - len(boxes)]), _transform(0.0, 0.0))
-            for q in np.flatnonzero(overlap[p]).tolist():
+            for q in near[ptr[p] : ptr[p + 1]]:
                 cell = cells.get(q)
                 if cell is None:
                     x0, y0, x1, y1 = rects[q]
@@ -334,7 +370,7 @@ class Footprint:
                 if fcl.collide(piece, cell, request, fcl.CollisionResult()):
                     hit[event[p]] = True
                     break
-        return int(np.count_nonzero(hit))
+        return sum(hit)
 
     @staticmethod
     def _rectangles(grid: OccupancyMap, aabbs: np.ndarray) -> np.ndarray:
