@@ -271,8 +271,8 @@ def _cheapest(ok: np.ndarray, dist: np.ndarray, sa, sb, pref_m: float) -> np.nda
         return None
     indptr, cols, cost, cells = window_graph(ok, dist, float(pref_m))
     n = len(cells)
-    lin = np.cumsum(ok.ravel()) - 1  # row-major cell numbers
-    s, t = int(lin[sa[0] * ok.shape[1] + sa[1]]), int(lin[sb[0] * ok.shape[1] + sb[1]])
+    flat = ok.ravel()  # a cell's number: the ok cells before it in row-major order
+    s, t = (int(np.count_nonzero(flat[: c[0] * ok.shape[1] + c[1]])) for c in (sa, sb))
     _, pred = dijkstra(csr_matrix((cost, cols, indptr), shape=(n, n)), directed=True, indices=s, return_predecessors=True)
     path = path_nodes(pred, s, t)
     return cells[path] if len(path) else None
