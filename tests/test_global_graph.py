@@ -20,6 +20,7 @@ from seeker.world.roadmap_kernel import (
     NEIGH8,
     clearance_mask,
     dependent_edges,
+    distances_from,
     pair_windows,
     path_nodes,
     store_changes,
@@ -236,3 +237,11 @@ def test_pair_windows_equal_the_numpy_formulation():
     np.testing.assert_array_equal(b_c, np.column_stack([by, bx]))
     np.testing.assert_array_equal(win, ref)
     assert np.any(win[:, 1] == g.shape[0]) or np.any(win[:, 3] == g.shape[1])  # some cut at the far edge
+
+
+def test_distances_from_equal_numpys_norm():
+    rng = np.random.default_rng(6)
+    pos = rng.uniform(-80, 80, (3000, 2))
+    for x, y in [(0.0, 0.0), (3.3, -7.1), (pos[5, 0], pos[5, 1])]:
+        np.testing.assert_array_equal(distances_from(pos, x, y), np.linalg.norm(pos - np.array([x, y]), axis=1))
+    assert len(distances_from(pos[:0], 1.0, 2.0)) == 0

@@ -22,6 +22,7 @@ from seeker.world.grid import OccupancyMap
 from seeker.world.roadmap_kernel import (
     clearance_mask,
     dependent_edges,
+    distances_from,
     node_graph,
     pair_times,
     pair_windows,
@@ -34,6 +35,7 @@ from seeker.world.scan_kernel import coarse_nodes, simplify_cells, windows_conne
 
 _DETOUR = 1.4  # travel-time factor of an edge without a straight line between its nodes
 _SEGMENT_CACHE_SIZE = 4096  # refined segments remembered (emptied when full)
+_NOT_FRONTIER = np.zeros(1, dtype=bool)  # the start node's frontier flag
 
 
 class RoadmapConfig(BaseModel):
@@ -247,7 +249,7 @@ class GlobalRoadmap:
         n = len(pos)
         if start_xy_m is not None:
             s = np.asarray(start_xy_m, dtype=float)[:2]
-            dist = np.linalg.norm(pos - s, axis=1) if n else np.zeros(0)
+            dist = distances_from(pos, float(s[0]), float(s[1]))  # [N]
             cand = np.nonzero(dist <= self.config.start_link_radius_m)[0]
             links = cand
             if len(cand):
@@ -256,8 +258,7 @@ class GlobalRoadmap:
                 if len(links) == 0:  # fall back to the nearest node so the robot is never cut off
                     links = cand[np.argsort(dist[cand])[:1]]
             indptr, cols, w = with_start(counts, cols, w, links, dist[links] / self.config.nominal_speed_mps + 1e-3)
-            pos = np.vstack([pos, s[None]])
-            fr = np.append(fr, False)
+            pos, fr = np.concatenate([pos, s[None]]), np.concatenate([fr, _NOT_FRONTIER])
             n += 1
         else:
             indptr = np.zeros(n + 1, dtype=np.int32)

@@ -69,6 +69,17 @@ def node_graph(node_xy, edge_time, frontier, blocked):  # pragma: no cover - com
 
 
 @numba.njit(cache=True, nogil=True)
+def distances_from(pos, x, y):  # pragma: no cover - compiled
+    """Distance of each point # [N, 2] from (x, y) # [N] (numpy's 2-long norm of pos - (x, y):
+    sqrt(dx * dx + dy * dy))."""
+    out = np.empty(len(pos))
+    for i in range(len(pos)):
+        dx, dy = pos[i, 0] - x, pos[i, 1] - y
+        out[i] = math.sqrt(dx * dx + dy * dy)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
 def with_start(counts, cols, w, links, link_w):  # pragma: no cover - compiled
     """The node graph's CSR arrays (``node_graph``: ``counts`` [N + 1], ``cols`` [E], ``w`` [E])
     with a start node N linked both ways to the ascending ``links`` [L] at times ``link_w`` [L]:
