@@ -170,16 +170,23 @@ def segments_clear(a_xy, b_xy, u, skip_start_m, origin_xy, res, inflated, observ
 def traversable_frontier(observed, log_odds, inflated, free_log_odds, iy0, iy1, ix0, ix1, frontier):  # pragma: no cover - compiled
     """The window (iy0, iy1, ix0, ix1)'s known-traversable cells (observed, log-odds below
     ``free_log_odds`` (f32), not inflated) and, of those, the frontier ones (a 4-neighbour inside
-    the grid unobserved; all False unless ``frontier``) # ([h, w] bool, [h, w] bool)."""
+    the grid unobserved; all False unless ``frontier``) # ([h, w] bool, [h, w] bool). Branch-free:
+    a neighbour index clamped at the grid's edge reads the cell itself, observed wherever it is
+    traversable."""
     ny, nx = observed.shape
-    ok = np.zeros((iy1 - iy0, ix1 - ix0), np.bool_)
+    ok = np.empty((iy1 - iy0, ix1 - ix0), np.bool_)
     fr = np.zeros((iy1 - iy0, ix1 - ix0), np.bool_)
     for y in range(iy0, iy1):
+        obs, lo, infl, out = observed[y], log_odds[y], inflated[y], ok[y - iy0]
         for x in range(ix0, ix1):
-            if observed[y, x] and log_odds[y, x] < free_log_odds and not inflated[y, x]:
-                ok[y - iy0, x - ix0] = True
-                fr[y - iy0, x - ix0] = frontier and ((y > 0 and not observed[y - 1, x]) or (y + 1 < ny and not observed[y + 1, x])
-                                        or (x > 0 and not observed[y, x - 1]) or (x + 1 < nx and not observed[y, x + 1]))
+            out[x - ix0] = obs[x] & (lo[x] < free_log_odds) & ~infl[x]
+    if frontier:
+        for y in range(iy0, iy1):
+            row, up, down = observed[y], observed[max(y - 1, 0)], observed[min(y + 1, ny - 1)]
+            trav, out = ok[y - iy0], fr[y - iy0]
+            for x in range(ix0, ix1):
+                seen = up[x] & down[x] & row[max(x - 1, 0)] & row[min(x + 1, nx - 1)]
+                out[x - ix0] = trav[x - ix0] & ~seen
     return ok, fr
 
 
