@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from test_step_speed_refs import _sweep_boxes_reference
+from test_step_speed_refs import assert_sweep_equals_reference
 
 from seeker.world.footprint import Footprint, FootprintConfig, _overlaps, _sweep_bounds
 
@@ -35,12 +35,7 @@ def test_sweep_turns_at_remainders_branches(headings, skip_m):
     fp = Footprint(FootprintConfig(plan_check_length_m=30.0))
     w = _polyline(np.array(headings))
     w = np.insert(w, 2, w[2], axis=0)  # a repeated waypoint (a zero-length segment)
-    boxes, turns = fp.sweep(w, skip_m)
-    ref_boxes, ref_turns = _sweep_boxes_reference(fp, w, skip_m)
-    assert boxes == ref_boxes
-    assert len(turns) == len(ref_turns)
-    for g, r in zip(turns, ref_turns, strict=True):
-        np.testing.assert_array_equal(g, r)
+    assert_sweep_equals_reference(fp, w, skip_m)
 
 
 def test_sweep_cases_exercise_both_branches():

@@ -13,13 +13,13 @@ from seeker.agent import _scan_returns
 from seeker.planner import FollowerConfig, PathFollower, VelocityLimits
 from seeker.planner.follower import _about_centre, _near_returns
 from seeker.readings import Readings, ReadingsError
-from seeker.world.footprint import Footprint, box_corners
+from seeker.world.footprint import Footprint, _per_turn, box_corners
 from seeker.world.grid import GridConfig, OccupancyMap
 from seeker.world.scan_kernel import longest_segment
 
 
 def _turn_pieces_reference(fp: Footprint, xy, yaw_from, yaw_to):
-    """The numpy formulation of ``Footprint._turn_pieces``."""
+    """The numpy formulation of ``Footprint._turn_piece_batch``, split per turn."""
     cfg = fp.config
     n_piece, step, grow = [], [], []
     for a, b in zip(yaw_from.tolist(), yaw_to.tolist(), strict=True):
@@ -51,7 +51,7 @@ def test_turn_pieces_equal_the_numpy_formulation(margin):
         t = int(rng.integers(1, 6))
         xy = rng.uniform(-20, 20, (t, 2))
         yaw_from, yaw_to = rng.uniform(-math.pi, math.pi, t), rng.uniform(-math.pi, math.pi, t)
-        got = fp._turn_pieces(xy, yaw_from, yaw_to)
+        got = _per_turn(*fp._turn_piece_batch(xy, yaw_from, yaw_to))
         ref = _turn_pieces_reference(fp, xy, yaw_from, yaw_to)
         assert len(got) == len(ref)
         for g, r in zip(got, ref, strict=True):
@@ -81,6 +81,17 @@ def _sweep_boxes_reference(fp: Footprint, waypoints, skip_m):
     return boxes, _turn_pieces_reference(fp, w[turns], heading[[i - 1 for i in turns]], heading[turns]) if turns else []
 
 
+def assert_sweep_equals_reference(fp: Footprint, w: np.ndarray, skip_m: float) -> None:
+    """``fp.sweep(w, skip_m)`` equals ``_sweep_boxes_reference``: the same boxes, and each turn's
+    pieces to the bit."""
+    boxes, turns = fp.sweep(w, skip_m)
+    ref_boxes, ref_turns = _sweep_boxes_reference(fp, w, skip_m)
+    assert boxes == ref_boxes
+    assert len(turns) == len(ref_turns)
+    for g, r in zip(turns, ref_turns, strict=True):
+        np.testing.assert_array_equal(g, r)
+
+
 def test_sweep_equals_the_numpy_formulation_on_long_and_short_paths():
     fp = Footprint()
     rng = np.random.default_rng(12)
@@ -88,13 +99,7 @@ def test_sweep_equals_the_numpy_formulation_on_long_and_short_paths():
         w = np.cumsum(rng.normal(scale=rng.uniform(0.3, 4.0), size=(int(rng.integers(2, 25)), 2)), axis=0)
         if trial % 5 == 0 and len(w) > 4:
             w[3:5] = w[2]  # repeated waypoints
-        skip = float(rng.choice([0.0, fp.half_length_m, 3.0]))
-        boxes, turns = fp.sweep(w, skip)
-        ref_boxes, ref_turns = _sweep_boxes_reference(fp, w, skip)
-        assert boxes == ref_boxes
-        assert len(turns) == len(ref_turns)
-        for g, r in zip(turns, ref_turns, strict=True):
-            np.testing.assert_array_equal(g, r)
+        assert_sweep_equals_reference(fp, w, float(rng.choice([0.0, fp.half_length_m, 3.0])))
 
 
 def test_returns_about_centre_and_near_selection_equal_numpy():

@@ -259,18 +259,21 @@ class FactorGraphModel:
         same answers (a roadmap node's nearest graph node is looked up once per local graph).
         Raises ``BeliefInputError`` on bad input or when no local roadmap is set."""
         t0 = time.perf_counter()
-        if self._roadmap is None:
-            raise BeliefInputError("predict_local needs a local roadmap (set_local_roadmap)")
-        idx, vals = check_node_batch(self._stats, nodes, hypothetical_values, len(self._roadmap.positions_m))
+        idx, vals = check_node_batch(self._stats, nodes, hypothetical_values, len(self._required_roadmap().positions_m))
         self._ensure_local()
         out = Prediction(*self._local_conditioned(self._local.node_of[idx], vals))
         self._stats.predict_calls += len(vals)
         self._stats.predict_time_s += time.perf_counter() - t0
         return out
 
-    def _require_local(self) -> None:
+    def _required_roadmap(self) -> LocalRoadmap:
+        """The installed roadmap; raises ``BeliefInputError`` when none is set."""
         if self._roadmap is None:
             raise BeliefInputError("predict_local needs a local roadmap (set_local_roadmap)")
+        return self._roadmap
+
+    def _require_local(self) -> None:
+        self._required_roadmap()
         self._ensure_local()
 
     # ------------------------------------------------------------------ queries

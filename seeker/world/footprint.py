@@ -306,13 +306,10 @@ class Footprint:
                                     2 * (self.half_length_m + m), 2 * (self.half_width_m + m))
         return boxes, *self._turn_piece_batch(w[turns], heading[turns - 1], heading[turns])
 
-    def _turn_pieces(self, xy: np.ndarray, yaw_from: np.ndarray, yaw_to: np.ndarray) -> list[np.ndarray]:
-        """Per turn in place at ``xy`` # [T, 2] from one heading to the other # [T] each (the
-        shorter way), the convex pieces # [n, 8, 2] covering the turning box."""
-        return _per_turn(*self._turn_piece_batch(xy, yaw_from, yaw_to))
-
     def _turn_piece_batch(self, xy: np.ndarray, yaw_from: np.ndarray, yaw_to: np.ndarray) -> tuple[np.ndarray, list[int]]:
-        """``_turn_pieces`` in one batch: (pieces # [sum n, 8, 2], n per turn)."""
+        """Per turn in place at ``xy`` # [T, 2] from one heading to the other # [T] each (the
+        shorter way), the convex pieces # [n, 8, 2] covering the turning box, in one batch:
+        (pieces # [sum n, 8, 2], n per turn)."""
         cfg = self.config
         n_piece, step, grow = [], [], []
         for a, b in zip(yaw_from.tolist(), yaw_to.tolist(), strict=True):
